@@ -1,0 +1,52 @@
+"""The ``sb3-mapf`` command line.
+
+Each subcommand is a module under :mod:`sb3_mapf.commands` that defines ``NAME``,
+``HELP``, ``add_arguments(parser)`` and ``run(args) -> int``; this file only builds
+the parser from the modules listed in ``COMMAND_MODULES`` and dispatches. Modules are
+imported lazily so that ``sb3-mapf --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+from types import ModuleType
+
+from sb3_mapf import __version__
+
+# Order is the order shown by --help.
+COMMAND_MODULES: tuple[str, ...] = ()
+
+
+def _load_commands() -> dict[str, ModuleType]:
+    modules = (importlib.import_module(name) for name in COMMAND_MODULES)
+    return {module.NAME: module for module in modules}
+
+
+def build_parser(commands: dict[str, ModuleType] | None = None) -> argparse.ArgumentParser:
+    commands = _load_commands() if commands is None else commands
+    parser = argparse.ArgumentParser(
+        prog="sb3-mapf",
+        description="Train, evaluate, render and tune MADDPG/MATD3 teams on multi-agent path finding maps.",
+    )
+    parser.add_argument("--version", action="version", version=f"sb3-mapf {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, module in commands.items():
+        module.add_arguments(sub.add_parser(name, help=module.HELP, description=module.HELP))
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    commands = _load_commands()
+    parser = build_parser(commands)
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 0
+    return int(commands[args.command].run(args))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
