@@ -1,0 +1,398 @@
+"""Experiment configuration: pydantic models, YAML loading and ``--set`` overrides.
+
+One :class:`ExperimentConfig` describes a whole run: the env, the algorithm, the
+training loop, the curriculum, the final evaluation, the trajectory picture and, for
+``sb3-mapf benchmark``, the methods and seeds to compare. Every model forbids unknown
+keys, so a typo in a YAML file is an error that names the key and the allowed ones
+instead of a silently ignored setting.
+
+Overrides use dotted paths and YAML-typed values, e.g. ``train.total_timesteps=2000``,
+``env.start_target_range=[2, 6]``, ``curriculum.stages.0.episodes=50``.
+"""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+__all__ = [
+    "AlgoConfig",
+    "BenchmarkConfig",
+    "ConfigError",
+    "CurriculumConfig",
+    "CurriculumStage",
+    "EnvConfig",
+    "EvalConfig",
+    "ExperimentConfig",
+    "RenderConfig",
+    "RewardConfig",
+    "TrainConfig",
+    "apply_overrides",
+    "load_config",
+    "parse_override",
+    "save_config",
+]
+
+ALGORITHMS = ("maddpg", "matd3")
+BENCHMARK_METHODS = ("astar", "random", "ppo", "dqn", "ddpg", "td3", "maddpg", "maddpg_gumbel", "matd3")
+
+
+class ConfigError(ValueError):
+    """A config file or override is invalid; the message names the key, the value and what is allowed."""
+
+
+class _Strict(BaseModel):
+    # validate_assignment so that code editing a loaded config cannot bypass the checks.
+    model_config = ConfigDict(extra="forbid", validate_assignment=True)
+
+
+def _check_range(value: tuple[float, float] | None) -> tuple[float, float] | None:
+    if value is not None and not 0 <= value[0] <= value[1]:
+        raise ValueError(f"must be [lo, hi] with 0 <= lo <= hi, got {list(value)}")
+    return value
+
+
+class RewardConfig(_Strict):
+    """The seven reward weights of Eq. 19 / Table 2 (paper defaults)."""
+
+    k1: float = Field(10.0, ge=0, description="goal shaping: r_goal = exp(-k1 * distance)")
+    k2: float = Field(0.2, ge=0, description="collision force: -max_j exp(-k2 * d_ij)")
+    k3: float = Field(0.2, description="penalty when the move equals the expert's")
+    k4: float = Field(0.4, description="penalty when the move differs from the expert's")
+    k5: float = Field(0.8, description="penalty for stopping")
+    s1: float = Field(5.0, description="scale of r_goal")
+    s2: float = Field(-0.2, description="scale of the cumulative collision count")
+
+
+class EnvConfig(_Strict):
+    """Keyword arguments of ``mapf_v0.parallel_env``; ``None`` keeps the env's own default."""
+
+    n_agents: int = Field(3, ge=1, le=64)
+    map_name: str = "env1"
+    max_steps: int | None = Field(None, ge=1)
+    dt: float | None = Field(None, gt=0)
+    max_speed: float | None = Field(None, gt=0)
+    agent_radius: float | None = Field(None, gt=0)
+    start_target_range: tuple[float, float] | None = None
+    reward: RewardConfig = Field(default_factory=RewardConfig)
+
+    @field_validator("start_target_range")
+    @classmethod
+    def _valid_range(cls, value: tuple[float, float] | None) -> tuple[float, float] | None:
+        return _check_range(value)
+
+    def env_kwargs(self, **replace: Any) -> dict[str, Any]:
+        """Keyword arguments for ``mapf_v0.parallel_env`` / ``make_vec_env`` (``RewardWeights`` built here).
+
+        :param replace: entries that take precedence (e.g. ``map_name`` or ``n_agents`` for evaluation)
+        """
+        from sb3_mapf.envs import RewardWeights
+
+        kwargs: dict[str, Any] = {"n_agents": self.n_agents, "map_name": self.map_name}
+        for key in ("max_steps", "dt", "max_speed", "agent_radius", "start_target_range"):
+            value = getattr(self, key)
+            if value is not None:
+                kwargs[key] = tuple(value) if key == "start_target_range" else value
+        kwargs["reward_weights"] = RewardWeights(**self.reward.model_dump())
+        kwargs.update(replace)
+        return kwargs
+
+
+class AlgoConfig(_Strict):
+    """The learner. ``None`` keeps the algorithm's own default; ``kwargs`` passes anything else through."""
+
+    name: Literal["maddpg", "matd3"] = "maddpg"
+    policy: str = "MlpPolicy"
+    learning_rate: float | None = Field(None, gt=0)
+    buffer_size: int | None = Field(None, ge=1)
+    learning_starts: int | None = Field(None, ge=0)
+    batch_size: int | None = Field(None, ge=1)
+    tau: float | None = Field(None, gt=0, le=1)
+    gamma: float | None = Field(None, ge=0, le=1)
+    train_freq: int | None = Field(None, ge=1)
+    gradient_steps: int | None = Field(None, ge=-1)
+    action_scheme: str | None = Field(None, description="discrete relaxation: 'paper' or 'gumbel'")
+    noise_std: float | None = Field(None, ge=0, description="std of the Gaussian exploration noise")
+    actor_net: list[int] | None = Field(None, description="hidden widths of the shared actor")
+    critic_net: list[int] | None = Field(None, description="hidden widths of the central critic")
+    device: str = "auto"
+    kwargs: dict[str, Any] = Field(default_factory=dict, description="extra keyword arguments for the class")
+
+    @field_validator("actor_net", "critic_net")
+    @classmethod
+    def _positive_widths(cls, value: list[int] | None) -> list[int] | None:
+        if value is not None and (not value or any(w < 1 for w in value)):
+            raise ValueError(f"must be a non-empty list of positive layer widths, got {value}")
+        return value
+
+
+class CurriculumStage(_Strict):
+    """One stage: a map for a number of episodes, the start–target range growing from begin to end."""
+
+    map_name: str
+    episodes: int = Field(ge=1, description="episodes (per env copy, summed over copies) spent on this stage")
+    range_begin: tuple[float, float] | None = Field(None, description="start–target range at stage start")
+    range_end: tuple[float, float] | None = Field(None, description="range at stage end (default: begin)")
+
+    @field_validator("range_begin", "range_end")
+    @classmethod
+    def _valid_ranges(cls, value: tuple[float, float] | None) -> tuple[float, float] | None:
+        return _check_range(value)
+
+    @model_validator(mode="after")
+    def _end_needs_begin(self) -> CurriculumStage:
+        if self.range_end is not None and self.range_begin is None:
+            raise ValueError("range_end is set but range_begin is not; give both or only range_begin")
+        return self
+
+
+class CurriculumConfig(_Strict):
+    """Map/range schedule by episode count (paper §5 Case 2: env1 → env5, 1000 episodes each)."""
+
+    enabled: bool = False
+    stages: list[CurriculumStage] = Field(default_factory=list)
+    growth_steps: int = Field(10, ge=1, description="range updates per stage (each is one env_method call)")
+
+    @model_validator(mode="after")
+    def _stages_when_enabled(self) -> CurriculumConfig:
+        if self.enabled and not self.stages:
+            raise ValueError("curriculum.enabled is true but curriculum.stages is empty")
+        return self
+
+
+class TrainConfig(_Strict):
+    """The training loop."""
+
+    total_timesteps: int = Field(100_000, ge=1, description="as counted by the algorithm's learn()")
+    n_envs: int = Field(4, ge=1, description="env copies (each holds env.n_agents agents)")
+    num_cpus: int = Field(0, ge=0, description="worker processes for the copies (0 = in-process)")
+    seed: int = 0
+    checkpoint_freq: int = Field(0, ge=0, description="save every this many learn() steps (0 = never)")
+    log_interval: int = Field(10, ge=1, description="episodes between logger dumps")
+    loggers: list[Literal["stdout", "csv", "tensorboard", "log", "json"]] = ["stdout", "csv", "tensorboard"]
+    progress_bar: bool = False
+    verbose: int = Field(1, ge=0, le=2)
+
+
+class EvalConfig(_Strict):
+    """Evaluation after training (``sb3-mapf train``) and the defaults of ``sb3-mapf evaluate``."""
+
+    enabled: bool = True
+    maps: list[str] = Field(default_factory=lambda: ["env1", "env2", "env3", "env4", "env5"], min_length=1)
+    agents: list[int] = Field(default_factory=lambda: [3], min_length=1)
+    episodes: int = Field(100, ge=1)
+    seed: int = 12345
+    start_target_range: tuple[float, float] | None = None
+    deterministic: bool = True
+
+    @field_validator("start_target_range")
+    @classmethod
+    def _valid_range(cls, value: tuple[float, float] | None) -> tuple[float, float] | None:
+        return _check_range(value)
+
+    @field_validator("agents")
+    @classmethod
+    def _positive_agents(cls, value: list[int]) -> list[int]:
+        if any(n < 1 for n in value):
+            raise ValueError(f"agent counts must be >= 1, got {value}")
+        return value
+
+
+class RenderConfig(_Strict):
+    """The trajectory picture written after training."""
+
+    enabled: bool = True
+    map_name: str = "env1"
+    n_agents: int = Field(3, ge=1, le=64)
+    seed: int = 0
+    out: str = "trajectory.png"
+
+    @field_validator("out")
+    @classmethod
+    def _known_suffix(cls, value: str) -> str:
+        if Path(value).suffix.lower() not in (".png", ".gif"):
+            raise ValueError(f"must end in .png or .gif, got {value!r}")
+        return value
+
+
+class BenchmarkConfig(_Strict):
+    """``sb3-mapf benchmark``: methods compared with the same budget, seeds and evaluation episodes."""
+
+    methods: list[Literal[BENCHMARK_METHODS]] = Field(  # type: ignore[valid-type]
+        default_factory=lambda: list(BENCHMARK_METHODS), min_length=1
+    )
+    seeds: list[int] = Field(default_factory=lambda: [0, 1, 2], min_length=1)
+    ppo_kwargs: dict[str, Any] = Field(default_factory=dict)
+    dqn_kwargs: dict[str, Any] = Field(default_factory=dict)
+
+
+class ExperimentConfig(_Strict):
+    """A whole experiment. Every section has defaults; a YAML file overrides what it names."""
+
+    name: str = "experiment"
+    env: EnvConfig = Field(default_factory=EnvConfig)
+    algo: AlgoConfig = Field(default_factory=AlgoConfig)
+    train: TrainConfig = Field(default_factory=TrainConfig)
+    curriculum: CurriculumConfig = Field(default_factory=CurriculumConfig)
+    eval: EvalConfig = Field(default_factory=EvalConfig)
+    render: RenderConfig = Field(default_factory=RenderConfig)
+    benchmark: BenchmarkConfig = Field(default_factory=BenchmarkConfig)
+
+
+# --------------------------------------------------------------------------- errors
+
+
+def _model_at(loc: tuple[Any, ...]) -> type[BaseModel] | None:
+    """The pydantic model that owns the field at ``loc`` (to list its allowed keys)."""
+    model: Any = ExperimentConfig
+    for part in loc[:-1]:
+        if isinstance(part, int):
+            continue
+        field = model.model_fields.get(part) if isinstance(model, type) else None
+        if field is None:
+            return None
+        annotation = field.annotation
+        # list[CurriculumStage] -> CurriculumStage
+        args = getattr(annotation, "__args__", None)
+        if args and isinstance(args[0], type) and issubclass(args[0], BaseModel):
+            annotation = args[0]
+        if not (isinstance(annotation, type) and issubclass(annotation, BaseModel)):
+            return None
+        model = annotation
+    return model
+
+
+def _format_error(err: Any) -> str:
+    loc = tuple(err["loc"])
+    path = ".".join(str(p) for p in loc) or "<top level>"
+    if err["type"] == "extra_forbidden":
+        owner = _model_at(loc)
+        allowed = ", ".join(owner.model_fields) if owner is not None else "?"
+        return f"{path}: unknown key {loc[-1]!r}; allowed keys: {allowed}"
+    value = err.get("input")
+    shown = "" if isinstance(value, dict) else f" = {value!r}"
+    return f"{path}{shown}: {err['msg']}"
+
+
+def _validate(data: Any, source: str) -> ExperimentConfig:
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: the top level must be a mapping of sections, got {type(data).__name__}")
+    try:
+        return ExperimentConfig.model_validate(data)
+    except ValidationError as exc:
+        lines = [_format_error(e) for e in exc.errors()]
+        raise ConfigError(f"invalid config ({source}):\n  " + "\n  ".join(lines)) from None
+
+
+# --------------------------------------------------------------------------- overrides
+
+
+def parse_override(text: str) -> tuple[list[str], Any]:
+    """Split ``"a.b.c=value"`` into the key path and the YAML-typed value.
+
+    :param text: ``dotted.path=value``; the value is parsed as YAML (``3`` → int, ``[1, 2]`` → list)
+    :return: the key path and the value
+    """
+    if "=" not in text:
+        raise ConfigError(f"override {text!r} must look like dotted.key=value, e.g. train.seed=1")
+    key, raw = text.split("=", 1)
+    parts = key.strip().split(".")
+    if not all(parts):
+        raise ConfigError(f"override {text!r} has an empty key component")
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else None
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"override {text!r}: value {raw!r} is not valid YAML ({exc})") from None
+    return parts, value
+
+
+def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
+    """Apply ``dotted.key=value`` overrides to a raw config mapping (a copy is returned).
+
+    Integer components index lists (``curriculum.stages.0.episodes=10``). Unknown keys are
+    left for validation to reject with the list of allowed keys.
+
+    :param data: the raw mapping, as loaded from YAML
+    :param overrides: the override strings
+    """
+    data = copy.deepcopy(data)
+    for text in overrides:
+        parts, value = parse_override(text)
+        node: Any = data
+        for i, part in enumerate(parts[:-1]):
+            where = ".".join(parts[: i + 1])
+            if isinstance(node, list):
+                node = node[_list_index(node, part, where, text)]
+                continue
+            if not isinstance(node, dict):
+                raise ConfigError(f"override {text!r}: {'.'.join(parts[:i]) or 'top level'} is not a section")
+            if node.get(part) is None:
+                # A section the YAML left out (defaults apply): create it so the key can be set.
+                node[part] = {}
+            node = node[part]
+        last = parts[-1]
+        if isinstance(node, list):
+            node[_list_index(node, last, ".".join(parts), text)] = value
+        elif isinstance(node, dict):
+            node[last] = value
+        else:
+            raise ConfigError(f"override {text!r}: {'.'.join(parts[:-1])} is a value, not a section")
+    return data
+
+
+def _list_index(node: list[Any], part: str, where: str, text: str) -> int:
+    try:
+        index = int(part)
+    except ValueError:
+        raise ConfigError(f"override {text!r}: {where} indexes a list; use an integer index") from None
+    if not -len(node) <= index < len(node):
+        raise ConfigError(f"override {text!r}: index {index} out of range for a list of {len(node)}")
+    return index
+
+
+# --------------------------------------------------------------------------- load / save
+
+
+def load_config(path: str | Path | None = None, overrides: list[str] | None = None) -> ExperimentConfig:
+    """Load and validate an experiment config.
+
+    :param path: a YAML file; ``None`` starts from the defaults
+    :param overrides: ``dotted.key=value`` strings applied before validation
+    :return: the validated config
+    :raises ConfigError: on a missing file, invalid YAML, an unknown key or a bad value
+    """
+    source = "defaults"
+    data: Any = {}
+    if path is not None:
+        path = Path(path)
+        source = str(path)
+        if not path.is_file():
+            raise ConfigError(f"config file {str(path)!r} does not exist")
+        try:
+            data = yaml.safe_load(path.read_text()) or {}
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"{path}: not valid YAML ({exc})") from None
+        if not isinstance(data, dict):
+            raise ConfigError(
+                f"{path}: the top level must be a mapping of sections, not {type(data).__name__}"
+            )
+    if overrides:
+        data = apply_overrides(data, list(overrides))
+        source += " with overrides " + " ".join(overrides)
+    return _validate(data, source)
+
+
+def config_to_dict(config: ExperimentConfig) -> dict[str, Any]:
+    """The resolved config as plain YAML-able data (tuples become lists)."""
+    return config.model_dump(mode="json")
+
+
+def save_config(config: ExperimentConfig, path: str | Path) -> None:
+    """Write the resolved config as YAML; :func:`load_config` reads it back to an equal config."""
+    Path(path).write_text(yaml.safe_dump(config_to_dict(config), sort_keys=False))
