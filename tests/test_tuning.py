@@ -1,0 +1,370 @@
+"""Tests of the tuning pieces against cheap objectives: real studies, real storage, real pruning."""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import gymnasium as gym
+import optuna
+import pytest
+import torch
+import yaml
+from optuna.trial import TrialState
+from stable_baselines3 import TD3
+
+from sb3_mapf.tuning import (
+    PAPER_REWARD_WEIGHTS,
+    SearchSpaceError,
+    StorageError,
+    StudySettings,
+    TaskMetrics,
+    TuningError,
+    best_trial,
+    load_search_space,
+    parse_search_space,
+    resolve_storage,
+    run_study,
+    scalar_score,
+    write_plots,
+    write_trials_csv,
+    write_tuned_config,
+)
+from sb3_mapf.tuning.outputs import format_pareto_front, pareto_front, tuned_config_data
+from sb3_mapf.tuning.pruning import TrialDiverged, TrialEvalCallback
+from sb3_mapf.tuning.storage import describe_url
+from sb3_mapf.tuning.study import split_trials, worker_seed
+
+REPO = Path(__file__).resolve().parents[1]
+SPACE_FILE = REPO / "tune" / "reward_weights.yaml"
+
+optuna.logging.set_verbosity(optuna.logging.WARNING)
+
+
+# ---------------------------------------------------------------------------- objectives
+# Module level so that spawned worker processes can unpickle them.
+def distance_to_paper(trial: optuna.Trial) -> float:
+    """Cheap stand-in for training: higher the closer k1 and k5 are to the paper's values."""
+    space = load_search_space(SPACE_FILE)
+    values = space.suggest(trial)
+    return -((math.log(values["k1"] / 10.0)) ** 2) - (math.log(values["k5"] / 0.8)) ** 2
+
+
+def fails_on_request(trial: optuna.Trial) -> float:
+    """Raise for mode 1, return NaN for mode 2, a number otherwise."""
+    mode = trial.suggest_int("mode", 0, 2)
+    if mode == 1:
+        raise RuntimeError("simulated crash in training")
+    return float("nan") if mode == 2 else 1.0
+
+
+def always_fails(trial: optuna.Trial) -> float:
+    trial.suggest_float("x", 0.0, 1.0)
+    raise RuntimeError("objective is broken")
+
+
+def two_objectives(trial: optuna.Trial) -> tuple[float, float]:
+    x = trial.suggest_float("x", 0.0, 1.0)
+    return x, 1.0 + x  # success rises with x, time too: every trial is Pareto-optimal
+
+
+# ---------------------------------------------------------------------------- search space
+def test_shipped_search_spaces_are_valid_and_contain_the_paper_defaults() -> None:
+    for path in sorted((REPO / "tune").glob("*.yaml")):
+        space = load_search_space(path)
+        assert space.enqueue_defaults
+        assert space.default_trial() == {k: v for k, v in PAPER_REWARD_WEIGHTS.items() if k in space.names}
+    space = load_search_space(SPACE_FILE)
+    assert space.names == ["k1", "k2", "k3", "k4", "k5", "s1", "s2"]
+    assert [p.log for p in space.params] == [True, True, False, False, True, True, False]
+    assert space.overrides({"k1": 12.5, "s2": -0.25}) == [
+        "env.reward_weights.k1=12.5",
+        "env.reward_weights.s2=-0.25",
+    ]
+
+
+@pytest.mark.parametrize(
+    ("params", "needle"),
+    [
+        ({"k6": {"low": 0, "high": 1}}, "unknown parameter 'k6'"),
+        ({"k1": {"low": 5, "high": 1}}, "'k1': low (5.0) must be smaller than high (1.0)"),
+        ({"k3": {"low": 0, "high": 1, "log": True}}, "'k3': a log-scale range needs low > 0"),
+        ({"k1": {"low": 1}}, "'k1': missing 'high'"),
+        ({"k1": {"low": "a", "high": 2}}, "'k1': low must be a number"),
+        ({"k1": {"low": 1, "high": float("inf")}}, "'k1': high must be finite"),
+        ({"k1": {"low": 1, "high": 2, "scale": "log"}}, "'k1': unknown keys ['scale']"),
+        ({"k1": [1, 2]}, "'k1': expected a mapping"),
+        ({"batch_size": {"low": 1.5, "high": 4, "type": "int"}}, "'batch_size': an int range needs integer"),
+        ({"k1": {"low": 1, "high": 2, "type": "double"}}, "'k1': type must be 'float' or 'int'"),
+        ({"k1": {"low": 1, "high": 2, "log": True, "step": 0.5}}, "'k1': step and log cannot be combined"),
+        ({"x": {"low": 1, "high": 2, "target": "env..k"}}, "'x': target must be a dotted config path"),
+        (
+            {"k1": {"low": 1, "high": 2}, "x": {"low": 1, "high": 2, "target": "env.reward_weights.k1"}},
+            "same config",
+        ),
+    ],
+)
+def test_bad_search_space_names_the_parameter(params: dict, needle: str) -> None:
+    with pytest.raises(SearchSpaceError) as info:
+        parse_search_space({"params": params}, source="space.yaml")
+    assert needle in str(info.value)
+    assert str(info.value).startswith("space.yaml: ")
+
+
+def test_bad_search_space_file_level_errors(tmp_path: Path) -> None:
+    with pytest.raises(SearchSpaceError, match="does not exist"):
+        load_search_space(tmp_path / "missing.yaml")
+    with pytest.raises(SearchSpaceError, match="unknown top-level keys \\['param'\\]"):
+        parse_search_space({"param": {}})
+    with pytest.raises(SearchSpaceError, match="'params' must be a non-empty mapping"):
+        parse_search_space({"params": {}})
+    with pytest.raises(SearchSpaceError, match="paper's k1=10.0 lies outside \\[20.0, 30.0\\]"):
+        parse_search_space({"params": {"k1": {"low": 20, "high": 30}}, "enqueue_defaults": True})
+    (tmp_path / "bad.yaml").write_text("params: [unclosed")
+    with pytest.raises(SearchSpaceError, match="not valid YAML"):
+        load_search_space(tmp_path / "bad.yaml")
+
+
+def test_explicit_target_and_int_parameter() -> None:
+    space = parse_search_space(
+        {
+            "params": {
+                "hidden": {"low": 64, "high": 512, "type": "int", "log": True, "target": "algo.net_width"}
+            }
+        }
+    )
+    study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=3))
+    values = [space.suggest(study.ask())["hidden"] for _ in range(20)]
+    assert all(isinstance(v, int) and 64 <= v <= 512 for v in values)
+    assert space.overrides({"hidden": 100}) == ["algo.net_width=100"]
+    with pytest.raises(SearchSpaceError, match="not in the search space"):
+        space.overrides({"k1": 1.0})
+
+
+# ---------------------------------------------------------------------------- scoring
+def test_scalar_score_is_lexicographic_for_realistic_evaluations() -> None:
+    # 100 episodes, 4 agents, time limit 2 s: one more success beats any collision/time gain,
+    # one fewer collided agent-episode beats any time gain.
+    one_more_success = TaskMetrics(success_rate=0.51, collision_rate=1.0, mean_time=2.0)
+    baseline = TaskMetrics(success_rate=0.50, collision_rate=0.0, mean_time=0.0)
+    assert scalar_score(one_more_success) > scalar_score(baseline)
+    fewer_collisions = TaskMetrics(success_rate=0.5, collision_rate=0.100, mean_time=2.0)
+    faster = TaskMetrics(success_rate=0.5, collision_rate=0.1025, mean_time=0.0)
+    assert scalar_score(fewer_collisions) > scalar_score(faster)
+    assert scalar_score(TaskMetrics(0.5, 0.1, 0.3)) == pytest.approx(0.5 - 1e-4 - 3e-7, abs=1e-15)
+
+
+# ---------------------------------------------------------------------------- storage
+def test_storage_resolution(tmp_path: Path) -> None:
+    storage, where = resolve_storage(None, "s1", studies_dir=tmp_path)
+    assert isinstance(storage, optuna.storages.JournalStorage)
+    assert where == str(tmp_path / "s1" / "journal.log")
+    storage, where = resolve_storage(str(tmp_path / "x.log"), "s1")
+    assert isinstance(storage, optuna.storages.JournalStorage) and where == str(tmp_path / "x.log")
+    storage, _ = resolve_storage(f"sqlite:///{tmp_path / 'x.db'}", "s1")
+    assert isinstance(storage, optuna.storages.RDBStorage) and storage.heartbeat_interval == 20
+    with pytest.raises(StorageError, match="unsupported URL scheme"):
+        resolve_storage("redis://localhost:6379", "s1")
+    with pytest.raises(StorageError, match="is a directory"):
+        resolve_storage(str(tmp_path), "s1")
+    assert describe_url("postgresql://u:secret@h:5432/db") == "postgresql://u:***@h:5432/db"
+    assert describe_url("postgresql://u@h/db") == "postgresql://u@h/db"
+
+
+def test_settings_validation() -> None:
+    with pytest.raises(ValueError, match="study name 'a/b'"):
+        StudySettings(study_name="a/b", n_trials=1)
+    with pytest.raises(ValueError, match="workers must be a positive integer, got 0"):
+        StudySettings(study_name="s", n_trials=1, workers=0)
+    with pytest.raises(ValueError, match="pruner 'hyperband' is not one of"):
+        StudySettings(study_name="s", n_trials=1, pruner="hyperband")
+    with pytest.raises(ValueError, match="mode 'pareto' is not one of"):
+        StudySettings(study_name="s", n_trials=1, mode="pareto")
+
+
+def test_split_trials_and_worker_seeds() -> None:
+    assert split_trials(10, 3) == [4, 3, 3]
+    assert split_trials(2, 4) == [1, 1, 0, 0]
+    assert sum(split_trials(17, 5)) == 17
+    seeds = {worker_seed(0, w, n) for w in range(4) for n in (0, 6)}
+    assert len(seeds) == 8
+    assert worker_seed(7, 1, 3) == worker_seed(7, 1, 3)
+
+
+# ---------------------------------------------------------------------------- study runs
+def _settings(tmp_path: Path, **kwargs) -> StudySettings:
+    base = {"study_name": "tiny", "n_trials": 3, "studies_dir": str(tmp_path), "startup_trials": 2}
+    return StudySettings(**{**base, **kwargs})
+
+
+def test_embedded_study_runs_resumes_and_keeps_its_command(tmp_path: Path) -> None:
+    space = load_search_space(SPACE_FILE)
+    settings = _settings(
+        tmp_path, enqueue=(space.default_trial(),), user_attrs={"command": "sb3-mapf tune A"}
+    )
+    study = run_study(settings, distance_to_paper)
+    assert [t.state for t in study.trials] == [TrialState.COMPLETE] * 3
+    assert study.trials[0].params == PAPER_REWARD_WEIGHTS  # the enqueued defaults come first
+    assert study.trials[0].value == 0.0
+    assert (tmp_path / "tiny" / "journal.log").is_file()
+
+    resumed = run_study(
+        _settings(tmp_path, enqueue=(space.default_trial(),), user_attrs={"command": "sb3-mapf tune B"}),
+        distance_to_paper,
+    )
+    assert [t.number for t in resumed.trials] == list(range(6))
+    assert resumed.user_attrs["command"] == "sb3-mapf tune A"  # the creating command stays
+    assert resumed.user_attrs["mode"] == "single" and resumed.user_attrs["seed"] == 0
+    assert sum(t.params == PAPER_REWARD_WEIGHTS for t in resumed.trials) == 1  # enqueued once only
+    # the resumed run does not replay the first run's random start-up samples
+    assert resumed.trials[4].params != resumed.trials[1].params
+
+    with pytest.raises(TuningError, match="has directions \\['maximize'\\], but mode 'multi'"):
+        run_study(_settings(tmp_path, mode="multi"), two_objectives)
+
+
+def test_same_seed_same_study_state_samples_the_same(tmp_path: Path) -> None:
+    a = run_study(_settings(tmp_path / "a"), distance_to_paper)
+    b = run_study(_settings(tmp_path / "b"), distance_to_paper)
+    c = run_study(_settings(tmp_path / "c", seed=1), distance_to_paper)
+    assert [t.params for t in a.trials] == [t.params for t in b.trials]
+    assert [t.params for t in a.trials] != [t.params for t in c.trials]
+
+
+def test_failing_trials_do_not_stop_the_study(tmp_path: Path) -> None:
+    settings = _settings(tmp_path, n_trials=4, enqueue=({"mode": 0}, {"mode": 1}, {"mode": 2}, {"mode": 0}))
+    study = run_study(settings, fails_on_request)
+    states = [t.state for t in study.trials]
+    assert states == [TrialState.COMPLETE, TrialState.FAIL, TrialState.FAIL, TrialState.COMPLETE]
+    assert study.trials[1].user_attrs["error"] == "RuntimeError: simulated crash in training"
+    assert "error" not in study.trials[2].user_attrs  # NaN: Optuna itself fails the trial
+
+
+def test_a_broken_objective_stops_after_failures_in_a_row(tmp_path: Path) -> None:
+    with pytest.raises(
+        TuningError, match="3 trials in a row failed; last error: RuntimeError: objective is broken"
+    ):
+        run_study(_settings(tmp_path, n_trials=10, max_failures_in_a_row=3), always_fails)
+    study = optuna.load_study(study_name="tiny", storage=resolve_storage(None, "tiny", tmp_path)[0])
+    assert len(study.trials) == 3
+
+
+def test_two_worker_processes_share_the_embedded_journal(tmp_path: Path) -> None:
+    study = run_study(_settings(tmp_path, n_trials=5, workers=2), distance_to_paper)
+    assert sorted(t.number for t in study.trials) == list(range(5))
+    assert all(t.state == TrialState.COMPLETE for t in study.trials)
+    workers = [t.user_attrs["worker"] for t in study.trials]
+    assert sorted(workers.count(w) for w in set(workers)) == [2, 3]
+    assert len({w.rsplit(":", 1)[0] for w in workers}) == 2  # two processes
+
+
+# ---------------------------------------------------------------------------- pruning
+def _pendulum_td3() -> TD3:
+    # learning_starts beyond the budget: no gradient step, so the test runs in a blink.
+    return TD3("MlpPolicy", gym.make("Pendulum-v1"), learning_starts=10_000, seed=0, device="cpu")
+
+
+def test_pruning_callback_prunes_a_trial_that_reports_badly(tmp_path: Path) -> None:
+    def objective(trial: optuna.Trial) -> float:
+        quality = trial.suggest_float("quality", 0.0, 1.0)
+        model = _pendulum_td3()
+        callback = TrialEvalCallback(trial, evaluate=lambda m: quality, eval_freq=50)
+        model.learn(200, callback=callback)
+        callback.raise_if_pruned()
+        trial.set_user_attr("timesteps", model.num_timesteps)
+        return quality
+
+    study = optuna.create_study(direction="maximize", pruner=optuna.pruners.MedianPruner(n_startup_trials=2))
+    for quality in (1.0, 0.9, 0.1, 0.95):
+        study.enqueue_trial({"quality": quality})
+    study.optimize(objective, n_trials=4)
+    assert [t.state for t in study.trials] == [TrialState.COMPLETE] * 2 + [
+        TrialState.PRUNED,
+        TrialState.COMPLETE,
+    ]
+    assert study.trials[0].intermediate_values == {50: 1.0, 100: 1.0, 150: 1.0, 200: 1.0}
+    assert study.trials[2].intermediate_values == {50: 0.1}  # stopped at its first report
+    assert study.trials[3].user_attrs["timesteps"] == 200
+
+
+def test_pruning_callback_fails_a_diverged_trial() -> None:
+    model = _pendulum_td3()
+    with torch.no_grad():
+        next(model.policy.parameters()).fill_(float("nan"))
+    study = optuna.create_study(direction="maximize")
+    trial = study.ask()
+    callback = TrialEvalCallback(trial, evaluate=lambda m: 1.0, eval_freq=20)
+    with pytest.raises(TrialDiverged, match="non-finite after 20 timesteps"):
+        model.learn(100, callback=callback)
+    nan_score = TrialEvalCallback(trial, evaluate=lambda m: float("nan"), eval_freq=20)
+    with pytest.raises(TrialDiverged, match="evaluation score nan after 20"):
+        _pendulum_td3().learn(100, callback=nan_score)
+
+
+# ---------------------------------------------------------------------------- outputs
+def test_tuned_config_csv_and_plots(tmp_path: Path) -> None:
+    space = load_search_space(SPACE_FILE)
+    study = run_study(_settings(tmp_path, n_trials=4, enqueue=(space.default_trial(),)), distance_to_paper)
+    base = tmp_path / "base.yaml"
+    base.write_text(
+        "# my config\nenv:\n  n_agents: 3\n  reward_weights:\n    k1: 1.0\nalgo:\n  batch_size: 64\n"
+    )
+    seen: list[Path] = []
+    path = write_tuned_config(study, space, base, tmp_path / "tuned" / "tiny.yaml", validate=seen.append)
+    assert seen == [path]
+    text = path.read_text()
+    assert text.startswith(f"# Tuned by sb3-mapf tune: study 'tiny', trial {study.best_trial.number}")
+    data = yaml.safe_load(text)
+    assert data["env"]["reward_weights"] == study.best_trial.params  # exact floats, all seven
+    assert data["env"]["n_agents"] == 3 and data["algo"] == {"batch_size": 64}
+
+    rows = list(csv.DictReader(write_trials_csv(study, tmp_path / "t.csv").open()))
+    assert [int(r["number"]) for r in rows] == [0, 1, 2, 3]
+    assert {r["state"] for r in rows} == {"COMPLETE"}
+    assert float(rows[0]["params_k1"]) == 10.0 and float(rows[0]["value"]) == 0.0
+    assert float(rows[2]["params_s2"]) == study.trials[2].params["s2"]
+
+    plots = write_plots(study, tmp_path / "plots")
+    for name in ("history", "importances"):
+        assert Path(plots[name]).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", plots[name]
+
+
+def test_tuned_config_creates_missing_sections_and_rejects_non_mappings() -> None:
+    space = parse_search_space({"params": {"k1": {"low": 1, "high": 20}}})
+    assert tuned_config_data({"env": {"n_agents": 2}}, space, {"k1": 3.5}) == {
+        "env": {"n_agents": 2, "reward_weights": {"k1": 3.5}}
+    }
+    with pytest.raises(ValueError, match="'env' in the base config is not a mapping"):
+        tuned_config_data({"env": "env1"}, space, {"k1": 3.5})
+
+
+def test_multi_objective_pareto_front_and_choice(tmp_path: Path) -> None:
+    study = optuna.create_study(directions=["maximize", "minimize"])
+    dist = {"x": optuna.distributions.FloatDistribution(0, 1)}
+    for x, values in ((0.1, (1.0, 2.0)), (0.2, (0.5, 1.0)), (0.3, (0.4, 1.5)), (0.4, (1.0, 2.5))):
+        study.add_trial(optuna.create_trial(params={"x": x}, distributions=dist, values=list(values)))
+    assert [t.number for t in pareto_front(study)] == [0, 1]
+    assert best_trial(study).number == 0  # highest success, then shortest time
+    table = format_pareto_front(study).splitlines()
+    assert len(table) == 3 and table[1].split()[:3] == ["0", "1.000", "2.0000"]
+    plots = write_plots(study, tmp_path)
+    assert Path(plots["pareto_front"]).read_bytes()[:4] == b"\x89PNG"
+
+    multi = run_study(_settings(tmp_path / "m", mode="multi", n_trials=3), two_objectives)
+    assert len(multi.best_trials) == 3 and multi.user_attrs["mode"] == "multi"
+
+
+def test_best_trial_without_completed_trials_is_a_clear_error() -> None:
+    study = optuna.create_study(direction="maximize")
+    with pytest.raises(ValueError, match="has no completed trial yet"):
+        best_trial(study)
+
+
+def test_csv_leaves_nan_cells_empty(tmp_path: Path) -> None:
+    study = optuna.create_study(direction="maximize")
+    study.optimize(fails_on_request, n_trials=1)
+    study.enqueue_trial({"mode": 2})
+    study.optimize(fails_on_request, n_trials=1)
+    rows = list(csv.DictReader(write_trials_csv(study, tmp_path / "t.csv").open()))
+    assert rows[-1]["state"] == "FAIL" and rows[-1]["value"] == ""
