@@ -363,8 +363,8 @@ def test_best_trial_without_completed_trials_is_a_clear_error() -> None:
 
 def test_csv_leaves_nan_cells_empty(tmp_path: Path) -> None:
     study = optuna.create_study(direction="maximize")
-    study.optimize(fails_on_request, n_trials=1)
+    study.enqueue_trial({"mode": 0})
     study.enqueue_trial({"mode": 2})
-    study.optimize(fails_on_request, n_trials=1)
+    study.optimize(fails_on_request, n_trials=2)
     rows = list(csv.DictReader(write_trials_csv(study, tmp_path / "t.csv").open()))
     assert rows[-1]["state"] == "FAIL" and rows[-1]["value"] == ""
