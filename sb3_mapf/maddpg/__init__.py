@@ -1,0 +1,20 @@
+"""MADDPG and MATD3 with a shared local actor and a central critic."""
+
+from sb3_mapf.maddpg.buffers import JointReplayBuffer, JointReplaySamples, ObsSegment
+from sb3_mapf.maddpg.maddpg import MADDPG
+from sb3_mapf.maddpg.matd3 import MATD3
+from sb3_mapf.maddpg.policies import CentralCritic, MATD3Policy, MlpPolicy, SharedActor
+from sb3_mapf.maddpg.predict import predict_actions
+
+__all__ = [
+    "MADDPG",
+    "MATD3",
+    "CentralCritic",
+    "JointReplayBuffer",
+    "JointReplaySamples",
+    "MATD3Policy",
+    "MlpPolicy",
+    "ObsSegment",
+    "SharedActor",
+    "predict_actions",
+]

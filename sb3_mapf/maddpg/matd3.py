@@ -1,0 +1,398 @@
+"""MATD3: multi-agent TD3 with a shared local actor and twin central critics (SB3 off-policy algorithm).
+
+Counters (N agents per env copy, ``n_envs`` copies, so ``venv.num_envs = n_envs * N`` slots):
+
+* ``total_timesteps``, ``learning_starts`` and ``model.num_timesteps`` count **agent-steps** (vec-env
+  slots), SB3's meaning: one ``venv.step`` adds ``n_envs * N``.
+* ``train_freq`` counts **vec-env steps** (each stores ``n_envs`` joint transitions), as in SB3.
+* ``gradient_steps`` is the number of gradient updates (batches of ``batch_size`` *joint* transitions)
+  after each ``train_freq`` rollout; ``-1`` means one update per joint transition collected
+  (``n_envs * train_freq``), not one per agent-step as SB3 would compute it.
+* ``buffer_size`` counts joint transitions.
+"""
+
+from __future__ import annotations
+
+# ruff: noqa: NPY002 - SB3 seeds the global numpy RNG (set_random_seed); we draw from it so `seed=` reproduces runs
+from typing import Any, ClassVar, TypeVar
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.noise import ActionNoise
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule, TrainFreq
+from stable_baselines3.common.utils import polyak_update
+from stable_baselines3.common.vec_env import VecEnv
+
+from sb3_mapf.maddpg.buffers import JointReplayBuffer, ObsSegment
+from sb3_mapf.maddpg.policies import ACTION_SCHEMES, MATD3Policy, MlpPolicy
+from sb3_mapf.vec_env import get_n_agents
+
+SelfMATD3 = TypeVar("SelfMATD3", bound="MATD3")
+
+__all__ = ["MATD3", "auto_obs_segments"]
+
+
+def auto_obs_segments(env: VecEnv | None, obs_dim: int) -> list[ObsSegment] | None:
+    """Compact storage for envs that publish an ``obs_layout`` with a ``lattice`` slice (``mapf_v0``).
+
+    The lattice maps take values in multiples of 0.5 in [0, 127.5] and are stored as ``uint8`` of
+    ``2 * x`` (exact: checked on every insert, promoted to float32 otherwise); the rest stays float32.
+    Any other env: ``None`` (float32).
+    """
+    if env is None:
+        return None
+    try:
+        layout = env.get_attr("obs_layout", indices=[0])[0]
+    except (AttributeError, TypeError):
+        return None
+    lattice = layout.get("lattice") if isinstance(layout, dict) else getattr(layout, "lattice", None)
+    if not isinstance(lattice, slice):
+        return None
+    start, stop = lattice.start or 0, lattice.stop if lattice.stop is not None else obs_dim
+    segments = [ObsSegment(start, stop, "uint8", 0.5)]
+    if start > 0:
+        segments.insert(0, ObsSegment(0, start, "float32", 1.0))
+    if stop < obs_dim:
+        segments.append(ObsSegment(stop, obs_dim, "float32", 1.0))
+    return segments
+
+
+class MATD3(OffPolicyAlgorithm):
+    """Multi-agent TD3 (and, configured as :class:`~sb3_mapf.MADDPG`, MADDPG) for parameter-shared envs.
+
+    One shared actor acts from each agent's own observation (decentralized execution); the central
+    critic(s) see the observations and actions of all N agents of one env copy and give one Q value per
+    agent for per-agent rewards (see :mod:`sb3_mapf.maddpg.policies`).
+
+    :param policy: ``"MlpPolicy"`` or a :class:`~sb3_mapf.maddpg.policies.MATD3Policy` subclass
+    :param env: a vec env from :func:`sb3_mapf.make_vec_env` (it knows N); ``None`` only for loading
+    :param learning_rate: learning rate of actor and critic (Adam), constant or schedule
+    :param buffer_size: replay capacity in joint transitions
+    :param learning_starts: agent-steps of uniformly random actions before learning starts
+    :param batch_size: joint transitions per gradient update (paper: 1024)
+    :param tau: Polyak coefficient of the target networks (paper: 0.01)
+    :param gamma: discount (paper: 0.95)
+    :param train_freq: update every ``train_freq`` vec-env steps
+    :param gradient_steps: updates per rollout; -1: one per joint transition collected
+    :param action_noise: exploration noise for Box actions (an SB3 ``ActionNoise`` of the action shape;
+        it is vectorized over slots automatically). ``None``: Gaussian with ``exploration_std``
+    :param exploration_std: std of the Gaussian exploration noise on the actor's outputs in [-1, 1]
+        (Box actions without ``action_noise``, and the 9 outputs in ``gaussian_argmax``)
+    :param action_scheme: relaxation of Discrete actions: ``"gaussian_argmax"`` (the paper's) or
+        ``"gumbel_softmax"``; ignored for Box actions
+    :param gumbel_temperature: temperature of the Gumbel-softmax samples
+    :param replay_buffer_kwargs: for :class:`~sb3_mapf.maddpg.buffers.JointReplayBuffer`: ``obs_segments``
+        (``"auto"``: compact lattice storage when the env publishes ``obs_layout``; ``None``: float32) and
+        ``strict``
+    :param optimize_memory_usage: store each observation once (time-outs stay correct, see the buffer)
+    :param policy_delay: critic updates per actor and target update
+    :param target_policy_noise: std of the target policy smoothing noise
+    :param target_noise_clip: clip of that noise
+    :param n_critics: central critics (2: clipped double Q)
+    :param stats_window_size: episodes averaged in the rollout logs
+    :param tensorboard_log: tensorboard log folder
+    :param policy_kwargs: passed to the policy (``net_arch``, ``activation_fn``, ...)
+    :param verbose: 0 none, 1 info, 2 debug
+    :param seed: seed of torch, numpy, the action space and the env (copy ``c`` gets ``seed + c``)
+    :param device: torch device
+    :param _init_setup_model: build the networks now
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy}
+    policy: MATD3Policy
+    replay_buffer: JointReplayBuffer
+
+    def __init__(
+        self,
+        policy: str | type[MATD3Policy],
+        env: GymEnv | None,
+        learning_rate: float | Schedule = 1e-3,
+        buffer_size: int = 1_000_000,
+        learning_starts: int = 2_000,
+        batch_size: int = 1024,
+        tau: float = 0.01,
+        gamma: float = 0.95,
+        train_freq: int | tuple[int, str] = 1,
+        gradient_steps: int = 1,
+        action_noise: ActionNoise | None = None,
+        exploration_std: float = 0.1,
+        action_scheme: str = "gaussian_argmax",
+        gumbel_temperature: float = 1.0,
+        replay_buffer_kwargs: dict[str, Any] | None = None,
+        optimize_memory_usage: bool = True,
+        policy_delay: int = 2,
+        target_policy_noise: float = 0.2,
+        target_noise_clip: float = 0.5,
+        n_critics: int = 2,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+    ):
+        if isinstance(env, str):
+            raise TypeError(f"env must be a vec env from sb3_mapf.make_vec_env, not a name ({env!r})")
+        if action_scheme not in ACTION_SCHEMES:
+            raise ValueError(f"action_scheme must be one of {ACTION_SCHEMES}, got {action_scheme!r}")
+        for name, value in dict(
+            batch_size=batch_size, policy_delay=policy_delay, n_critics=n_critics
+        ).items():
+            if not isinstance(value, int | np.integer) or value < 1:
+                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+        if not 0.0 < tau <= 1.0:
+            raise ValueError(f"tau must be in (0, 1], got {tau!r}")
+        if not 0.0 <= gamma <= 1.0:
+            raise ValueError(f"gamma must be in [0, 1], got {gamma!r}")
+        if exploration_std < 0:
+            raise ValueError(f"exploration_std must be >= 0, got {exploration_std!r}")
+        super().__init__(
+            policy,
+            env,  # type: ignore[arg-type]
+            learning_rate,
+            buffer_size,
+            learning_starts,
+            batch_size,
+            tau,
+            gamma,
+            train_freq,
+            gradient_steps,
+            action_noise=action_noise,
+            replay_buffer_class=JointReplayBuffer,
+            replay_buffer_kwargs=replay_buffer_kwargs,
+            optimize_memory_usage=optimize_memory_usage,
+            policy_kwargs=policy_kwargs,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            verbose=verbose,
+            device=device,
+            seed=seed,
+            sde_support=False,
+            supported_action_spaces=(spaces.Box, spaces.Discrete),
+            support_multi_env=True,
+        )
+        self.n_agents: int | None = get_n_agents(self.env) if self.env is not None else None
+        self.exploration_std = exploration_std
+        self.action_scheme = action_scheme
+        self.gumbel_temperature = gumbel_temperature
+        self.policy_delay = policy_delay
+        self.target_policy_noise = target_policy_noise
+        self.target_noise_clip = target_noise_clip
+        self.n_critics = n_critics
+        if _init_setup_model:
+            self._setup_model()
+
+    # -- setup -------------------------------------------------------------------------------------
+    def _check_env_agents(self, env: VecEnv) -> None:
+        env_agents = get_n_agents(env)
+        if self.n_agents is not None and env_agents != self.n_agents:
+            raise ValueError(
+                f"This model's central critic was trained with {self.n_agents} agents per env copy, the env "
+                f"has {env_agents}. The shared actor acts with any number of agents: load without an env "
+                f"({type(self).__name__}.load(path)) and use predict/predict_actions; continuing training "
+                f"needs an env with {self.n_agents} agents."
+            )
+
+    def _setup_model(self) -> None:
+        self._setup_lr_schedule()
+        self.set_random_seed(self.seed)
+        if self.env is not None:
+            self._check_env_agents(self.env)
+        if self.n_agents is None:
+            raise ValueError("MATD3 needs an env (or a saved model) to know the number of agents")
+        if self.n_envs % self.n_agents != 0:
+            raise ValueError(f"{self.n_envs} vec-env slots is not a multiple of {self.n_agents} agents")
+        self.policy_kwargs.update(
+            n_agents=self.n_agents, action_scheme=self.action_scheme, n_critics=self.n_critics
+        )
+
+        if self.replay_buffer is None:
+            kwargs = dict(self.replay_buffer_kwargs)
+            segments = kwargs.pop("obs_segments", "auto")
+            if segments == "auto":
+                segments = auto_obs_segments(self.env, int(self.observation_space.shape[0]))
+            self.replay_buffer = JointReplayBuffer(
+                self.buffer_size,
+                self.observation_space,
+                self.action_space,
+                device=self.device,
+                n_envs=self.n_envs,
+                optimize_memory_usage=self.optimize_memory_usage,
+                n_agents=self.n_agents,
+                obs_segments=segments,
+                **kwargs,
+            )
+        self.policy = self.policy_class(
+            self.observation_space, self.action_space, self.lr_schedule, **self.policy_kwargs
+        ).to(self.device)
+        self._convert_train_freq()
+        self._create_aliases()
+
+    def _create_aliases(self) -> None:
+        self.actor = self.policy.actor
+        self.actor_target = self.policy.actor_target
+        self.critic = self.policy.critic
+        self.critic_target = self.policy.critic_target
+
+    def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
+        """Set a new env (same observation/action spaces and the same number of agents per copy)."""
+        self._check_env_agents(env)  # type: ignore[arg-type]
+        super().set_env(env, force_reset=force_reset)
+
+    def load_replay_buffer(self, path: Any, truncate_last_traj: bool = True) -> None:
+        super().load_replay_buffer(path, truncate_last_traj)
+        if (
+            not isinstance(self.replay_buffer, JointReplayBuffer)
+            or self.replay_buffer.n_agents != self.n_agents
+        ):
+            raise ValueError(
+                f"the replay buffer in {path} is not a JointReplayBuffer of {self.n_agents} agents"
+            )
+
+    # -- acting ------------------------------------------------------------------------------------
+    def _sample_action(
+        self, learning_starts: int, action_noise: ActionNoise | None = None, n_envs: int = 1
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Exploration: return (actions for the env, action vectors for the buffer), one row per slot."""
+        n, a_dim = n_envs, self.policy.action_dim
+        warmup = self.num_timesteps < learning_starts
+        if not warmup:
+            with th.no_grad():
+                obs = th.as_tensor(self._last_obs, dtype=th.float32, device=self.device)
+                out = self.actor(obs).cpu().numpy()
+        if isinstance(self.action_space, spaces.Box):
+            if warmup:
+                vector = np.random.uniform(-1.0, 1.0, size=(n, a_dim)).astype(np.float32)
+            else:
+                noise = (
+                    action_noise()
+                    if action_noise is not None
+                    else np.random.normal(0, self.exploration_std, out.shape)
+                )
+                vector = np.clip(out + noise, -1.0, 1.0).astype(np.float32)
+            return self.policy.unscale_action(vector), vector
+        if self.policy.gumbel:
+            if warmup:
+                actions = np.random.randint(0, a_dim, size=n)
+            else:
+                gumbel = -np.log(-np.log(np.random.uniform(1e-10, 1.0, size=out.shape)))
+                actions = np.argmax(out / self.gumbel_temperature + gumbel, axis=-1)
+            return actions, np.eye(a_dim, dtype=np.float32)[actions]
+        # gaussian_argmax (paper): noisy continuous vector stored, its argmax executed
+        if warmup:
+            vector = np.random.uniform(-1.0, 1.0, size=(n, a_dim)).astype(np.float32)
+        else:
+            vector = np.clip(out + np.random.normal(0, self.exploration_std, out.shape), -1.0, 1.0).astype(
+                np.float32
+            )
+        return np.argmax(vector, axis=-1), vector
+
+    # -- learning ----------------------------------------------------------------------------------
+    def _target_actions(self, next_obs: th.Tensor) -> th.Tensor:
+        out = self.actor_target(next_obs)
+        if self.policy.gumbel:
+            return self.policy.action_vector(out, hard=True)  # argmax one-hot
+        if self.target_policy_noise > 0:  # target policy smoothing (TD3)
+            noise = (
+                th.randn_like(out)
+                .mul_(self.target_policy_noise)
+                .clamp_(-self.target_noise_clip, self.target_noise_clip)
+            )
+            out = (out + noise).clamp(-1.0, 1.0)
+        return out
+
+    def train(self, gradient_steps: int, batch_size: int = 1024) -> None:
+        self.policy.set_training_mode(True)
+        self._update_learning_rate([self.actor.optimizer, self.critic.optimizer])
+        actor_losses, critic_losses, agent_losses = [], [], []
+
+        for _ in range(gradient_steps):
+            self._n_updates += 1
+            data = self.replay_buffer.sample(batch_size)  # joint transitions: (B, N, ...)
+
+            # Targets: y_i = r_i + gamma * (1 - d_i) * min_c Q'_c,i(o', mu'(o'))
+            with th.no_grad():
+                next_actions = self._target_actions(data.next_observations)
+                next_q = th.stack(self.critic_target(data.next_observations, next_actions)).min(dim=0).values
+                target_q = data.rewards + (1.0 - data.dones) * self.gamma * next_q
+
+            # Critic: squared Bellman error per agent, summed over critics (as SB3's TD3)
+            current_q = self.critic(data.observations, data.actions)
+            per_agent = sum(((q - target_q) ** 2).mean(dim=0) for q in current_q)
+            critic_loss = per_agent.mean()
+            self.critic.optimizer.zero_grad()
+            critic_loss.backward()
+            self.critic.optimizer.step()
+            critic_losses.append(critic_loss.item())
+            agent_losses.append(per_agent.detach().cpu().numpy())
+
+            # Actor (delayed): maximise Q_i with only agent i's own action from the current policy
+            if self._n_updates % self.policy_delay == 0:
+                ego_actions = self.policy.action_vector(
+                    self.actor(data.observations), temperature=self.gumbel_temperature
+                )
+                actor_loss = -self.critic.q1_forward(data.observations, data.actions, ego_actions).mean()
+                self.actor.optimizer.zero_grad()
+                actor_loss.backward()
+                self.actor.optimizer.step()
+                actor_losses.append(actor_loss.item())
+                polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
+                polyak_update(self.actor.parameters(), self.actor_target.parameters(), self.tau)
+
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("train/critic_loss", float(np.mean(critic_losses)))
+        for i, loss in enumerate(np.mean(agent_losses, axis=0)):
+            self.logger.record(f"train/critic_loss_agent_{i}", float(loss))
+        if actor_losses:
+            self.logger.record("train/actor_loss", float(np.mean(actor_losses)))
+
+    def learn(
+        self: SelfMATD3,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 4,
+        tb_log_name: str = "MATD3",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfMATD3:
+        """Train for ``total_timesteps`` agent-steps (see the module docstring for what is counted).
+
+        SB3's loop, except that ``gradient_steps=-1`` means one update per *joint* transition collected.
+        """
+        if self.env is not None:
+            self._check_env_agents(self.env)
+        total_timesteps, callback = self._setup_learn(
+            total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar
+        )
+        callback.on_training_start(locals(), globals())
+        assert self.env is not None, "You must set the environment before calling learn()"
+        assert isinstance(self.train_freq, TrainFreq)
+        while self.num_timesteps < total_timesteps:
+            rollout = self.collect_rollouts(
+                self.env,
+                train_freq=self.train_freq,
+                action_noise=self.action_noise,
+                callback=callback,
+                learning_starts=self.learning_starts,
+                replay_buffer=self.replay_buffer,
+                log_interval=log_interval,
+            )
+            if not rollout.continue_training:
+                break
+            if self.num_timesteps > 0 and self.num_timesteps > self.learning_starts:
+                joint_transitions = rollout.episode_timesteps // self.n_agents
+                gradient_steps = self.gradient_steps if self.gradient_steps >= 0 else joint_transitions
+                if gradient_steps > 0:
+                    self.train(batch_size=self.batch_size, gradient_steps=gradient_steps)
+        callback.on_training_end()
+        return self
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "actor", "critic", "actor_target", "critic_target"]
+
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        return ["policy", "actor.optimizer", "critic.optimizer"], []

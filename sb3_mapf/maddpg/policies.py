@@ -1,0 +1,269 @@
+"""Shared local actor and central critic for MADDPG / MATD3.
+
+* :class:`SharedActor` maps one agent's observation to an action vector. It is shared by all agents
+  (parameter sharing), so one forward pass over ``(..., obs_dim)`` acts for every slot, and it does not
+  depend on the number of agents: a model trained with 3 agents acts with 4, 6 or 8.
+* :class:`CentralCritic` gives ``Q_i`` for every agent ``i`` of one env copy with **shared weights and
+  ego-first ordering**: agent ``i``'s input is ``[o_i, a_i, o_{i+1}, a_{i+1}, ..., o_{i-1}, a_{i-1}]``
+  (indices mod N), so the first block always belongs to the agent whose value is estimated. The N
+  rotations are stacked into the batch and evaluated with one matmul per layer.
+
+Action vectors (what the critic sees, size ``A``):
+
+* ``Box``: the tanh output in [-1, 1] (scaled to the action bounds when executed);
+* ``Discrete(n)``, ``action_scheme="gaussian_argmax"`` (paper, Eq. 18): tanh outputs in [-1, 1]^n;
+  exploration adds Gaussian noise, the argmax is executed, the noisy vector is stored for the critic;
+* ``Discrete(n)``, ``action_scheme="gumbel_softmax"``: the actor outputs logits; exploration samples a
+  hard Gumbel-softmax one-hot, the actor update uses the straight-through estimator, and target actions
+  are argmax one-hots.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch as th
+import torch.nn.functional as F
+from gymnasium import spaces
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.torch_layers import create_mlp
+from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
+from torch import nn
+
+from sb3_mapf.maddpg.buffers import action_vector_dim
+
+__all__ = ["ACTION_SCHEMES", "CentralCritic", "MATD3Policy", "MlpPolicy", "SharedActor"]
+
+ACTION_SCHEMES = ("gaussian_argmax", "gumbel_softmax")
+
+
+class SharedActor(nn.Module):
+    """Local, parameter-shared actor: ``obs (..., obs_dim) -> action vector (..., action_dim)``.
+
+    :param obs_dim: observation size of one agent
+    :param action_dim: action vector size
+    :param net_arch: hidden layer sizes
+    :param activation_fn: activation between hidden layers
+    :param squash: end with tanh (Box and ``gaussian_argmax``); ``False`` outputs logits (Gumbel-softmax)
+    """
+
+    def __init__(
+        self,
+        obs_dim: int,
+        action_dim: int,
+        net_arch: list[int],
+        activation_fn: type[nn.Module] = nn.ReLU,
+        squash: bool = True,
+    ):
+        super().__init__()
+        self.obs_dim = obs_dim
+        self.action_dim = action_dim
+        self.squash = squash
+        self.mu = nn.Sequential(
+            *create_mlp(obs_dim, action_dim, net_arch, activation_fn, squash_output=squash)
+        )
+
+    def forward(self, obs: th.Tensor) -> th.Tensor:
+        return self.mu(obs)
+
+
+class CentralCritic(nn.Module):
+    """Central critic(s) ``Q_c(o_1..o_N, a_1..a_N) -> (Q_1..Q_N)`` with ego-first ordering, shared weights.
+
+    :param obs_dim: observation size of one agent
+    :param action_dim: action vector size of one agent
+    :param n_agents: N, agents per env copy (fixed: the input is N * (obs_dim + action_dim))
+    :param net_arch: hidden layer sizes
+    :param activation_fn: activation between hidden layers
+    :param n_critics: number of independent critics (2 for MATD3's clipped double Q)
+    """
+
+    def __init__(
+        self,
+        obs_dim: int,
+        action_dim: int,
+        n_agents: int,
+        net_arch: list[int],
+        activation_fn: type[nn.Module] = nn.ReLU,
+        n_critics: int = 2,
+    ):
+        super().__init__()
+        self.obs_dim, self.action_dim, self.n_agents, self.n_critics = (
+            obs_dim,
+            action_dim,
+            n_agents,
+            n_critics,
+        )
+        in_dim = n_agents * (obs_dim + action_dim)
+        self.q_networks = nn.ModuleList(
+            [nn.Sequential(*create_mlp(in_dim, 1, net_arch, activation_fn)) for _ in range(n_critics)]
+        )
+        # rotation[i, k] = (i + k) mod N: block k of agent i's input comes from agent (i + k) mod N
+        idx = th.arange(n_agents)
+        self.register_buffer("rotation", (idx[:, None] + idx[None, :]) % n_agents, persistent=False)
+
+    def joint_input(
+        self, obs: th.Tensor, actions: th.Tensor, ego_actions: th.Tensor | None = None
+    ) -> th.Tensor:
+        """The stacked critic inputs of every agent: ``(B, N, N * (obs_dim + action_dim))``.
+
+        :param obs: ``(B, N, obs_dim)`` observations of the N agents of one env copy at one time step
+        :param actions: ``(B, N, action_dim)`` their actions
+        :param ego_actions: if given, agent ``i``'s own action in its input is replaced by
+            ``ego_actions[:, i]`` (the actor update: only ``a_i = mu(o_i)`` carries the gradient to ``Q_i``)
+        """
+        if obs.shape[1] != self.n_agents:
+            raise ValueError(f"critic built for {self.n_agents} agents, got observations of {obs.shape[1]}")
+        x = th.cat([obs, actions], dim=-1)[:, self.rotation]  # (B, N_ego, N_block, D + A)
+        if ego_actions is not None:
+            ego = th.cat([obs, ego_actions], dim=-1)  # block 0 of agent i is agent i itself
+            x = th.cat([ego.unsqueeze(2), x[:, :, 1:]], dim=2)
+        return x.reshape(obs.shape[0], self.n_agents, -1)
+
+    def forward(
+        self, obs: th.Tensor, actions: th.Tensor, ego_actions: th.Tensor | None = None
+    ) -> tuple[th.Tensor, ...]:
+        """Q values ``(B, N)`` of every agent, one tensor per critic."""
+        x = self.joint_input(obs, actions, ego_actions)
+        return tuple(q(x).squeeze(-1) for q in self.q_networks)
+
+    def q1_forward(
+        self, obs: th.Tensor, actions: th.Tensor, ego_actions: th.Tensor | None = None
+    ) -> th.Tensor:
+        """First critic only (the actor update of TD3)."""
+        return self.q_networks[0](self.joint_input(obs, actions, ego_actions)).squeeze(-1)
+
+
+class MATD3Policy(BasePolicy):
+    """Actor, central critic(s) and their targets for MADDPG / MATD3.
+
+    :param observation_space: one agent's observation space (flat Box)
+    :param action_space: one agent's action space (Discrete or flat Box)
+    :param lr_schedule: learning rate schedule (actor and critic)
+    :param n_agents: agents per env copy (the critic's N)
+    :param net_arch: ``dict(pi=[...], qf=[...])`` or one list for both. Default: actor ``[256, 256]``,
+        critic ``[512, 512, 512, 512]``: the paper's "five layers of 512" read as five linear layers
+        (four hidden of 512 and the output)
+    :param activation_fn: activation function
+    :param action_scheme: discrete relaxation, ``"gaussian_argmax"`` or ``"gumbel_softmax"`` (ignored for Box)
+    :param n_critics: number of central critics
+    :param optimizer_class: optimizer
+    :param optimizer_kwargs: optimizer keyword arguments
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        lr_schedule: Schedule,
+        n_agents: int = 1,
+        net_arch: list[int] | dict[str, list[int]] | None = None,
+        activation_fn: type[nn.Module] = nn.ReLU,
+        action_scheme: str = "gaussian_argmax",
+        n_critics: int = 2,
+        optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
+        optimizer_kwargs: dict[str, Any] | None = None,
+    ):
+        if not (isinstance(observation_space, spaces.Box) and len(observation_space.shape) == 1):
+            raise ValueError(f"MATD3Policy needs a flat Box observation space, got {observation_space}")
+        if action_scheme not in ACTION_SCHEMES:
+            raise ValueError(f"action_scheme must be one of {ACTION_SCHEMES}, got {action_scheme!r}")
+        self.discrete = isinstance(action_space, spaces.Discrete)
+        super().__init__(
+            observation_space,
+            action_space,
+            optimizer_class=optimizer_class,
+            optimizer_kwargs=optimizer_kwargs,
+            squash_output=not self.discrete,
+            normalize_images=False,
+        )
+        if net_arch is None:
+            net_arch = dict(pi=[256, 256], qf=[512, 512, 512, 512])
+        if isinstance(net_arch, list):
+            net_arch = dict(pi=list(net_arch), qf=list(net_arch))
+        self.net_arch = net_arch
+        self.activation_fn = activation_fn
+        self.n_agents = n_agents
+        self.action_scheme = action_scheme
+        self.n_critics = n_critics
+        self.obs_dim = int(observation_space.shape[0])
+        self.action_dim = action_vector_dim(action_space)
+        self.gumbel = self.discrete and action_scheme == "gumbel_softmax"
+        self._build(lr_schedule)
+
+    def _build(self, lr_schedule: Schedule) -> None:
+        def make_actor() -> SharedActor:
+            return SharedActor(
+                self.obs_dim, self.action_dim, self.net_arch["pi"], self.activation_fn, squash=not self.gumbel
+            )
+
+        def make_critic() -> CentralCritic:
+            return CentralCritic(
+                self.obs_dim,
+                self.action_dim,
+                self.n_agents,
+                self.net_arch["qf"],
+                self.activation_fn,
+                self.n_critics,
+            )
+
+        self.actor, self.actor_target = make_actor(), make_actor()
+        self.actor_target.load_state_dict(self.actor.state_dict())
+        self.actor.optimizer = self.optimizer_class(
+            self.actor.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
+        )
+        self.critic, self.critic_target = make_critic(), make_critic()
+        self.critic_target.load_state_dict(self.critic.state_dict())
+        self.critic.optimizer = self.optimizer_class(
+            self.critic.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
+        )
+        # target networks are never trained directly
+        self.actor_target.train(False)
+        self.critic_target.train(False)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(
+            dict(
+                n_agents=self.n_agents,
+                net_arch=self.net_arch,
+                activation_fn=self.activation_fn,
+                action_scheme=self.action_scheme,
+                n_critics=self.n_critics,
+                lr_schedule=self._dummy_schedule,
+                optimizer_class=self.optimizer_class,
+                optimizer_kwargs=self.optimizer_kwargs,
+            )
+        )
+        return data
+
+    # -- acting ------------------------------------------------------------------------------------
+    def forward(self, observation: th.Tensor, deterministic: bool = True) -> th.Tensor:
+        return self._predict(observation, deterministic=deterministic)
+
+    def _predict(self, observation: PyTorchObs, deterministic: bool = True) -> th.Tensor:
+        # exploration noise is added by the algorithm (training only); predict is always the greedy action
+        out = self.actor(observation)
+        return out.argmax(dim=-1) if self.discrete else out
+
+    def action_vector(
+        self, actor_output: th.Tensor, hard: bool = False, temperature: float = 1.0
+    ) -> th.Tensor:
+        """The critic's action vector from actor outputs.
+
+        Gumbel-softmax: ``hard=False`` gives a straight-through hard sample (actor update), ``hard=True``
+        the argmax one-hot (targets). Otherwise the actor output itself.
+        """
+        if not self.gumbel:
+            return actor_output
+        if hard:
+            return F.one_hot(actor_output.argmax(dim=-1), self.action_dim).to(actor_output.dtype)
+        return F.gumbel_softmax(actor_output, tau=temperature, hard=True)
+
+    def set_training_mode(self, mode: bool) -> None:
+        self.actor.train(mode)
+        self.critic.train(mode)
+        self.training = mode
+
+
+MlpPolicy = MATD3Policy
