@@ -1,6 +1,6 @@
 # The paper's setting (Chen et al. 2024, §4-§5): 3 robots trained through the five-map
 # curriculum env1 -> env5 (1000 episodes each, start-target range growing from small to
-# large), gamma 0.95, tau 0.01, batch 1024, central critic 5 x 512, reward weights of
+# large), gamma 0.95, tau 0.01, batch 1024, central critic of five layers (4 hidden x 512), reward weights of
 # Table 2; evaluated on env1-env5 and the unseen map with 3, 4 and 6 robots, 100
 # episodes per map (Tables 3-4). Long: see docs/RESULTS.md for wall times on 2 cores.
 name: paper
@@ -10,13 +10,13 @@ env:
   reward: {k1: 10.0, k2: 0.2, k3: 0.2, k4: 0.4, k5: 0.8, s1: 5.0, s2: -0.2}
 algo:
   name: maddpg
-  action_scheme: paper         # Gaussian noise on the 9 outputs, argmax executed (Eq. 18)
+  action_scheme: gaussian_argmax  # Gaussian noise on the 9 outputs, argmax executed (Eq. 18)
   gamma: 0.95
   tau: 0.01
   batch_size: 1024
   learning_rate: 0.001
   buffer_size: 1000000
-  critic_net: [512, 512, 512, 512, 512]
+  critic_net: [512, 512, 512, 512]   # five linear layers (Fig. 6): 4 hidden of 512 + output
   actor_net: [256, 256]
 train:
   total_timesteps: 2000000

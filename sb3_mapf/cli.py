@@ -17,7 +17,13 @@ from types import ModuleType
 from sb3_mapf import __version__
 
 # Order is the order shown by --help.
-COMMAND_MODULES: tuple[str, ...] = ()
+COMMAND_MODULES: tuple[str, ...] = (
+    "sb3_mapf.commands.train",
+    "sb3_mapf.commands.evaluate",
+    "sb3_mapf.commands.render",
+    "sb3_mapf.commands.plot",
+    "sb3_mapf.commands.benchmark",
+)
 
 
 def _load_commands() -> dict[str, ModuleType]:

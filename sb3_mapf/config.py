@@ -77,6 +77,8 @@ class EnvConfig(_Strict):
     dt: float | None = Field(None, gt=0)
     max_speed: float | None = Field(None, gt=0)
     agent_radius: float | None = Field(None, gt=0)
+    goal_tolerance: float | None = Field(None, gt=0)
+    cell_size: float | None = Field(None, gt=0)
     start_target_range: tuple[float, float] | None = None
     reward: RewardConfig = Field(default_factory=RewardConfig)
 
@@ -93,7 +95,15 @@ class EnvConfig(_Strict):
         from sb3_mapf.envs import RewardWeights
 
         kwargs: dict[str, Any] = {"n_agents": self.n_agents, "map_name": self.map_name}
-        for key in ("max_steps", "dt", "max_speed", "agent_radius", "start_target_range"):
+        for key in (
+            "max_steps",
+            "dt",
+            "max_speed",
+            "agent_radius",
+            "goal_tolerance",
+            "cell_size",
+            "start_target_range",
+        ):
             value = getattr(self, key)
             if value is not None:
                 kwargs[key] = tuple(value) if key == "start_target_range" else value
@@ -106,7 +116,10 @@ class AlgoConfig(_Strict):
     """The learner. ``None`` keeps the algorithm's own default; ``kwargs`` passes anything else through."""
 
     name: Literal["maddpg", "matd3"] = "maddpg"
-    policy: str = "MlpPolicy"
+    policy: Literal["MlpPolicy", "IndependentPolicy"] = Field(
+        "MlpPolicy",
+        description="MlpPolicy: central critic; IndependentPolicy: critic sees own obs/action only",
+    )
     learning_rate: float | None = Field(None, gt=0)
     buffer_size: int | None = Field(None, ge=1)
     learning_starts: int | None = Field(None, ge=0)
@@ -115,8 +128,10 @@ class AlgoConfig(_Strict):
     gamma: float | None = Field(None, ge=0, le=1)
     train_freq: int | None = Field(None, ge=1)
     gradient_steps: int | None = Field(None, ge=-1)
-    action_scheme: str | None = Field(None, description="discrete relaxation: 'paper' or 'gumbel'")
-    noise_std: float | None = Field(None, ge=0, description="std of the Gaussian exploration noise")
+    action_scheme: Literal["gaussian_argmax", "gumbel_softmax"] | None = Field(
+        None, description="discrete relaxation: the paper's Gaussian noise + argmax, or Gumbel-softmax"
+    )
+    exploration_std: float | None = Field(None, ge=0, description="std of the Gaussian exploration noise")
     actor_net: list[int] | None = Field(None, description="hidden widths of the shared actor")
     critic_net: list[int] | None = Field(None, description="hidden widths of the central critic")
     device: str = "auto"

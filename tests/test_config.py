@@ -39,7 +39,8 @@ def test_shipped_configs_load(name):
 def test_paper_config_matches_paper():
     cfg = load_config(CONFIGS / "paper.yaml")
     assert (cfg.algo.gamma, cfg.algo.tau, cfg.algo.batch_size) == (0.95, 0.01, 1024)
-    assert cfg.algo.critic_net == [512] * 5
+    assert cfg.algo.critic_net == [512] * 4  # five linear layers: 4 hidden + output
+    assert cfg.algo.action_scheme == "gaussian_argmax"
     assert [s.map_name for s in cfg.curriculum.stages] == ["env1", "env2", "env3", "env4", "env5"]
     assert [s.episodes for s in cfg.curriculum.stages] == [1000] * 5
     assert cfg.env.reward.model_dump() == {

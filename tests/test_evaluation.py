@@ -40,7 +40,7 @@ def env1_episodes():
 def test_map_metrics_exact(env1_episodes):
     m = compute_map_metrics(env1_episodes)
     assert m.map_name == "env1" and m.n_agents == 2 and m.episodes == 2
-    # never-arrived agent_1 is charged the time limit 1.0
+    # never-arrived agent_1 (nan here; the env reports inf) is charged the time limit 1.0
     np.testing.assert_allclose(m.time, [0.25, 0.7])
     np.testing.assert_allclose(m.collision_rate, [0.5, 0.0])
     np.testing.assert_allclose(m.on_target_rate, [1.0, 0.5])

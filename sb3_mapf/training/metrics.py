@@ -49,7 +49,7 @@ class EpisodeRecord:
     :param seed: the reset seed (same seed → same starts and targets for every method)
     :param steps: env steps the episode lasted
     :param time_limit: ``max_steps × dt``, the time charged to agents that never arrive
-    :param time_to_target: simulated seconds of first arrival, ``nan`` if never
+    :param time_to_target: simulated seconds of first arrival, ``inf`` or ``nan`` if never
     :param on_target: on its target when the episode ended
     :param collisions: collisions of the agent during the episode
     :param lower_bound: shortest-path time alone at full speed (s)
@@ -84,7 +84,7 @@ class EpisodeRecord:
     @property
     def charged_time(self) -> np.ndarray:
         """Time to target with never-arrived agents charged the time limit."""
-        return np.where(np.isnan(self.time_to_target), self.time_limit, self.time_to_target)
+        return np.where(np.isfinite(self.time_to_target), self.time_to_target, self.time_limit)
 
     @property
     def success(self) -> bool:
@@ -96,7 +96,7 @@ class EpisodeRecord:
             "seed": self.seed,
             "steps": self.steps,
             "time_limit": self.time_limit,
-            "time_to_target": [None if np.isnan(t) else float(t) for t in self.time_to_target],
+            "time_to_target": [float(t) if np.isfinite(t) else None for t in self.time_to_target],
             "on_target": self.on_target.tolist(),
             "collisions": self.collisions.tolist(),
             "lower_bound": self.lower_bound.tolist(),

@@ -162,7 +162,7 @@ class EvalResult:
         paths["markdown"].write_text(self.to_markdown())
         _write_csv(paths["summary_csv"], self.summary_rows())
         _write_csv(paths["per_agent_csv"], self.per_agent_rows())
-        paths["json"].write_text(json.dumps(_finite(self.to_dict()), indent=1))
+        paths["json"].write_text(json.dumps(finite_json(self.to_dict()), indent=1))
         return paths
 
 
@@ -173,12 +173,12 @@ def _write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
         writer.writerows(rows)
 
 
-def _finite(obj: Any) -> Any:
+def finite_json(obj: Any) -> Any:
     """Replace non-finite floats by ``None`` so that the JSON is standard."""
     if isinstance(obj, float):
         return obj if np.isfinite(obj) else None
     if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
+        return {k: finite_json(v) for k, v in obj.items()}
     if isinstance(obj, list):
-        return [_finite(v) for v in obj]
+        return [finite_json(v) for v in obj]
     return obj

@@ -1,0 +1,73 @@
+"""Helpers shared by the subcommands: config options, loading models or named policies."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+from sb3_mapf.config import ConfigError, ExperimentConfig, load_config
+
+SCRIPTED = ("astar", "random")
+
+
+def add_config_arguments(parser: argparse.ArgumentParser, required: bool = False) -> None:
+    parser.add_argument(
+        "--config",
+        type=Path,
+        required=required,
+        default=None,
+        help="experiment YAML (e.g. configs/quickstart.yaml)",
+    )
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a config value, YAML-typed, e.g. --set train.total_timesteps=2000 (repeatable)",
+    )
+
+
+def config_from_args(args: argparse.Namespace) -> ExperimentConfig:
+    return load_config(args.config, args.overrides)
+
+
+def fail(message: str, code: int = 2) -> int:
+    print(f"sb3-mapf: error: {message}", file=sys.stderr)
+    return code
+
+
+def load_policy(spec: str, seed: int = 0, algo: str | None = None) -> tuple[Any, str]:
+    """A policy from the command line: ``astar``, ``random``, or a model file (``.zip``) / run directory.
+
+    The algorithm class of a model comes from ``algo``, else from the run's ``config.yaml``
+    beside the model, else MADDPG.
+
+    :return: the policy (or model) and a label for tables
+    """
+    from sb3_mapf.training.baselines import make_scripted_policy
+
+    if spec in SCRIPTED:
+        return make_scripted_policy(spec, seed=seed), spec
+    path = Path(spec)
+    if path.is_dir():
+        path = path / "model.zip"
+    if not path.is_file() and path.with_suffix(".zip").is_file():
+        path = path.with_suffix(".zip")
+    if not path.is_file():
+        raise FileNotFoundError(
+            f"model {spec!r} not found; give a .zip, a run directory, or one of {SCRIPTED}"
+        )
+    from sb3_mapf.training.baselines import load_model
+
+    if algo is None:
+        config_file = path.parent / "config.yaml"
+        if config_file.is_file():
+            try:
+                algo = load_config(config_file).algo.name
+            except ConfigError:
+                algo = None
+    model = load_model(path, algo)
+    return model, algo or type(model).__name__.lower()

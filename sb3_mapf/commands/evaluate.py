@@ -1,0 +1,80 @@
+"""``sb3-mapf evaluate``: Tables 3-4 and the MAPF summary for a model or a scripted policy."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from sb3_mapf.commands._common import add_config_arguments, config_from_args, fail, load_policy
+from sb3_mapf.config import ConfigError
+
+NAME = "evaluate"
+HELP = "Evaluate a model (or 'astar'/'random') on fixed-seed episodes; print and write Markdown, CSV, JSON."
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("model", help="model .zip, run directory, or 'astar' / 'random'")
+    parser.add_argument("--maps", nargs="+", default=None, help="maps (default: the config's eval.maps)")
+    parser.add_argument(
+        "--agents", nargs="+", type=int, default=None, help="team sizes (default: eval.agents)"
+    )
+    parser.add_argument(
+        "--episodes", type=int, default=None, help="episodes per map (default: eval.episodes)"
+    )
+    parser.add_argument("--seed", type=int, default=None, help="episode e uses seed+e (default: eval.seed)")
+    parser.add_argument("--algo", choices=("maddpg", "matd3"), default=None, help="class of the model file")
+    parser.add_argument(
+        "--out", type=Path, default=None, help="directory for the tables (default: beside the model)"
+    )
+    add_config_arguments(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        config = config_from_args(args)
+        if args.config is None and args.model not in ("astar", "random"):
+            resolved = (
+                Path(args.model) if Path(args.model).is_dir() else Path(args.model).parent
+            ) / "config.yaml"
+            if resolved.is_file():
+                from sb3_mapf.config import load_config
+
+                config = load_config(resolved, args.overrides)
+    except ConfigError as exc:
+        return fail(str(exc))
+    episodes = args.episodes if args.episodes is not None else config.eval.episodes
+    if episodes < 1:
+        return fail(f"--episodes must be >= 1, got {episodes}")
+    agents = args.agents or config.eval.agents
+    if any(n < 1 for n in agents):
+        return fail(f"--agents must be positive team sizes, got {agents}")
+    seed = args.seed if args.seed is not None else config.eval.seed
+    try:
+        policy, label = load_policy(args.model, seed=seed, algo=args.algo)
+    except (FileNotFoundError, ValueError) as exc:
+        return fail(str(exc))
+    from sb3_mapf.training.evaluation import evaluate
+    from sb3_mapf.training.train import eval_env_kwargs
+
+    result = evaluate(
+        policy,
+        maps=args.maps or config.eval.maps,
+        n_agents=agents,
+        episodes=episodes,
+        seed=seed,
+        deterministic=config.eval.deterministic,
+        method=label,
+        **eval_env_kwargs(config),
+    )
+    print(result.to_markdown())
+    if args.out is not None:
+        out_dir = args.out
+    elif Path(args.model).is_dir():
+        out_dir = Path(args.model)
+    elif Path(args.model).is_file():
+        out_dir = Path(args.model).parent
+    else:
+        out_dir = Path("runs") / f"eval_{label}"
+    for kind, path in result.write(out_dir, stem="eval").items():
+        print(f"{kind}: {path}")
+    return 0

@@ -1,0 +1,47 @@
+"""``sb3-mapf render``: one episode as a trajectory picture (PNG, paper style) or an animation (GIF)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from sb3_mapf.commands._common import add_config_arguments, config_from_args, fail, load_policy
+from sb3_mapf.config import ConfigError
+
+NAME = "render"
+HELP = "Draw one episode of a model (or 'astar'/'random'): trajectories as .png or an animation as .gif."
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("model", help="model .zip, run directory, or 'astar' / 'random'")
+    parser.add_argument("--map", dest="map_name", default="env1", help="map name or .map file (default env1)")
+    parser.add_argument("--agents", type=int, default=4, help="team size (default 4)")
+    parser.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
+    parser.add_argument("--out", type=Path, required=True, help="output file, .png or .gif")
+    parser.add_argument("--algo", choices=("maddpg", "matd3"), default=None, help="class of the model file")
+    add_config_arguments(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.out.suffix.lower() not in (".png", ".gif"):
+        return fail(f"--out must end in .png or .gif, got {str(args.out)!r}")
+    if args.agents < 1:
+        return fail(f"--agents must be >= 1, got {args.agents}")
+    try:
+        config = config_from_args(args)
+        policy, _ = load_policy(args.model, seed=args.seed, algo=args.algo)
+    except (ConfigError, FileNotFoundError, ValueError) as exc:
+        return fail(str(exc))
+    from sb3_mapf.training.plots import render_trajectory
+    from sb3_mapf.training.train import eval_env_kwargs
+
+    path = render_trajectory(
+        policy,
+        args.out,
+        map_name=args.map_name,
+        n_agents=args.agents,
+        seed=args.seed,
+        **eval_env_kwargs(config),
+    )
+    print(f"picture: {path}")
+    return 0

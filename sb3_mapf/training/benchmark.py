@@ -1,0 +1,323 @@
+"""Baselines side by side: train every method with the same budget and seeds, evaluate on the same episodes.
+
+``run_benchmark(config, out_dir)`` trains each learned method once per seed with
+``config.train`` (same ``total_timesteps`` in agent-steps, same vec env, same curriculum),
+evaluates it with ``config.eval`` (same maps, team sizes, episode seeds for everyone) and
+writes a results page: our tables (mean ± standard deviation over seeds) beside the
+paper's Tables 3–4.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.logger import configure
+
+from sb3_mapf.config import ExperimentConfig, save_config
+from sb3_mapf.training.baselines import SCRIPTED_METHODS, make_scripted_policy
+from sb3_mapf.training.curriculum import CurriculumCallback
+from sb3_mapf.training.evaluation import evaluate
+from sb3_mapf.training.tables import EvalResult, format_value, markdown_table
+from sb3_mapf.training.train import eval_env_kwargs, make_training_env, train
+
+__all__ = [
+    "BenchmarkReport",
+    "PAPER_TABLE3",
+    "PAPER_TABLE4",
+    "method_config",
+    "run_benchmark",
+    "train_method",
+]
+
+# Chen et al. 2024, Tables 3-4 (4 agents; time in simulated s, collision rate).
+PAPER_TABLE3 = {
+    "env1": [0.203, 0.233, 0.217, 0.205],
+    "env2": [0.305, 0.316, 0.351, 0.323],
+    "env3": [0.410, 0.414, 0.428, 0.435],
+    "env4": [0.512, 0.586, 0.579, 0.538],
+    "env5": [0.615, 0.622, 0.628, 0.639],
+}
+PAPER_TABLE4 = {
+    "env1": [0.00, 0.00, 0.00, 0.00],
+    "env2": [0.00, 0.00, 0.00, 0.00],
+    "env3": [0.07, 0.06, 0.05, 0.05],
+    "env4": [0.09, 0.12, 0.11, 0.13],
+    "env5": [0.18, 0.18, 0.19, 0.20],
+    "total": [0.34, 0.35, 0.35, 0.38],
+}
+
+METHOD_LABELS = {
+    "astar": "A* expert (scripted)",
+    "random": "random",
+    "ppo": "PPO, shared (SuperSuit)",
+    "dqn": "DQN, shared (SuperSuit)",
+    "ddpg": "DDPG, independent critic",
+    "td3": "TD3, independent critics",
+    "maddpg": "MADDPG (paper scheme)",
+    "maddpg_gumbel": "MADDPG Gumbel-softmax",
+    "matd3": "MATD3",
+}
+
+
+def method_config(config: ExperimentConfig, method: str, seed: int) -> ExperimentConfig:
+    """The experiment config of one MADDPG-family method and seed (everything else unchanged)."""
+    cfg = config.model_copy(deep=True)
+    cfg.train.seed = seed
+    cfg.name = f"{method}_seed{seed}"
+    variants = {
+        "maddpg": ("maddpg", "MlpPolicy", "gaussian_argmax"),
+        "maddpg_gumbel": ("maddpg", "MlpPolicy", "gumbel_softmax"),
+        "matd3": ("matd3", "MlpPolicy", "gaussian_argmax"),
+        "ddpg": ("maddpg", "IndependentPolicy", "gaussian_argmax"),
+        "td3": ("matd3", "IndependentPolicy", "gaussian_argmax"),
+    }
+    if method not in variants:
+        raise ValueError(f"{method!r} is not a MADDPG-family method; allowed: {', '.join(variants)}")
+    cfg.algo.name, cfg.algo.policy, cfg.algo.action_scheme = variants[method]
+    return cfg
+
+
+def _train_sb3(config: ExperimentConfig, method: str, seed: int, run_dir: Path) -> Any:
+    """SB3 PPO / DQN on the same parameter-shared vec env and curriculum."""
+    from stable_baselines3 import DQN, PPO
+
+    run_dir.mkdir(parents=True, exist_ok=True)
+    cfg = config.model_copy(deep=True)
+    cfg.train.seed = seed
+    save_config(cfg, run_dir / "config.yaml")
+    venv = make_training_env(cfg, seed=seed)
+    try:
+        actor = cfg.algo.actor_net or [256, 256]
+        if method == "ppo":
+            kwargs: dict[str, Any] = {"gamma": cfg.algo.gamma or 0.95, **config.benchmark.ppo_kwargs}
+            kwargs.setdefault(
+                "policy_kwargs", {"net_arch": {"pi": actor, "vf": cfg.algo.critic_net or actor}}
+            )
+            model = PPO("MlpPolicy", venv, seed=seed, verbose=0, device="cpu", **kwargs)
+        else:
+            kwargs = {"gamma": cfg.algo.gamma or 0.95, **config.benchmark.dqn_kwargs}
+            kwargs.setdefault("policy_kwargs", {"net_arch": actor})
+            model = DQN("MlpPolicy", venv, seed=seed, verbose=0, device="cpu", **kwargs)
+        model.set_logger(configure(str(run_dir), [f for f in cfg.train.loggers if f != "stdout"]))
+        callbacks = [CurriculumCallback(cfg.curriculum)] if cfg.curriculum.enabled else []
+        model.learn(cfg.train.total_timesteps, callback=callbacks, log_interval=cfg.train.log_interval)
+        model.save(run_dir / "model.zip")
+    finally:
+        venv.close()
+    return model
+
+
+def train_method(config: ExperimentConfig, method: str, seed: int, run_dir: str | Path) -> Any:
+    """Train one method with one seed; scripted methods return their policy without training."""
+    run_dir = Path(run_dir)
+    if method in SCRIPTED_METHODS:
+        return make_scripted_policy(method, seed=seed)
+    if method in ("ppo", "dqn"):
+        return _train_sb3(config, method, seed, run_dir)
+    cfg = method_config(config, method, seed)
+    cfg.eval.enabled = cfg.render.enabled = False
+    return train(cfg, run_dir)
+
+
+@dataclass
+class BenchmarkReport:
+    """Results of a benchmark: method -> seed -> EvalResult, wall times, and the page text."""
+
+    results: dict[str, dict[int, EvalResult]]
+    wall_time_s: dict[str, list[float]]
+    markdown: str = ""
+    meta: dict[str, Any] = field(default_factory=dict)
+
+
+def run_benchmark(config: ExperimentConfig, out_dir: str | Path, command: str = "") -> BenchmarkReport:
+    """Train and evaluate ``config.benchmark.methods`` × ``config.benchmark.seeds``.
+
+    :param config: the experiment config (``train`` is the budget of every learner)
+    :param out_dir: runs go to ``out_dir/<method>/seed<k>``; ``out_dir/results.json`` holds all numbers
+    :param command: the command line, quoted on the results page
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    save_config(config, out / "config.yaml")
+    results: dict[str, dict[int, EvalResult]] = {}
+    wall: dict[str, list[float]] = {}
+    start_all = time.perf_counter()
+    for method in config.benchmark.methods:
+        results[method], wall[method] = {}, []
+        # the expert is deterministic: one evaluation stands for every seed
+        seeds = config.benchmark.seeds[:1] if method == "astar" else config.benchmark.seeds
+        for seed in seeds:
+            t0 = time.perf_counter()
+            policy = train_method(config, method, seed, out / method / f"seed{seed}")
+            wall[method].append(time.perf_counter() - t0)
+            result = evaluate(
+                policy,
+                maps=config.eval.maps,
+                n_agents=config.eval.agents,
+                episodes=config.eval.episodes,
+                seed=config.eval.seed,
+                deterministic=config.eval.deterministic,
+                method=method,
+                **eval_env_kwargs(config),
+            )
+            result.write(out / method / f"seed{seed}", stem="eval")
+            results[method][seed] = result
+            print(f"benchmark: {method} seed {seed}: {time.perf_counter() - t0:.1f} s", flush=True)
+    meta = {
+        "command": command,
+        "total_wall_time_s": round(time.perf_counter() - start_all, 1),
+        "machine": f"{platform.machine()}, {os.cpu_count()} CPU cores, {platform.platform()}",
+        "torch_threads": _torch_threads(),
+    }
+    report = BenchmarkReport(results, wall, meta=meta)
+    report.markdown = results_page(config, report)
+    (out / "results.json").write_text(json.dumps(_results_json(report), indent=1))
+    return report
+
+
+def _torch_threads() -> int:
+    import torch
+
+    return int(torch.get_num_threads())
+
+
+def _mean_std(values: list[float]) -> tuple[float, float]:
+    arr = np.asarray(values, dtype=float)
+    return float(np.nanmean(arr)), float(np.nanstd(arr)) if len(arr) > 1 else 0.0
+
+
+def _cell(values: list[float], unit: str) -> str:
+    mean, std = _mean_std(values)
+    if len(values) == 1:
+        return format_value(mean, unit)
+    return f"{format_value(mean, unit)} ± {format_value(std, unit)}"
+
+
+def _metric_table(
+    config: ExperimentConfig, report: BenchmarkReport, n: int, value: Any, unit: str, total: Any = None
+) -> str:
+    maps = list(config.eval.maps)
+    header = ["method", *maps] + (["total"] if total is not None else [])
+    rows = []
+    for method, by_seed in report.results.items():
+        row = [METHOD_LABELS.get(method, method)]
+        for map_name in maps:
+            row.append(_cell([value(r.get(map_name, n)) for r in by_seed.values()], unit))
+        if total is not None:
+            row.append(_cell([total(r, n) for r in by_seed.values()], unit))
+        rows.append(row)
+    return markdown_table(header, rows)
+
+
+def _paper_tables() -> str:
+    agents = [f"agent {i + 1}" for i in range(4)]
+    t3 = markdown_table(
+        ["map", *agents, "mean"],
+        ([m, *(f"{v:.3f}" for v in vals), f"{np.mean(vals):.3f}"] for m, vals in PAPER_TABLE3.items()),
+    )
+    t4 = markdown_table(
+        ["map", *agents, "mean"],
+        (
+            [m, *(f"{100 * v:.0f} %" for v in vals), f"{100 * np.mean(vals):.1f} %"]
+            for m, vals in PAPER_TABLE4.items()
+        ),
+    )
+    return (
+        "Paper, Table 3 (average time to reach the target, simulated s, 4 agents):\n\n"
+        + t3
+        + "\n\nPaper, Table 4 (collision rate, 4 agents; total = sum over maps):\n\n"
+        + t4
+        + "\n\nThe paper equates success with no collision: worst total 38 % → 62 % success, against 25.9 % "
+        "for model-free MASAC and 37.1 % for MAMBPO as it quotes them.\n"
+    )
+
+
+def results_page(config: ExperimentConfig, report: BenchmarkReport) -> str:
+    """The Markdown results page (``docs/RESULTS.md``)."""
+    seeds = config.benchmark.seeds
+    lines = [
+        "# Results: baselines side by side",
+        "",
+        "Generated by `sb3-mapf benchmark`; every number below comes from the run recorded here.",
+        "",
+        f"- Command: `{report.meta.get('command') or 'sb3-mapf benchmark'}`",
+        f"- Budget per learned method and seed: {config.train.total_timesteps:,} agent-steps "
+        f"(= {config.train.total_timesteps // config.env.n_agents:,} env steps of "
+        f"{config.env.n_agents} agents), "
+        f"{config.train.n_envs} env copies, curriculum "
+        + (
+            " → ".join(f"{s.map_name} ({s.episodes} ep.)" for s in config.curriculum.stages)
+            if config.curriculum.enabled
+            else f"off (map {config.env.map_name})"
+        ),
+        f"- Seeds: {', '.join(map(str, seeds))} (mean ± standard deviation over seeds; the A* expert is "
+        "deterministic and evaluated once)",
+        f"- Evaluation: {config.eval.episodes} episodes per map, seeds {config.eval.seed}…"
+        f"{config.eval.seed + config.eval.episodes - 1} (identical starts and targets for every method), "
+        f"teams of {', '.join(map(str, config.eval.agents))} agents, deterministic actors",
+        f"- Machine: {report.meta.get('machine', '?')}; total wall time "
+        f"{report.meta.get('total_wall_time_s', 0):.0f} s",
+        "",
+        "Training wall time per seed (s): "
+        + ", ".join(
+            f"{m} {np.mean(t):.0f}" for m, t in report.wall_time_s.items() if m not in SCRIPTED_METHODS
+        ),
+        "",
+    ]
+    for n in config.eval.agents:
+        lines += [
+            f"## {n} agents",
+            "",
+            "Success rate (all agents on target at the end, no collision):",
+            "",
+            _metric_table(config, report, n, lambda m: m.aggregates["success_rate"], "%"),
+            "",
+            "Collision rate per agent (Table 4; mean over agents; total = sum over maps, as in the paper):",
+            "",
+            _metric_table(
+                config,
+                report,
+                n,
+                lambda m: m.aggregates["agent_collision_rate"],
+                "%",
+                total=lambda r, k: float(np.mean(r.collision_totals(k))),
+            ),
+            "",
+            "Average time to reach the target (Table 3; simulated s, mean over agents; "
+            "agents that never arrive count with the time limit):",
+            "",
+            _metric_table(config, report, n, lambda m: m.aggregates["mean_time"], "s"),
+            "",
+            "Mean time / A* lower bound (each agent alone on its shortest path at full speed):",
+            "",
+            _metric_table(config, report, n, lambda m: m.aggregates["ratio_to_lower_bound"], "x"),
+            "",
+            "Share of agents on target at the end:",
+            "",
+            _metric_table(config, report, n, lambda m: m.aggregates["on_target_share"], "%"),
+            "",
+        ]
+    lines += ["## The paper's numbers", "", _paper_tables()]
+    return "\n".join(lines)
+
+
+def _results_json(report: BenchmarkReport) -> dict[str, Any]:
+    from sb3_mapf.training.tables import finite_json
+
+    return finite_json(
+        {
+            "meta": report.meta,
+            "wall_time_s": report.wall_time_s,
+            "results": {
+                method: {str(seed): [m.to_dict() for m in r.metrics] for seed, r in by_seed.items()}
+                for method, by_seed in report.results.items()
+            },
+        }
+    )

@@ -1,0 +1,148 @@
+"""One evaluation path for every method: play fixed-seed episodes on the raw ParallelEnv.
+
+A *policy* here is any callable ``obs_dict -> action_dict`` (PettingZoo style). Trained SB3
+models (MADDPG/MATD3, or PPO/DQN trained through SuperSuit) are wrapped by
+:func:`as_policy`; scripted policies (the A* expert, random) may also define
+``reset(env, seed)``, called after every ``env.reset``. Episode ``e`` of every map is reset
+with seed ``seed + e``, so every method meets exactly the same starts and targets.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from sb3_mapf.maddpg.predict import predict_actions
+from sb3_mapf.training.metrics import EpisodeRecord
+from sb3_mapf.training.tables import EvalResult
+
+__all__ = ["Policy", "as_policy", "evaluate", "make_eval_env", "run_episode"]
+
+Policy = Callable[[dict[str, np.ndarray]], dict[str, Any]]
+
+
+class ModelPolicy:
+    """Wraps an SB3 model: one forward pass for the whole team (decentralized: each row is one agent).
+
+    :param model: any SB3 model whose ``predict`` accepts a batch of single-agent observations
+    :param deterministic: greedy actions (evaluation) or sampled/noisy ones
+    """
+
+    def __init__(self, model: Any, deterministic: bool = True) -> None:
+        self.model = model
+        self.deterministic = deterministic
+
+    def __call__(self, obs: dict[str, np.ndarray]) -> dict[str, Any]:
+        return predict_actions(self.model, obs, deterministic=self.deterministic)
+
+
+def as_policy(obj: Any, deterministic: bool = True) -> Policy:
+    """Turn a model or a callable into a policy ``obs_dict -> action_dict``.
+
+    :param obj: an SB3 model (anything with ``predict``) or a callable policy
+    :param deterministic: passed to ``predict`` for models
+    """
+    if hasattr(obj, "predict"):
+        return ModelPolicy(obj, deterministic)
+    if callable(obj):
+        return obj
+    raise TypeError(f"expected an SB3 model or a callable obs_dict -> action_dict, got {type(obj).__name__}")
+
+
+def make_eval_env(map_name: str, n_agents: int, **env_kwargs: Any) -> Any:
+    """A raw ``mapf_v0`` ParallelEnv for evaluation."""
+    from sb3_mapf.envs import mapf_v0
+
+    return mapf_v0.parallel_env(n_agents=n_agents, map_name=map_name, **env_kwargs)
+
+
+def run_episode(env: Any, policy: Policy, seed: int) -> EpisodeRecord:
+    """Play one episode to its end (``env.trajectory()`` then holds its positions, for pictures).
+
+    :param env: a ``mapf_v0`` ParallelEnv
+    :param policy: ``obs_dict -> action_dict``
+    :param seed: the reset seed
+    :return: the episode record
+    """
+    obs, infos = env.reset(seed=seed)
+    reset_hook = getattr(policy, "reset", None)
+    if reset_hook is not None:
+        reset_hook(env, seed)
+    raw = env.unwrapped if hasattr(env, "unwrapped") else env
+    agents = list(env.agents)
+    last = {a: dict(infos.get(a, {})) for a in agents}
+    steps = 0
+    while env.agents:
+        actions = policy({a: obs[a] for a in env.agents})
+        obs, _rewards, terminations, truncations, infos = env.step(actions)
+        steps += 1
+        for a, info in infos.items():
+            last[a] = info
+        if all(terminations.get(a, False) or truncations.get(a, False) for a in agents):
+            break
+    dt, max_speed = float(raw.dt), float(raw.max_speed)
+    record = EpisodeRecord(
+        map_name=_map_label(raw),
+        seed=seed,
+        steps=steps,
+        time_limit=float(raw.max_steps) * dt,
+        time_to_target=[float(last[a]["time_to_target"]) for a in agents],
+        on_target=[bool(last[a]["on_target"]) for a in agents],
+        collisions=[int(last[a]["collisions"]) for a in agents],
+        lower_bound=[float(last[a]["shortest_path_length"]) / max_speed * dt for a in agents],
+        path_length=[float(last[a].get("path_length", np.nan)) for a in agents],
+    )
+    return record
+
+
+def _map_label(raw: Any) -> str:
+    grid_map = getattr(raw, "grid_map", None)
+    return str(getattr(grid_map, "name", "map"))
+
+
+def evaluate(
+    model: Any,
+    maps: Sequence[str],
+    n_agents: int | Sequence[int],
+    episodes: int = 100,
+    seed: int = 0,
+    deterministic: bool = True,
+    method: str | None = None,
+    **env_kwargs: Any,
+) -> EvalResult:
+    """Evaluate a model or policy on fixed-seed episodes, per map and team size.
+
+    :param model: an SB3 model, or a policy ``obs_dict -> action_dict`` (e.g. from
+        :mod:`sb3_mapf.training.baselines`)
+    :param maps: map names or paths, in table order
+    :param n_agents: team size(s); a shared actor trained with N agents runs with any number
+    :param episodes: episodes per map and team size
+    :param seed: episode ``e`` is reset with ``seed + e`` on every map
+    :param deterministic: greedy actions for models
+    :param method: label for the tables (default: the model's class name)
+    :param env_kwargs: further ``mapf_v0.parallel_env`` arguments (reward weights, max_steps, ...)
+    :return: the metrics and the episodes
+    """
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    if not maps:
+        raise ValueError("maps must name at least one map")
+    sizes = [n_agents] if isinstance(n_agents, int) else list(n_agents)
+    if not sizes or any(int(n) < 1 for n in sizes):
+        raise ValueError(f"n_agents must be positive team sizes, got {n_agents!r}")
+    policy = as_policy(model, deterministic)
+    label = method or getattr(policy, "name", None) or type(model).__name__.lower()
+    groups: dict[tuple[int, str], list[EpisodeRecord]] = {}
+    for n in sizes:
+        for map_name in maps:
+            env = make_eval_env(map_name, int(n), **env_kwargs)
+            try:
+                records = [run_episode(env, policy, seed + e) for e in range(episodes)]
+            finally:
+                env.close()
+            for r in records:
+                r.map_name = str(map_name)
+            groups[(int(n), str(map_name))] = records
+    return EvalResult.from_episodes(groups, method=label)

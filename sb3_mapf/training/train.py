@@ -1,0 +1,206 @@
+"""Train a MADDPG/MATD3 team from an :class:`~sb3_mapf.config.ExperimentConfig`.
+
+:func:`train` is a library function without global state (the tuner calls it once per
+trial with its own callbacks); :func:`run_experiment` is what ``sb3-mapf train`` does:
+train, then the config's final evaluation and trajectory picture.
+
+A run directory holds::
+
+    config.yaml            the resolved config (load_config reads it back)
+    progress.csv           the SB3 logger's metrics (plots: sb3-mapf plot RUN_DIR)
+    events.out.tfevents.*  the same for tensorboard
+    checkpoints/           periodic checkpoints (model + curriculum state)
+    model.zip              the final model
+    curriculum.json        the final curriculum state
+    eval.md, eval_*.csv, eval.json, trajectory.png   (run_experiment, when the config asks)
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.logger import configure
+
+from sb3_mapf.config import AlgoConfig, ExperimentConfig, save_config
+from sb3_mapf.training.checkpoints import CheckpointCallback
+from sb3_mapf.training.curriculum import CurriculumCallback, CurriculumSchedule
+
+__all__ = ["algo_kwargs", "build_model", "make_training_env", "run_experiment", "train"]
+
+
+def algorithm_class(name: str) -> type[BaseAlgorithm]:
+    """``"maddpg"`` → :class:`sb3_mapf.MADDPG`, ``"matd3"`` → :class:`sb3_mapf.MATD3`."""
+    from sb3_mapf import MADDPG, MATD3
+
+    classes = {"maddpg": MADDPG, "matd3": MATD3}
+    if name not in classes:
+        raise ValueError(f"unknown algorithm {name!r}; allowed: {', '.join(classes)}")
+    return classes[name]
+
+
+def algo_kwargs(algo: AlgoConfig) -> dict[str, Any]:
+    """Constructor keyword arguments of the algorithm class from the config (unset values omitted)."""
+    kwargs: dict[str, Any] = {}
+    for key in (
+        "learning_rate",
+        "buffer_size",
+        "learning_starts",
+        "batch_size",
+        "tau",
+        "gamma",
+        "gradient_steps",
+    ):
+        value = getattr(algo, key)
+        if value is not None:
+            kwargs[key] = value
+    if algo.train_freq is not None:
+        kwargs["train_freq"] = algo.train_freq
+    if algo.exploration_std is not None:
+        kwargs["exploration_std"] = algo.exploration_std
+    if algo.action_scheme is not None:
+        kwargs["action_scheme"] = algo.action_scheme
+    policy_kwargs: dict[str, Any] = {}
+    if algo.actor_net is not None or algo.critic_net is not None:
+        policy_kwargs["net_arch"] = {"pi": algo.actor_net or [256, 256], "qf": algo.critic_net or [512] * 4}
+    extra = dict(algo.kwargs)
+    policy_kwargs.update(extra.pop("policy_kwargs", {}))
+    if policy_kwargs:
+        kwargs["policy_kwargs"] = policy_kwargs
+    kwargs.update(extra)
+    return kwargs
+
+
+def make_training_env(config: ExperimentConfig, seed: int | None = None) -> Any:
+    """The parameter-shared training vec env (starting on the curriculum's first stage if enabled)."""
+    from sb3_mapf import make_vec_env
+
+    replace: dict[str, Any] = {}
+    if config.curriculum.enabled:
+        first = CurriculumSchedule.from_config(config.curriculum).setting(0)
+        replace["map_name"] = first.map_name
+        if first.start_target_range is not None:
+            replace["start_target_range"] = first.start_target_range
+    return make_vec_env(
+        "mapf_v0",
+        n_envs=config.train.n_envs,
+        seed=config.train.seed if seed is None else seed,
+        num_cpus=config.train.num_cpus,
+        monitor=True,
+        **config.env.env_kwargs(**replace),
+    )
+
+
+def build_model(config: ExperimentConfig, venv: Any) -> BaseAlgorithm:
+    """A fresh MADDPG/MATD3 model on ``venv`` as the config describes."""
+    cls = algorithm_class(config.algo.name)
+    policy: Any = config.algo.policy
+    if policy == "IndependentPolicy":
+        from sb3_mapf.training.baselines import IndependentPolicy
+
+        policy = IndependentPolicy
+    return cls(
+        policy,
+        venv,
+        seed=config.train.seed,
+        verbose=config.train.verbose,
+        device=config.algo.device,
+        **algo_kwargs(config.algo),
+    )
+
+
+def train(
+    config: ExperimentConfig,
+    run_dir: str | Path,
+    callbacks: list[BaseCallback] | None = None,
+) -> BaseAlgorithm:
+    """Train as the config says and write the run directory (see the module docstring).
+
+    :param config: the validated experiment config
+    :param run_dir: the run directory (created)
+    :param callbacks: extra SB3 callbacks (e.g. the tuner's pruning eval callback), run after ours
+    :return: the trained model (its env is closed)
+    """
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    save_config(config, run_dir / "config.yaml")
+    venv = make_training_env(config)
+    try:
+        model = build_model(config, venv)
+        model.set_logger(configure(str(run_dir), list(config.train.loggers)))
+        ours: list[BaseCallback] = []
+        curriculum = None
+        if config.curriculum.enabled:
+            curriculum = CurriculumCallback(config.curriculum, verbose=config.train.verbose)
+            ours.append(curriculum)
+        if config.train.checkpoint_freq:
+            stateful = {"curriculum": curriculum} if curriculum is not None else {}
+            ours.append(CheckpointCallback(config.train.checkpoint_freq, run_dir / "checkpoints", stateful))
+        start = time.perf_counter()
+        model.learn(
+            total_timesteps=config.train.total_timesteps,
+            callback=CallbackList(ours + list(callbacks or [])),
+            log_interval=config.train.log_interval,
+            progress_bar=config.train.progress_bar,
+        )
+        wall = time.perf_counter() - start
+        model.save(run_dir / "model.zip")
+        info = {"num_timesteps": int(model.num_timesteps), "wall_time_s": round(wall, 2)}
+        if curriculum is not None:
+            (run_dir / "curriculum.json").write_text(json.dumps(curriculum.state_dict()))
+            info["curriculum"] = curriculum.state_dict()
+        (run_dir / "train_info.json").write_text(json.dumps(info, indent=1))
+    finally:
+        venv.close()
+    return model
+
+
+def eval_env_kwargs(config: ExperimentConfig) -> dict[str, Any]:
+    """Env arguments for evaluation: the training env's, without map/team size, with the eval range."""
+    kwargs = config.env.env_kwargs()
+    kwargs.pop("map_name")
+    kwargs.pop("n_agents")
+    if config.eval.start_target_range is not None:
+        kwargs["start_target_range"] = tuple(config.eval.start_target_range)
+    return kwargs
+
+
+def run_experiment(config: ExperimentConfig, run_dir: str | Path) -> dict[str, Any]:
+    """``sb3-mapf train``: :func:`train`, then the final evaluation and picture if the config enables them.
+
+    :return: paths of what was written (``model``, the eval tables, ``picture``) and the eval result
+    """
+    from sb3_mapf.training.evaluation import evaluate
+    from sb3_mapf.training.plots import render_trajectory
+
+    run_dir = Path(run_dir)
+    model = train(config, run_dir)
+    out: dict[str, Any] = {"model": run_dir / "model.zip"}
+    if config.eval.enabled:
+        result = evaluate(
+            model,
+            maps=config.eval.maps,
+            n_agents=config.eval.agents,
+            episodes=config.eval.episodes,
+            seed=config.eval.seed,
+            deterministic=config.eval.deterministic,
+            method=config.algo.name,
+            **eval_env_kwargs(config),
+        )
+        out.update(result.write(run_dir, stem="eval"))
+        out["result"] = result
+    if config.render.enabled:
+        kwargs = eval_env_kwargs(config)
+        out["picture"] = render_trajectory(
+            model,
+            run_dir / config.render.out,
+            map_name=config.render.map_name,
+            n_agents=config.render.n_agents,
+            seed=config.render.seed,
+            **kwargs,
+        )
+    return out
