@@ -1,0 +1,93 @@
+"""The reward of Eq. 19 (paper Table 2).
+
+``r_i = s1 * exp(-k1 * d_goal) + s2 * c_i - exp(-k2 * g_min) + r_dir + r_stop`` with
+
+- ``d_goal``: distance from the agent's centre to its target centre in **metres**
+  (cells x ``cell_size``, 0.1 m per cell): with ``k1 = 10`` the goal term is worth 37 %
+  of ``s1`` one cell away and fades within a few cells;
+- ``c_i``: the agent's collisions so far in the episode (agent and wall, cumulative, so
+  repeated collisions cost more and more);
+- ``g_min``: the smallest surface-to-surface gap in **centimetres** between the agent's disc
+  and any other disc or the nearest wall cell (within the 9x9 window); with ``k2 = 0.2``
+  the repulsion is 1 when touching, 0.14 one cell (10 cm) away;
+- ``r_dir = -k3`` when the agent took the expert's action (the one in its observation),
+  else ``-k4``;
+- ``r_stop = -k5`` when the agent chose action 0 (stop) while **not** on its target
+  (stopping on the target is what it should do, so it is not punished there).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import astuple, dataclass, fields
+
+import numpy as np
+
+REWARD_TERMS: tuple[str, ...] = ("goal", "collision", "collision_force", "dir", "stop")
+
+
+@dataclass(frozen=True)
+class RewardWeights:
+    """The seven weights of Eq. 19 (defaults from the paper); what Optuna tunes.
+
+    :param k1: goal-distance decay, 1/m
+    :param k2: clearance decay of the collision force, 1/cm
+    :param k3: cost of following the expert
+    :param k4: cost of not following the expert
+    :param k5: cost of stopping off target
+    :param s1: scale of the goal term
+    :param s2: scale of the cumulative collision count (negative: a penalty)
+    """
+
+    k1: float = 10.0
+    k2: float = 0.2
+    k3: float = 0.2
+    k4: float = 0.4
+    k5: float = 0.8
+    s1: float = 5.0
+    s2: float = -0.2
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+                raise TypeError(f"RewardWeights.{f.name} must be a real number, got {value!r}")
+            if not math.isfinite(float(value)):
+                raise ValueError(f"RewardWeights.{f.name} must be finite, got {value!r}")
+            object.__setattr__(self, f.name, float(value))
+
+    def as_dict(self) -> dict[str, float]:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    def as_tuple(self) -> tuple[float, ...]:
+        return astuple(self)
+
+
+def reward_terms(
+    weights: RewardWeights,
+    dist_to_target: np.ndarray,
+    collisions_so_far: np.ndarray,
+    min_gap: np.ndarray,
+    actions: np.ndarray,
+    expert_actions: np.ndarray,
+    on_target_before: np.ndarray,
+    cell_size: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The five weighted terms of Eq. 19 for all agents; they sum to the reward.
+
+    :param dist_to_target: ``(N,)`` centre-to-target distance, cells (after the step)
+    :param collisions_so_far: ``(N,)`` cumulative collision count including this step
+    :param min_gap: ``(N,)`` smallest clearance to another disc or wall, cells (``inf`` = none near)
+    :param actions: ``(N,)`` actions taken
+    :param expert_actions: ``(N,)`` expert actions the agents observed before acting
+    :param on_target_before: ``(N,)`` on-target flags when the action was chosen
+    :param cell_size: metres per cell
+    :return: ``goal, collision, collision_force, dir, stop`` arrays
+    """
+    goal = weights.s1 * np.exp(-weights.k1 * (dist_to_target * cell_size))
+    collision = weights.s2 * collisions_so_far
+    gap_cm = np.maximum(min_gap, 0.0) * (cell_size * 100.0)
+    force = -np.exp(-weights.k2 * gap_cm)
+    direction = np.where(actions == expert_actions, -weights.k3, -weights.k4)
+    stop = np.where((actions == 0) & ~on_target_before, -weights.k5, 0.0)
+    return goal, collision, force, direction, stop
