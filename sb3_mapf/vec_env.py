@@ -258,7 +258,8 @@ class MultiAgentVecEnv(VecEnvWrapper):
         return obs
 
     def step_wait(self) -> VecEnvStepReturn:
-        return self.venv.step_wait()
+        obs, rewards, dones, infos = self.venv.step_wait()
+        return obs, rewards, np.asarray(dones, dtype=bool), infos  # SuperSuit gives uint8 with workers
 
     def seed(self, seed: int | None = None) -> Sequence[int | None]:
         """Seed every copy: copy ``c`` is reset with ``seed + c`` at the next :meth:`reset`.
