@@ -13,6 +13,9 @@ beating, the next worker that asks for a trial marks it failed, and
 
 from __future__ import annotations
 
+import importlib.util
+import random
+import time
 import warnings
 from pathlib import Path
 
@@ -32,6 +35,7 @@ except ImportError:  # pragma: no cover - older Optuna
 RDB_SCHEMES = ("postgresql", "postgres", "mysql", "sqlite")
 DEFAULT_STUDIES_DIR = Path("runs") / "tune"
 JOURNAL_FILE = "journal.log"
+_OPEN_ATTEMPTS = 5
 
 
 class StorageError(ValueError):
@@ -73,29 +77,62 @@ def resolve_storage(
         path = default_journal_path(study_name, studies_dir)
         return _journal(path), str(path)
     if is_rdb_url(storage):
-        try:
-            with warnings.catch_warnings():
-                # Heartbeats and the retry callback are marked experimental; they are what we want.
-                warnings.simplefilter("ignore", ExperimentalWarning)
-                rdb = RDBStorage(
-                    storage,
-                    heartbeat_interval=heartbeat_interval,
-                    grace_period=grace_period,
-                    **{_STALE_ARGUMENT: _RetryCallback(max_retry=max_retry)},
-                )
-        except ImportError as error:
-            raise StorageError(
-                f"storage {describe_url(storage)!r}: missing database driver ({error})"
-            ) from None
-        except Exception as error:  # sqlalchemy.exc.OperationalError and friends
-            raise StorageError(f"cannot open storage {describe_url(storage)!r}: {error}") from None
-        return rdb, describe_url(storage)
+        url = database_url(storage)
+        return _open_rdb(url, heartbeat_interval, grace_period, max_retry), describe_url(storage)
     if "://" in storage:
         raise StorageError(
             f"storage {storage!r}: unsupported URL scheme; use a journal file path or one of "
             f"{', '.join(s + '://' for s in RDB_SCHEMES)}"
         )
     return _journal(Path(storage)), storage
+
+
+def database_url(url: str) -> str:
+    """Name a PostgreSQL driver that is installed when the URL names none.
+
+    SQLAlchemy 2.1 maps a bare ``postgresql://`` to psycopg 3, while psycopg2 is at least
+    as common; take whichever is installed (psycopg 3 first), and accept ``postgres://``
+    (Heroku style), which SQLAlchemy rejects.
+
+    :param url: a database URL
+    :return: the URL with an explicit driver for PostgreSQL, unchanged otherwise
+    """
+    scheme, rest = url.split("://", 1)
+    if scheme.lower() not in ("postgresql", "postgres"):
+        return url
+    for module, driver in (("psycopg", "psycopg"), ("psycopg2", "psycopg2")):
+        if importlib.util.find_spec(module) is not None:
+            return f"postgresql+{driver}://{rest}"
+    raise StorageError(
+        f"storage {describe_url(url)!r} needs a PostgreSQL driver: "
+        "pip install 'psycopg[binary]' or psycopg2-binary"
+    )
+
+
+def _open_rdb(url: str, heartbeat_interval: int, grace_period: int | None, max_retry: int) -> RDBStorage:
+    # Workers started together on an empty database race to create Optuna's tables and
+    # enum types (CREATE TYPE ... fails with a unique violation in all but one); the
+    # losers find the schema there on a second try.
+    error: Exception | None = None
+    for attempt in range(_OPEN_ATTEMPTS):
+        try:
+            with warnings.catch_warnings():
+                # Heartbeats and the retry callback are marked experimental; they are what we want.
+                warnings.simplefilter("ignore", ExperimentalWarning)
+                return RDBStorage(
+                    url,
+                    heartbeat_interval=heartbeat_interval,
+                    grace_period=grace_period,
+                    **{_STALE_ARGUMENT: _RetryCallback(max_retry=max_retry)},
+                )
+        except ImportError as missing:
+            raise StorageError(
+                f"storage {describe_url(url)!r}: missing database driver ({missing})"
+            ) from None
+        except Exception as failure:  # sqlalchemy.exc.OperationalError, IntegrityError, ...
+            error = failure
+            time.sleep(0.2 * (attempt + 1) + random.random() * 0.2)
+    raise StorageError(f"cannot open storage {describe_url(url)!r}: {error}")
 
 
 def _journal(path: Path) -> JournalStorage:

@@ -181,7 +181,7 @@ def _initialise(study: optuna.Study, settings: StudySettings) -> None:
     study.set_user_attr("created_at", time.strftime("%Y-%m-%dT%H:%M:%S%z"))
     if not study.trials:
         for params in settings.enqueue:
-            study.enqueue_trial(params, user_attrs={"enqueued": True})
+            study.enqueue_trial(params, user_attrs={"enqueued": True}, skip_if_exists=True)
 
 
 class _FailureLimit:
