@@ -53,7 +53,7 @@ def distance_to_paper(trial: optuna.Trial) -> float:
 
 def fails_on_request(trial: optuna.Trial) -> float:
     """Raise for mode 1, return NaN for mode 2, a number otherwise."""
-    mode = trial.suggest_int("mode", 0, 2)
+    mode = trial.suggest_int("mode", 0, 3)
     if mode == 1:
         raise RuntimeError("simulated crash in training")
     return float("nan") if mode == 2 else 1.0
@@ -233,7 +233,7 @@ def test_same_seed_same_study_state_samples_the_same(tmp_path: Path) -> None:
 
 
 def test_failing_trials_do_not_stop_the_study(tmp_path: Path) -> None:
-    settings = _settings(tmp_path, n_trials=4, enqueue=({"mode": 0}, {"mode": 1}, {"mode": 2}, {"mode": 0}))
+    settings = _settings(tmp_path, n_trials=4, enqueue=({"mode": 0}, {"mode": 1}, {"mode": 2}, {"mode": 3}))
     study = run_study(settings, fails_on_request)
     states = [t.state for t in study.trials]
     assert states == [TrialState.COMPLETE, TrialState.FAIL, TrialState.FAIL, TrialState.COMPLETE]
