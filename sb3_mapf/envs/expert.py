@@ -10,12 +10,12 @@ on the same map reuse them.
 
 from __future__ import annotations
 
-import heapq
 from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
 
+from sb3_mapf.envs import _kernels
 from sb3_mapf.envs.actions import ACTION_OFFSETS, ACTION_STEP_COST, N_ACTIONS
 from sb3_mapf.envs.maps import GridMap
 
@@ -61,24 +61,8 @@ def distance_field(grid_map: GridMap, target: tuple[int, int]) -> np.ndarray:
             f"target cell {(col, row)} is blocked or outside the {grid_map.width}x{grid_map.height} map"
         )
     allowed = allowed_moves(grid_map)
-    h, w = grid_map.height, grid_map.width
-    dist = np.full((h, w), np.inf)
-    dist[row, col] = 0.0
-    heap = [(0.0, row, col)]
-    offsets = [(a, int(ACTION_OFFSETS[a][0]), int(ACTION_OFFSETS[a][1]), float(ACTION_STEP_COST[a])) for a in range(1, N_ACTIONS)]
-    done = np.zeros((h, w), dtype=bool)
-    while heap:
-        d, r, c = heapq.heappop(heap)
-        if done[r, c]:
-            continue
-        done[r, c] = True
-        for a, dx, dy, cost in offsets:
-            if allowed[a, r, c]:
-                rr, cc = r + dy, c + dx
-                nd = d + cost
-                if nd < dist[rr, cc]:
-                    dist[rr, cc] = nd
-                    heapq.heappush(heap, (nd, rr, cc))
+    dist = np.full((grid_map.height, grid_map.width), np.inf)
+    _kernels.dijkstra(allowed, ACTION_OFFSETS, ACTION_STEP_COST, row, col, dist)
     return dist
 
 

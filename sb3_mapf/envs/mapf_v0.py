@@ -18,12 +18,13 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec, parallel_to_aec_wrapper
 
+from sb3_mapf.envs import _kernels as kernels
 from sb3_mapf.envs.actions import N_ACTIONS
 from sb3_mapf.envs.expert import target_field
 from sb3_mapf.envs.maps import GridMap, get_map
 from sb3_mapf.envs.observation import OBS_LAYOUT, OBS_SIZE, PERSONAL_SIZE, build_observations
 from sb3_mapf.envs.rendering import HumanViewer, Trajectory, render_rgb, save_trajectory_png
-from sb3_mapf.envs.rewards import REWARD_TERMS, RewardWeights, reward_terms
+from sb3_mapf.envs.rewards import REWARD_TERMS, RewardWeights
 from sb3_mapf.envs.world import World
 
 #: Reset options understood by ``reset(options=...)``.
@@ -78,7 +79,12 @@ class MAPFParallelEnv(ParallelEnv):
     :param render_mode: ``None``, ``"rgb_array"`` or ``"human"``
     """
 
-    metadata = {"name": "mapf_v0", "render_modes": ["human", "rgb_array"], "render_fps": 10, "is_parallelizable": True}
+    metadata = {
+        "name": "mapf_v0",
+        "render_modes": ["human", "rgb_array"],
+        "render_fps": 10,
+        "is_parallelizable": True,
+    }
 
     def __init__(
         self,
@@ -113,12 +119,10 @@ class MAPFParallelEnv(ParallelEnv):
         for name, value in (("dt", dt), ("cell_size", cell_size)):
             if not isinstance(value, (int, float, np.floating, np.integer)) or not (0 < value < math.inf):
                 raise ValueError(f"{name} must be a positive finite number, got {value!r}")
-        if reward_weights is None:
-            reward_weights = RewardWeights()
-        if not isinstance(reward_weights, RewardWeights):
-            raise TypeError(f"reward_weights must be a RewardWeights, got {type(reward_weights).__name__}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
+            raise ValueError(
+                f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}"
+            )
 
         self.n_agents = int(n_agents)
         self.max_steps = int(max_steps)
@@ -145,7 +149,9 @@ class MAPFParallelEnv(ParallelEnv):
         self.world = World(grid_map, self.n_agents, self.max_speed, self.agent_radius, self.goal_tolerance)
         self._scenario = None if scenario is None else self._check_scenario(scenario, grid_map)
         if self._scenario is None:
-            self._place(grid_map, self._start_target_range, np.random.default_rng(0))  # fail now, not at reset
+            self._place(
+                grid_map, self._start_target_range, np.random.default_rng(0)
+            )  # fail now, not at reset
         self._rng = np.random.default_rng()
         self._pending: dict[str, Any] = {}
         self._viewer: HumanViewer | None = HumanViewer() if render_mode == "human" else None
@@ -163,6 +169,20 @@ class MAPFParallelEnv(ParallelEnv):
             return self._act_spaces[agent]
         except KeyError:
             raise ValueError(f"unknown agent {agent!r}; agents are {self.possible_agents}") from None
+
+    @property
+    def reward_weights(self) -> RewardWeights:
+        """The Eq. 19 weights; assigning a new :class:`RewardWeights` takes effect at the next step."""
+        return self._reward_weights
+
+    @reward_weights.setter
+    def reward_weights(self, value: RewardWeights | None) -> None:
+        if value is None:
+            value = RewardWeights()
+        if not isinstance(value, RewardWeights):
+            raise TypeError(f"reward_weights must be a RewardWeights, got {type(value).__name__}")
+        self._reward_weights = value
+        self._weights = np.array(value.as_tuple(), dtype=np.float64)
 
     @property
     def grid_map(self) -> GridMap:
@@ -183,9 +203,13 @@ class MAPFParallelEnv(ParallelEnv):
                 f"in connected regions), got n_agents={self.n_agents}"
             )
 
-    def _check_scenario(self, scenario: Mapping[str, Sequence], grid_map: GridMap) -> tuple[np.ndarray, np.ndarray]:
+    def _check_scenario(
+        self, scenario: Mapping[str, Sequence], grid_map: GridMap
+    ) -> tuple[np.ndarray, np.ndarray]:
         if not isinstance(scenario, Mapping) or set(scenario) != {"starts", "targets"}:
-            raise ValueError(f"scenario must be a dict with exactly the keys 'starts' and 'targets', got {scenario!r}")
+            raise ValueError(
+                f"scenario must be a dict with exactly the keys 'starts' and 'targets', got {scenario!r}"
+            )
         arrays = []
         for key in ("starts", "targets"):
             try:
@@ -207,13 +231,15 @@ class MAPFParallelEnv(ParallelEnv):
                 raise ValueError(f"scenario[{key!r}] cells must be distinct, got {arr.tolist()}")
             arrays.append(arr.astype(np.int64))
         labels = grid_map.components()
-        for i, (s, t) in enumerate(zip(*arrays)):
+        for i, (s, t) in enumerate(zip(*arrays, strict=True)):
             if labels[s[1], s[0]] != labels[t[1], t[0]]:
                 raise ValueError(f"scenario: agent_{i} cannot reach its target {tuple(t)} from {tuple(s)}")
         return arrays[0], arrays[1]
 
     def configure(
-        self, map_name: str | os.PathLike | GridMap | None = None, start_target_range: tuple[float, float] | None = None
+        self,
+        map_name: str | os.PathLike | GridMap | None = None,
+        start_target_range: tuple[float, float] | None = None,
     ) -> None:
         """Change the map and/or the start–target range from the next ``reset`` on.
 
@@ -221,7 +247,9 @@ class MAPFParallelEnv(ParallelEnv):
         calls this through ``venv.env_method("configure", ...)``.
         """
         grid_map = get_map(map_name) if map_name is not None else self.world.grid_map
-        rng_range = _check_range(start_target_range) if start_target_range is not None else self._start_target_range
+        rng_range = (
+            _check_range(start_target_range) if start_target_range is not None else self._start_target_range
+        )
         self._check_capacity(grid_map)
         if self._scenario is not None and map_name is not None:
             self._check_scenario({"starts": self._scenario[0], "targets": self._scenario[1]}, grid_map)
@@ -260,8 +288,8 @@ class MAPFParallelEnv(ParallelEnv):
                     break
             else:
                 raise ValueError(
-                    f"cannot place agent_{i} on map {grid_map.name!r} with start_target_range={rng_range}: no free "
-                    f"start cell at path length in [{max(lo, 1.0)}, {hi}] from a free target after "
+                    f"cannot place agent_{i} on map {grid_map.name!r} with start_target_range={rng_range}: "
+                    f"no free start cell at path length in [{max(lo, 1.0)}, {hi}] from a free target after "
                     f"{_PLACEMENT_TRIES} tries; widen the range or use fewer agents"
                 )
         return np.array(starts, dtype=np.int64), np.array(targets, dtype=np.int64)
@@ -272,7 +300,10 @@ class MAPFParallelEnv(ParallelEnv):
         if options:
             unknown = sorted(set(options) - set(RESET_OPTIONS))
             if unknown:
-                warnings.warn(f"mapf_v0.reset ignores unknown options {unknown}; known: {list(RESET_OPTIONS)}", stacklevel=2)
+                warnings.warn(
+                    f"mapf_v0.reset ignores unknown options {unknown}; known: {list(RESET_OPTIONS)}",
+                    stacklevel=2,
+                )
             if "map_name" in options or "start_target_range" in options:
                 self.configure(options.get("map_name"), options.get("start_target_range"))
             if "scenario" in options:
@@ -299,7 +330,7 @@ class MAPFParallelEnv(ParallelEnv):
         self._shortest = world.path_to_go().tolist()
         self._expert = world.expert_actions()
         self._history = [world.pos.copy()]
-        obs = build_observations(world, self._expert)
+        obs, _ = build_observations(world, self._expert)
         zero_terms = dict.fromkeys(REWARD_TERMS, 0.0)
         infos = self._infos([dict(zero_terms) for _ in range(n)])
         return {a: obs[i] for i, a in enumerate(self.agents)}, infos
@@ -328,7 +359,9 @@ class MAPFParallelEnv(ParallelEnv):
     # ------------------------------------------------------------------ step
     def _parse_actions(self, actions: Mapping[str, Any]) -> np.ndarray:
         if not isinstance(actions, Mapping):
-            raise ValueError(f"actions must be a dict {{agent: int in [0, {N_ACTIONS - 1}]}}, got {type(actions).__name__}")
+            raise ValueError(
+                f"actions must be a dict {{agent: int in [0, {N_ACTIONS - 1}]}}, got {type(actions).__name__}"
+            )
         agents = self.agents
         try:
             acts = np.array([actions[a] for a in agents])
@@ -340,12 +373,15 @@ class MAPFParallelEnv(ParallelEnv):
         if len(actions) != len(agents):
             unknown = sorted(str(a) for a in actions if a not in self._agent_index)
             raise ValueError(f"actions for unknown agents {unknown}; agents are {agents}")
-        if acts.shape != (len(agents),) or acts.dtype.kind not in "iu":
+        if acts.dtype.kind not in "iu" or acts.shape != (len(agents),):
             acts = np.array([self._check_one(a, actions[a]) for a in agents], dtype=np.int64)
-        bad = (acts < 0) | (acts >= N_ACTIONS)
-        if bad.any():
-            i = int(np.argmax(bad))
-            raise ValueError(f"action for {agents[i]} must be an integer in [0, {N_ACTIONS - 1}], got {acts[i]}")
+        elif acts.dtype != np.int64:
+            acts = acts.astype(np.int64)
+        i = kernels.first_bad_action(acts, N_ACTIONS)
+        if i >= 0:
+            raise ValueError(
+                f"action for {agents[i]} must be an integer in [0, {N_ACTIONS - 1}], got {acts[i]}"
+            )
         return acts
 
     @staticmethod
@@ -355,7 +391,8 @@ class MAPFParallelEnv(ParallelEnv):
             v = v.reshape(()).item() if v.dtype.kind in "iu" else v
         if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)):
             raise ValueError(
-                f"action for {agent} must be an integer in [0, {N_ACTIONS - 1}], got {value!r} ({type(value).__name__})"
+                f"action for {agent} must be an integer in [0, {N_ACTIONS - 1}], "
+                f"got {value!r} ({type(value).__name__})"
             )
         return int(v)
 
@@ -368,41 +405,41 @@ class MAPFParallelEnv(ParallelEnv):
         expert_before = self._expert
         world.step(acts)
         self._t += 1
-        self._coll_agents += world.agent_hit
-        self._coll_walls += world.wall_hit
-        self._path_length += np.hypot(world.vel[:, 0], world.vel[:, 1])
-        on = world.on_target
-        arrived = on & np.isinf(self._time_to_target)
-        if arrived.any():
-            self._time_to_target[arrived] = self._t * self.dt
         self._expert = world.expert_actions()
+        obs, min_gap = build_observations(world, self._expert)
         self._history.append(world.pos)
-        obs = build_observations(world, self._expert)
-
-        gap = world.wall_clearance()
-        if self.n_agents > 1:
-            pair_gap = world.pair_dist - 2.0 * self.agent_radius
-            pair_gap[world._eye] = np.inf
-            gap = np.minimum(gap, pair_gap.min(axis=1))
-        terms = reward_terms(
-            self.reward_weights,
-            world.target_dist,
-            self._coll_agents + self._coll_walls,
-            gap,
+        n = self.n_agents
+        terms = np.empty((n, len(REWARD_TERMS)))
+        total = np.empty(n)
+        n_on = kernels.account(
+            world.pos,
+            world.vel,
+            world.target_cells,
+            world.wall_hit,
+            world.agent_hit,
+            world.on_target,
+            self._t * self.dt,
+            self._coll_agents,
+            self._coll_walls,
+            self._path_length,
+            self._time_to_target,
+            min_gap,
             acts,
             expert_before,
             on_before,
+            self._weights,
             self.cell_size,
+            terms,
+            total,
         )
-        stacked = np.stack(terms, axis=1)
-        reward = stacked.sum(axis=1).tolist()
-        term_rows = [dict(zip(REWARD_TERMS, row)) for row in stacked.tolist()]
+        reward = total.tolist()
+        term_rows = [dict(zip(REWARD_TERMS, row, strict=True)) for row in terms.tolist()]
 
-        terminated = bool(on.all())
+        terminated = n_on == n
         truncated = (not terminated) and self._t >= self.max_steps
         agents = self.agents
         obs_d = {a: obs[i] for i, a in enumerate(agents)}
-        rew_d = dict(zip(agents, reward))
+        rew_d = dict(zip(agents, reward, strict=True))
         term_d = dict.fromkeys(agents, terminated)
         trunc_d = dict.fromkeys(agents, truncated)
         infos = self._infos(term_rows)
@@ -418,7 +455,11 @@ class MAPFParallelEnv(ParallelEnv):
         if not hasattr(self, "_history"):
             raise RuntimeError("mapf_v0: no episode yet; call reset()")
         return Trajectory(
-            self.world.grid_map, np.stack(self._history), self.world.target_pos.copy(), self.agent_radius, self.goal_tolerance
+            self.world.grid_map,
+            np.stack(self._history),
+            self.world.target_pos.copy(),
+            self.agent_radius,
+            self.goal_tolerance,
         )
 
     def save_trajectory_png(self, path: str | os.PathLike, title: str | None = None):
@@ -427,7 +468,9 @@ class MAPFParallelEnv(ParallelEnv):
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:
-            warnings.warn("mapf_v0.render() called with render_mode=None; pass render_mode='rgb_array'", stacklevel=2)
+            warnings.warn(
+                "mapf_v0.render() called with render_mode=None; pass render_mode='rgb_array'", stacklevel=2
+            )
             return None
         frame = render_rgb(self.trajectory())
         if self.render_mode == "human":

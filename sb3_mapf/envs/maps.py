@@ -95,7 +95,7 @@ class GridMap:
         if "components" not in self._cache:
             labels = np.full(self.blocked.shape, -1, dtype=np.int32)
             current = 0
-            for row, col in zip(*np.nonzero(~self.blocked)):
+            for row, col in zip(*np.nonzero(~self.blocked), strict=True):
                 if labels[row, col] >= 0:
                     continue
                 labels[row, col] = current
@@ -160,14 +160,17 @@ def parse_map(text: str, source: str = "<string>", name: str | None = None) -> G
         try:
             dims[key] = int(header[key])
         except ValueError:
-            raise MapFormatError(f"{source}: '{key}' must be a positive integer, got {header[key]!r}") from None
+            raise MapFormatError(
+                f"{source}: '{key}' must be a positive integer, got {header[key]!r}"
+            ) from None
         if dims[key] < 1:
             raise MapFormatError(f"{source}: '{key}' must be a positive integer, got {dims[key]}")
     height, width = dims["height"], dims["width"]
     grid_lines = lines[line_no : line_no + height]
     if len(grid_lines) < height:
         raise MapFormatError(
-            f"{source}, line {line_no + len(grid_lines) + 1}: expected {height} grid rows, file has {len(grid_lines)}"
+            f"{source}, line {line_no + len(grid_lines) + 1}: expected {height} grid rows, "
+            f"file has {len(grid_lines)}"
         )
     for extra_no, extra in enumerate(lines[line_no + height :], start=line_no + height + 1):
         if extra.strip():

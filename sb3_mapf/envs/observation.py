@@ -35,8 +35,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from sb3_mapf.envs.actions import ACTION_DIRECTIONS, N_ACTIONS
-from sb3_mapf.envs.world import RAY_CAP, WINDOW_RADIUS, WINDOW_SIZE, World
+from sb3_mapf.envs import _kernels
+from sb3_mapf.envs.actions import ACTION_DIRECTIONS
+from sb3_mapf.envs.world import WINDOW_RADIUS, WINDOW_SIZE, World
 
 PERSONAL_SIZE = 36
 LATTICE_CHANNELS = 3
@@ -65,79 +66,41 @@ OBS_LAYOUT = ObsLayout(
     lattice_shape=(LATTICE_CHANNELS, WINDOW_SIZE, WINDOW_SIZE),
 )
 
-_CH_AGENTS = PERSONAL_SIZE + LATTICE_CELLS
-_CH_TARGET = PERSONAL_SIZE + 2 * LATTICE_CELLS
-_ONE_HOT = np.eye(N_ACTIONS)
+_DIRECTIONS = np.ascontiguousarray(ACTION_DIRECTIONS)
 
 
-def build_observations(world: World, expert: np.ndarray) -> np.ndarray:
-    """Observations of all agents, ``(N, 279)`` float32 (a fresh array each call).
+def build_observations(world: World, expert: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Observations of all agents and their clearances (fresh arrays each call).
 
     :param world: the world after the step (or reset)
-    :param expert: ``(N,)`` expert actions at the current positions
+    :param expert: ``(N,)`` int64 expert actions at the current positions
+    :return: ``obs`` ``(N, 279)`` float32 and ``min_gap`` ``(N,)``: the smallest surface-to-surface
+        gap (cells) between each disc and another disc or a blocked cell / the border within the
+        9x9 window (``inf`` when there is none), which the collision-force reward uses
     """
     n = world.n_agents
     tables = world.tables
-    diag = tables.diag
-    speed = world.max_speed
-    cells = world.cells
-    col, row = cells[:, 0], cells[:, 1]
-    obs = np.zeros((n, OBS_SIZE), dtype=np.float32)
-
-    personal = np.empty((n, PERSONAL_SIZE))
-    personal[:, 0:2] = world.pos / tables.size
-    personal[:, 2:4] = world.vel / speed
-    personal[:, 4:6] = world.to_target / diag
-    personal[:, 6] = world.target_dist / diag
-    personal[:, 7:16] = _ONE_HOT[expert]
-    personal[:, 16] = world.path_to_go() / diag
-    personal[:, 17:19] = ACTION_DIRECTIONS[world.last_action]
-    personal[:, 19] = world.on_target
-    personal[:, 20:28] = world.ray_distances() / RAY_CAP
-    personal[:, 28:36] = ABSENT_NEIGHBOUR * 2
-    if n > 1:
-        delta = world.pair_delta
-        visible = (np.abs(delta) < NEIGHBOUR_RANGE).all(axis=2)
-        visible[world._eye] = False
-        if visible.any():
-            dist = np.where(visible, world.pair_dist, np.inf)
-            order = np.argsort(dist, axis=1, kind="stable")[:, :2]
-            for k in range(min(2, n - 1)):
-                j = order[:, k]
-                seen = visible[world._arange, j]
-                if seen.any():
-                    i = np.nonzero(seen)[0]
-                    jj = j[i]
-                    base = 28 + 4 * k
-                    personal[i, base : base + 2] = delta[i, jj] / NEIGHBOUR_RANGE
-                    personal[i, base + 2 : base + 4] = (world.vel[jj] - world.vel[i]) / speed
-    obs[:, :PERSONAL_SIZE] = personal
-
-    # Lattice channel 0: obstacles, straight from the per-cell window table.
-    obs[:, PERSONAL_SIZE:_CH_AGENTS] = tables.windows[row, col]
-    r = WINDOW_RADIUS
-    # Channel 1: other agents' cells.
-    if n > 1:
-        cd = cells[None, :, :] - cells[:, None, :]  # [i, j] = cell_j - cell_i
-        inwin = (np.abs(cd) <= r).all(axis=2)
-        inwin[world._eye] = False
-        ii, jj = np.nonzero(inwin)
-        if len(ii):
-            obs[ii, _CH_AGENTS + (cd[ii, jj, 1] + r) * WINDOW_SIZE + cd[ii, jj, 0] + r] = 1.0
-    # Channel 2: expert path (0.5) then own target (1.0, projected onto the border).
-    width = world.grid_map.width
-    path = world.field_path[world._arange, row * width + col]  # (N, K) flat cells
-    dr = path // width - row[:, None]
-    dc = path % width - col[:, None]
-    inside = (np.abs(dr) <= r) & (np.abs(dc) <= r)
-    pi, pk = np.nonzero(inside)
-    obs[pi, _CH_TARGET + (dr[pi, pk] + r) * WINDOW_SIZE + dc[pi, pk] + r] = 0.5
-    toff = world.target_cells - cells
-    reach = np.abs(toff).max(axis=1)
-    far = reach > r
-    if far.any():
-        scaled = np.rint(toff[far] * (r / reach[far])[:, None]).astype(np.intp)
-        toff = toff.copy()
-        toff[far] = scaled
-    obs[world._arange, _CH_TARGET + (toff[:, 1] + r) * WINDOW_SIZE + toff[:, 0] + r] = 1.0
-    return obs
+    obs = np.empty((n, OBS_SIZE), dtype=np.float32)
+    min_gap = np.empty(n)
+    _kernels.observe(
+        world.pos,
+        world.vel,
+        world.last_action,
+        world.target_cells,
+        world.on_target,
+        expert,
+        world.field_dist,
+        world.field_path,
+        tables.windows,
+        tables.win_dx,
+        tables.win_dy,
+        tables.ray_runs,
+        _DIRECTIONS,
+        tables.size,
+        tables.diag,
+        world.max_speed,
+        world.radius,
+        obs,
+        min_gap,
+    )
+    return obs, min_gap

@@ -76,7 +76,9 @@ def _draw(ax, traj: Trajectory, current: np.ndarray | None, paths: bool) -> None
             ax.plot(traj.positions[:, i, 0], traj.positions[:, i, 1], ":", color=colour, lw=1.5)
             ax.add_patch(Circle(tuple(traj.positions[0, i]), traj.agent_radius, color=colour, lw=0))
         if current is not None:
-            ax.add_patch(Circle(tuple(current[i]), traj.agent_radius, facecolor=colour, edgecolor="black", lw=1.0))
+            ax.add_patch(
+                Circle(tuple(current[i]), traj.agent_radius, facecolor=colour, edgecolor="black", lw=1.0)
+            )
 
 
 def render_rgb(traj: Trajectory, dpi: int = 60) -> np.ndarray:
@@ -94,7 +96,9 @@ def render_rgb(traj: Trajectory, dpi: int = 60) -> np.ndarray:
     return np.asarray(canvas.buffer_rgba())[:, :, :3].copy()
 
 
-def save_trajectory_png(traj: Trajectory, path: str | os.PathLike, title: str | None = None, dpi: int = 120) -> Path:
+def save_trajectory_png(
+    traj: Trajectory, path: str | os.PathLike, title: str | None = None, dpi: int = 120
+) -> Path:
     """Save an episode picture in the paper's style.
 
     Dotted path per agent, solid disc at the start, semi-transparent disc at the target,
@@ -109,7 +113,9 @@ def save_trajectory_png(traj: Trajectory, path: str | os.PathLike, title: str | 
     from matplotlib.figure import Figure
 
     if not isinstance(traj, Trajectory):
-        raise TypeError(f"save_trajectory_png needs a Trajectory (env.trajectory()), got {type(traj).__name__}")
+        raise TypeError(
+            f"save_trajectory_png needs a Trajectory (env.trajectory()), got {type(traj).__name__}"
+        )
     gm = traj.grid_map
     scale = 6.0 / max(gm.width, gm.height)
     fig = Figure(figsize=(gm.width * scale + 0.8, gm.height * scale + 0.8), dpi=dpi)

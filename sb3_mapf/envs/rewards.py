@@ -14,6 +14,10 @@
   else ``-k4``;
 - ``r_stop = -k5`` when the agent chose action 0 (stop) while **not** on its target
   (stopping on the target is what it should do, so it is not punished there).
+
+The env computes the terms in ``_kernels.account``; ``infos[agent]["reward_terms"]`` holds
+the five *weighted* terms (``goal = s1 * exp(...)``, ``collision = s2 * c_i``, ...), which
+sum to the agent's reward.
 """
 
 from __future__ import annotations
@@ -61,33 +65,3 @@ class RewardWeights:
 
     def as_tuple(self) -> tuple[float, ...]:
         return astuple(self)
-
-
-def reward_terms(
-    weights: RewardWeights,
-    dist_to_target: np.ndarray,
-    collisions_so_far: np.ndarray,
-    min_gap: np.ndarray,
-    actions: np.ndarray,
-    expert_actions: np.ndarray,
-    on_target_before: np.ndarray,
-    cell_size: float,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The five weighted terms of Eq. 19 for all agents; they sum to the reward.
-
-    :param dist_to_target: ``(N,)`` centre-to-target distance, cells (after the step)
-    :param collisions_so_far: ``(N,)`` cumulative collision count including this step
-    :param min_gap: ``(N,)`` smallest clearance to another disc or wall, cells (``inf`` = none near)
-    :param actions: ``(N,)`` actions taken
-    :param expert_actions: ``(N,)`` expert actions the agents observed before acting
-    :param on_target_before: ``(N,)`` on-target flags when the action was chosen
-    :param cell_size: metres per cell
-    :return: ``goal, collision, collision_force, dir, stop`` arrays
-    """
-    goal = weights.s1 * np.exp(-weights.k1 * (dist_to_target * cell_size))
-    collision = weights.s2 * collisions_so_far
-    gap_cm = np.maximum(min_gap, 0.0) * (cell_size * 100.0)
-    force = -np.exp(-weights.k2 * gap_cm)
-    direction = np.where(actions == expert_actions, -weights.k3, -weights.k4)
-    stop = np.where((actions == 0) & ~on_target_before, -weights.k5, 0.0)
-    return goal, collision, force, direction, stop

@@ -1,0 +1,388 @@
+"""Compiled inner loops of the world (numba).
+
+With 3-8 agents every numpy call costs more than the arithmetic it does, so the per-step
+work (physics, expert, observation, reward) runs as plain loops compiled by numba
+(``cache=True``: compiled once per machine, then loaded from ``__pycache__``). The
+semantics are documented in :mod:`sb3_mapf.envs.world`, :mod:`~sb3_mapf.envs.observation`
+and :mod:`~sb3_mapf.envs.rewards`.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+
+import numpy as np
+from numba import njit
+
+EPS = 1e-9
+SQRT2 = math.sqrt(2.0)
+# Observation indices (see observation.py for the table).
+_PERSONAL = 36
+_WIN = 9
+_WIN_R = 4
+_CELLS = 81
+_CH_OBST = _PERSONAL
+_CH_AGENTS = _PERSONAL + _CELLS
+_CH_TARGET = _PERSONAL + 2 * _CELLS
+_NEIGHBOUR_RANGE = 4.5
+_RAY_CAP = 4.0
+
+
+@njit(cache=True)
+def resolve_walls_one(x0, y0, dx, dy, padded, pad, r):
+    """Per-axis wall resolution of one square; returns ``(x1, y1, hit)``."""
+    hit = False
+    x1 = x0 + dx
+    if dx != 0.0:
+        row_lo = math.floor(y0 - r + EPS) + pad
+        row_hi = math.ceil(y0 + r - EPS) - 1 + pad
+        if dx > 0.0:
+            lead = math.ceil(x1 + r - EPS) - 1
+        else:
+            lead = math.floor(x1 - r + EPS)
+        if padded[row_lo, lead + pad] or padded[row_hi, lead + pad]:
+            hit = True
+            x1 = lead - r if dx > 0.0 else lead + 1.0 + r
+    y1 = y0 + dy
+    if dy != 0.0:
+        col_lo = math.floor(x1 - r + EPS) + pad
+        col_hi = math.ceil(x1 + r - EPS) - 1 + pad
+        if dy > 0.0:
+            lead = math.ceil(y1 + r - EPS) - 1
+        else:
+            lead = math.floor(y1 - r + EPS)
+        if padded[lead + pad, col_lo] or padded[lead + pad, col_hi]:
+            hit = True
+            y1 = lead - r if dy > 0.0 else lead + 1.0 + r
+    return x1, y1, hit
+
+
+@njit(cache=True)
+def resolve_walls(pos, delta, padded, pad, r, out, hit):
+    """:func:`resolve_walls_one` for every row of ``pos``/``delta`` (writes ``out``, ``hit``)."""
+    for i in range(pos.shape[0]):
+        x1, y1, h = resolve_walls_one(pos[i, 0], pos[i, 1], delta[i, 0], delta[i, 1], padded, pad, r)
+        out[i, 0] = x1
+        out[i, 1] = y1
+        hit[i] = h
+
+
+@njit(cache=True)
+def physics_step(
+    pos, actions, moves, padded, pad, r, target_cells, tol, new, vel, wall_hit, agent_hit, on_target
+):
+    """Walls per axis, then undo every move that makes two discs overlap (until none do).
+
+    Also writes the displacement ``vel`` and the on-target flags of the new positions.
+    """
+    n = pos.shape[0]
+    for i in range(n):
+        a = actions[i]
+        x1, y1, h = resolve_walls_one(pos[i, 0], pos[i, 1], moves[a, 0], moves[a, 1], padded, pad, r)
+        new[i, 0] = x1
+        new[i, 1] = y1
+        wall_hit[i] = h
+        agent_hit[i] = False
+    limit = 4.0 * r * r - EPS
+    involved = np.zeros(n, dtype=np.bool_)
+    for _ in range(n):
+        found = False
+        involved[:] = False
+        for i in range(n):
+            for j in range(i + 1, n):
+                ddx = new[i, 0] - new[j, 0]
+                ddy = new[i, 1] - new[j, 1]
+                if ddx * ddx + ddy * ddy < limit:
+                    involved[i] = True
+                    involved[j] = True
+                    found = True
+        if not found:
+            break
+        for i in range(n):
+            if involved[i]:
+                new[i, 0] = pos[i, 0]
+                new[i, 1] = pos[i, 1]
+                agent_hit[i] = True
+    tol2 = tol * tol
+    for i in range(n):
+        vel[i, 0] = new[i, 0] - pos[i, 0]
+        vel[i, 1] = new[i, 1] - pos[i, 1]
+        tx = target_cells[i, 0] + 0.5 - new[i, 0]
+        ty = target_cells[i, 1] + 0.5 - new[i, 1]
+        on_target[i] = tx * tx + ty * ty <= tol2
+
+
+@njit(cache=True)
+def expert_actions(
+    pos, target_cells, on_target, field_action, field_nbr, offsets, moves, padded, pad, r, out
+):
+    """Expert action per agent (see ``World.expert_actions`` for the rule)."""
+    n = pos.shape[0]
+    for i in range(n):
+        if on_target[i]:
+            out[i] = 0
+            continue
+        x, y = pos[i, 0], pos[i, 1]
+        c = int(math.floor(x))
+        rw = int(math.floor(y))
+        a = field_action[i, rw, c]
+        _, _, hit = resolve_walls_one(x, y, moves[a, 0], moves[a, 1], padded, pad, r)
+        if hit or (c == target_cells[i, 0] and rw == target_cells[i, 1]):
+            best = np.inf
+            best_a = 0
+            for b in range(9):
+                x1, y1, _ = resolve_walls_one(x, y, moves[b, 0], moves[b, 1], padded, pad, r)
+                cc = int(math.floor(x1))
+                rr = int(math.floor(y1))
+                phi = np.inf
+                for k in range(9):
+                    nd = field_nbr[i, rr, cc, k]
+                    if nd < np.inf:
+                        v = math.hypot(x1 - (cc + 0.5 + offsets[k, 0]), y1 - (rr + 0.5 + offsets[k, 1])) + nd
+                        if v < phi:
+                            phi = v
+                if phi < best - 1e-12:
+                    best = phi
+                    best_a = b
+            a = best_a
+        out[i] = a
+
+
+@njit(cache=True)
+def wall_gap_one(x, y, c, rw, win_dx, win_dy, r):
+    """Gap from the disc at ``(x, y)`` (cell ``c, rw``) to the nearest blocked window cell; inf if none."""
+    fx = x - c
+    fy = y - rw
+    best = np.inf
+    for k in range(_CELLS):
+        ox = win_dx[rw, c, k]
+        if ox > 1e5:
+            continue
+        oy = win_dy[rw, c, k]
+        gx = max(ox - fx, fx - ox - 1.0, 0.0)
+        gy = max(oy - fy, fy - oy - 1.0, 0.0)
+        d2 = gx * gx + gy * gy
+        if d2 < best:
+            best = d2
+    if best == np.inf:
+        return np.inf
+    return math.sqrt(best) - r
+
+
+@njit(cache=True)
+def observe(
+    pos,
+    vel,
+    last_action,
+    target_cells,
+    on_target,
+    expert,
+    field_dist,
+    field_path,
+    windows,
+    win_dx,
+    win_dy,
+    ray_runs,
+    directions,
+    size,
+    diag,
+    max_speed,
+    r,
+    obs,
+    min_gap,
+):
+    """Fill ``obs`` ``(N, 279)`` and ``min_gap`` ``(N,)`` (clearance to nearest disc or wall, cells)."""
+    n = pos.shape[0]
+    width = windows.shape[1]
+    horizon = field_path.shape[2]
+    obs[:, :] = 0.0
+    for i in range(n):
+        x, y = pos[i, 0], pos[i, 1]
+        c = int(math.floor(x))
+        rw = int(math.floor(y))
+        tx = target_cells[i, 0] + 0.5 - x
+        ty = target_cells[i, 1] + 0.5 - y
+        o = obs[i]
+        o[0] = x / size[0]
+        o[1] = y / size[1]
+        o[2] = vel[i, 0] / max_speed
+        o[3] = vel[i, 1] / max_speed
+        o[4] = tx / diag
+        o[5] = ty / diag
+        o[6] = math.hypot(tx, ty) / diag
+        o[7 + expert[i]] = 1.0
+        o[16] = field_dist[i, rw, c] / diag
+        o[17] = directions[last_action[i], 0]
+        o[18] = directions[last_action[i], 1]
+        o[19] = 1.0 if on_target[i] else 0.0
+        # Rays: edge of the own cell along the direction + free cell run (E, NE, N, NW, W, SW, S, SE).
+        fx = x - c
+        fy = y - rw
+        ex, wx, ny, sy = 1.0 - fx, fx, 1.0 - fy, fy
+        edges = (
+            ex,
+            min(ex, ny) * SQRT2,
+            ny,
+            min(wx, ny) * SQRT2,
+            wx,
+            min(wx, sy) * SQRT2,
+            sy,
+            min(ex, sy) * SQRT2,
+        )
+        for k in range(8):
+            step = SQRT2 if k % 2 == 1 else 1.0
+            o[20 + k] = min(edges[k] + ray_runs[rw, c, k] * step, _RAY_CAP) / _RAY_CAP
+        # Two nearest visible neighbours.
+        best1 = np.inf
+        best2 = np.inf
+        j1 = -1
+        j2 = -1
+        gap = wall_gap_one(x, y, c, rw, win_dx, win_dy, r)
+        for j in range(n):
+            if j == i:
+                continue
+            dx = pos[j, 0] - x
+            dy = pos[j, 1] - y
+            d = math.hypot(dx, dy)
+            g = d - 2.0 * r
+            if g < gap:
+                gap = g
+            if abs(dx) < _NEIGHBOUR_RANGE and abs(dy) < _NEIGHBOUR_RANGE:
+                if d < best1:
+                    best2, j2 = best1, j1
+                    best1, j1 = d, j
+                elif d < best2:
+                    best2, j2 = d, j
+        min_gap[i] = gap
+        for slot in range(2):
+            j = j1 if slot == 0 else j2
+            base = 28 + 4 * slot
+            if j < 0:
+                o[base] = 1.0
+                o[base + 1] = 1.0
+            else:
+                o[base] = (pos[j, 0] - x) / _NEIGHBOUR_RANGE
+                o[base + 1] = (pos[j, 1] - y) / _NEIGHBOUR_RANGE
+                o[base + 2] = (vel[j, 0] - vel[i, 0]) / max_speed
+                o[base + 3] = (vel[j, 1] - vel[i, 1]) / max_speed
+        # Lattice 0: obstacles.
+        for k in range(_CELLS):
+            o[_CH_OBST + k] = windows[rw, c, k]
+        # Lattice 1: cells of other agents' centres.
+        for j in range(n):
+            if j == i:
+                continue
+            dc = int(math.floor(pos[j, 0])) - c
+            dr = int(math.floor(pos[j, 1])) - rw
+            if abs(dc) <= _WIN_R and abs(dr) <= _WIN_R:
+                o[_CH_AGENTS + (dr + _WIN_R) * _WIN + dc + _WIN_R] = 1.0
+        # Lattice 2: expert path (0.5), then own target (1.0, projected onto the border).
+        here = rw * width + c
+        for k in range(horizon):
+            cell = field_path[i, here, k]
+            dr = cell // width - rw
+            dc = cell % width - c
+            if abs(dc) <= _WIN_R and abs(dr) <= _WIN_R:
+                o[_CH_TARGET + (dr + _WIN_R) * _WIN + dc + _WIN_R] = 0.5
+        dc = target_cells[i, 0] - c
+        dr = target_cells[i, 1] - rw
+        reach = max(abs(dc), abs(dr))
+        if reach > _WIN_R:
+            scale = _WIN_R / reach
+            dc = int(np.rint(dc * scale))
+            dr = int(np.rint(dr * scale))
+        o[_CH_TARGET + (dr + _WIN_R) * _WIN + dc + _WIN_R] = 1.0
+
+
+@njit(cache=True)
+def account(
+    pos,
+    vel,
+    target_cells,
+    wall_hit,
+    agent_hit,
+    on_target,
+    time_now,
+    coll_agents,
+    coll_walls,
+    path_length,
+    time_to_target,
+    min_gap,
+    actions,
+    expert_before,
+    on_before,
+    w,
+    cell_size,
+    terms,
+    total,
+):
+    """Update the per-agent counters, then the Eq. 19 terms and reward.
+
+    Counters: collisions (agents, walls), path length, time of first arrival. ``terms``
+    ``(N, 5)`` = goal, collision, collision_force, dir, stop (weighted, they sum to ``total``);
+    ``w`` = (k1, k2, k3, k4, k5, s1, s2). Returns the number of agents on target.
+    """
+    k1, k2, k3, k4, k5, s1, s2 = w[0], w[1], w[2], w[3], w[4], w[5], w[6]
+    n_on = 0
+    for i in range(pos.shape[0]):
+        if on_target[i]:
+            n_on += 1
+        if agent_hit[i]:
+            coll_agents[i] += 1
+        if wall_hit[i]:
+            coll_walls[i] += 1
+        path_length[i] += math.hypot(vel[i, 0], vel[i, 1])
+        if on_target[i] and time_to_target[i] == np.inf:
+            time_to_target[i] = time_now
+        dist = math.hypot(target_cells[i, 0] + 0.5 - pos[i, 0], target_cells[i, 1] + 0.5 - pos[i, 1])
+        goal = s1 * math.exp(-k1 * dist * cell_size)
+        coll = s2 * (coll_agents[i] + coll_walls[i])
+        g = min_gap[i]
+        force = 0.0 if g == np.inf else -math.exp(-k2 * max(g, 0.0) * cell_size * 100.0)
+        direction = -k3 if actions[i] == expert_before[i] else -k4
+        stop = -k5 if (actions[i] == 0 and not on_before[i]) else 0.0
+        terms[i, 0] = goal
+        terms[i, 1] = coll
+        terms[i, 2] = force
+        terms[i, 3] = direction
+        terms[i, 4] = stop
+        total[i] = goal + coll + force + direction + stop
+    return n_on
+
+
+@njit(cache=True)
+def dijkstra(allowed, offsets, costs, row, col, dist):
+    """Exact 8-connected shortest-path lengths to ``(row, col)`` into ``dist`` (pre-filled with inf).
+
+    ``allowed[a, r, c]``: may move ``a`` be taken from ``(r, c)``; moves are symmetric, so
+    distances *from* the target are distances *to* it.
+    """
+    h, w = dist.shape
+    done = np.zeros((h, w), dtype=np.bool_)
+    dist[row, col] = 0.0
+    heap = [(0.0, row * w + col)]
+    while len(heap) > 0:
+        d, flat = heapq.heappop(heap)
+        r = flat // w
+        c = flat % w
+        if done[r, c]:
+            continue
+        done[r, c] = True
+        for a in range(1, 9):
+            if allowed[a, r, c]:
+                rr = r + offsets[a, 1]
+                cc = c + offsets[a, 0]
+                nd = d + costs[a]
+                if nd < dist[rr, cc]:
+                    dist[rr, cc] = nd
+                    heapq.heappush(heap, (nd, rr * w + cc))
+
+
+@njit(cache=True)
+def first_bad_action(actions, n_actions):
+    """Index of the first action outside ``[0, n_actions)``, or -1."""
+    for i in range(actions.shape[0]):
+        if actions[i] < 0 or actions[i] >= n_actions:
+            return i
+    return -1
