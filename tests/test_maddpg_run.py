@@ -176,3 +176,19 @@ def _gym_env():
             return np.zeros(3, dtype=np.float32), 0.0, True, False, {}
 
     return Env()
+
+
+@pytest.mark.parametrize("algo", [MADDPG, MATD3])
+def test_learn_on_mapf_v0(algo):
+    venv = make_vec_env("mapf_v0", n_envs=2, seed=0, n_agents=3, map_name="env1", max_steps=20)
+    assert venv.n_agents == 3 and venv.observation_space.shape == (279,)
+    model = algo("MlpPolicy", venv, **TINY)
+    # the lattice part is stored as exact uint8 (values 0, 0.5, 1)
+    assert [s.dtype for s in model.replay_buffer.obs_segments] == ["float32", "uint8"]
+    model.learn(180)
+    assert model.replay_buffer.obs_segments[1].dtype == "uint8"  # never promoted: exact
+    venv.env_method("configure", map_name="env2", start_target_range=(1.0, 3.0))
+    model.learn(60, reset_num_timesteps=False)
+    obs = venv.reset()
+    actions, _ = model.predict(obs)
+    assert actions.shape == (6,) and actions.dtype.kind == "i"
