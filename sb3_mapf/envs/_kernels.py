@@ -129,10 +129,14 @@ def expert_actions(
         a = field_action[i, rw, c]
         _, _, hit = resolve_walls_one(x, y, moves[a, 0], moves[a, 1], padded, pad, r)
         if hit or (c == target_cells[i, 0] and rw == target_cells[i, 1]):
+            # Prefer moves no wall shortens; a wall-sliding move only if nothing else makes progress.
             best = np.inf
             best_a = 0
+            best_hit = np.inf
+            best_hit_a = 0
+            phi_here = np.inf
             for b in range(9):
-                x1, y1, _ = resolve_walls_one(x, y, moves[b, 0], moves[b, 1], padded, pad, r)
+                x1, y1, hit_b = resolve_walls_one(x, y, moves[b, 0], moves[b, 1], padded, pad, r)
                 cc = int(math.floor(x1))
                 rr = int(math.floor(y1))
                 phi = np.inf
@@ -142,10 +146,19 @@ def expert_actions(
                         v = math.hypot(x1 - (cc + 0.5 + offsets[k, 0]), y1 - (rr + 0.5 + offsets[k, 1])) + nd
                         if v < phi:
                             phi = v
-                if phi < best - 1e-12:
+                if b == 0:
+                    phi_here = phi
+                if hit_b:
+                    if phi < best_hit - 1e-12:
+                        best_hit = phi
+                        best_hit_a = b
+                elif phi < best - 1e-12:
                     best = phi
                     best_a = b
-            a = best_a
+            if best < phi_here - 1e-12 or best_hit >= phi_here - 1e-12:
+                a = best_a
+            else:
+                a = best_hit_a
         out[i] = a
 
 

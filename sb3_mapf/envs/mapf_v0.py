@@ -364,7 +364,9 @@ class MAPFParallelEnv(ParallelEnv):
             )
         agents = self.agents
         try:
-            acts = np.array([actions[a] for a in agents])
+            values = [actions[a] for a in agents]
+            # bool is an int subclass that numpy would silently turn into 0/1
+            acts = np.array(values) if bool not in map(type, values) else np.empty(0)
         except KeyError:
             missing = [a for a in agents if a not in actions]
             raise ValueError(f"missing actions for agents {missing}; every live agent needs one") from None

@@ -213,7 +213,8 @@ class World:
         beside a wall, or the agent is in its target cell but not yet on target) the action
         whose wall-resolved result minimises the continuous potential
         ``min_n |p - centre(n)| + distance(n)`` over the cell and its allowed neighbours
-        (ties: lowest action index). ``0`` once on target.
+        (ties: lowest action index), among the moves no wall shortens; a wall-sliding move
+        only when no free move makes progress. ``0`` once on target.
         """
         out = np.empty(self.n_agents, dtype=np.int64)
         tables = self.tables
