@@ -34,6 +34,19 @@ def config_from_args(args: argparse.Namespace) -> ExperimentConfig:
     return load_config(args.config, args.overrides)
 
 
+def config_for_model(args: argparse.Namespace) -> ExperimentConfig:
+    """``--config`` if given, else the ``config.yaml`` of the model's run directory, else the defaults.
+
+    Evaluating a model with its own env settings (max_steps, reward weights, ...) is the safe default.
+    """
+    if args.config is None and args.model not in SCRIPTED:
+        model = Path(args.model)
+        resolved = (model if model.is_dir() else model.parent) / "config.yaml"
+        if resolved.is_file():
+            return load_config(resolved, args.overrides)
+    return config_from_args(args)
+
+
 def fail(message: str, code: int = 2) -> int:
     print(f"sb3-mapf: error: {message}", file=sys.stderr)
     return code

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from sb3_mapf.commands._common import add_config_arguments, config_from_args, fail, load_policy
+from sb3_mapf.commands._common import add_config_arguments, config_for_model, fail, load_policy
 from sb3_mapf.config import ConfigError
 
 NAME = "evaluate"
@@ -31,15 +31,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     try:
-        config = config_from_args(args)
-        if args.config is None and args.model not in ("astar", "random"):
-            resolved = (
-                Path(args.model) if Path(args.model).is_dir() else Path(args.model).parent
-            ) / "config.yaml"
-            if resolved.is_file():
-                from sb3_mapf.config import load_config
-
-                config = load_config(resolved, args.overrides)
+        config = config_for_model(args)
     except ConfigError as exc:
         return fail(str(exc))
     episodes = args.episodes if args.episodes is not None else config.eval.episodes

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from sb3_mapf.commands._common import add_config_arguments, config_from_args, fail, load_policy
+from sb3_mapf.commands._common import add_config_arguments, config_for_model, fail, load_policy
 from sb3_mapf.config import ConfigError
 
 NAME = "render"
@@ -28,7 +28,7 @@ def run(args: argparse.Namespace) -> int:
     if args.agents < 1:
         return fail(f"--agents must be >= 1, got {args.agents}")
     try:
-        config = config_from_args(args)
+        config = config_for_model(args)
         policy, _ = load_policy(args.model, seed=args.seed, algo=args.algo)
     except (ConfigError, FileNotFoundError, ValueError) as exc:
         return fail(str(exc))
