@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import copy
 import csv
 import math
 import warnings
@@ -47,6 +48,18 @@ def best_trial(study: optuna.Study) -> FrozenTrial:
     return min(front, key=lambda t: (-t.values[0], t.values[1], t.number))
 
 
+class _ConfigDumper(yaml.SafeDumper):
+    """Block mappings, inline lists of scalars (``actor_net: [64, 64]``): reads like a hand-written config."""
+
+
+def _represent_list(dumper: yaml.SafeDumper, data: list[Any]) -> yaml.Node:
+    flow = all(not isinstance(item, (dict, list)) for item in data)
+    return dumper.represent_sequence("tag:yaml.org,2002:seq", data, flow_style=flow)
+
+
+_ConfigDumper.add_representer(list, _represent_list)
+
+
 def _set_path(data: dict[str, Any], dotted: str, value: Any) -> None:
     node = data
     *parents, leaf = dotted.split(".")
@@ -64,7 +77,7 @@ def tuned_config_data(
     base: Mapping[str, Any], space: SearchSpace, params: Mapping[str, Any]
 ) -> dict[str, Any]:
     """:return: a deep copy of the base config mapping with each tuned value written to its target path."""
-    data = yaml.safe_load(yaml.safe_dump(dict(base)))  # deep copy of plain YAML data
+    data = copy.deepcopy(dict(base))
     targets = {p.name: p.target for p in space.params}
     for name, value in params.items():
         if name not in targets:
@@ -102,7 +115,7 @@ def write_tuned_config(
     )
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(header + yaml.safe_dump(data, sort_keys=False))
+    path.write_text(header + yaml.dump(data, Dumper=_ConfigDumper, sort_keys=False, width=100))
     if validate is not None:
         validate(path)
     return path

@@ -4,7 +4,7 @@ A search space is a YAML mapping with one required key, ``params``; each entry n
 parameter and gives its range::
 
     params:
-      k1: {low: 1.0, high: 100.0, log: true}      # -> env.reward_weights.k1
+      k1: {low: 1.0, high: 100.0, log: true}      # -> env.reward.k1
       k3: {low: 0.0, high: 1.0}
       learning_rate: {low: 1.0e-4, high: 3.0e-3, log: true}
       batch_size: {low: 256, high: 2048, type: int, log: true}
@@ -38,12 +38,12 @@ PAPER_REWARD_WEIGHTS: dict[str, float] = {
     "s2": -0.2,
 }
 KNOWN_TARGETS: dict[str, str] = {
-    **{name: f"env.reward_weights.{name}" for name in PAPER_REWARD_WEIGHTS},
+    **{name: f"env.reward.{name}" for name in PAPER_REWARD_WEIGHTS},
     "learning_rate": "algo.learning_rate",
     "tau": "algo.tau",
     "gamma": "algo.gamma",
     "batch_size": "algo.batch_size",
-    "exploration_noise": "algo.exploration_noise",
+    "exploration_std": "algo.exploration_std",
 }
 _ENTRY_KEYS = {"low", "high", "log", "step", "type", "target"}
 _TOP_KEYS = {"params", "enqueue_defaults"}
