@@ -23,6 +23,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "sb3_mapf.commands.render",
     "sb3_mapf.commands.plot",
     "sb3_mapf.commands.benchmark",
+    "sb3_mapf.commands.tune",
 )
 
 
