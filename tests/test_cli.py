@@ -43,12 +43,11 @@ def test_train_writes_the_run_directory(run_dir):
         assert (run_dir / name).is_file(), name
     assert list(run_dir.glob("events.out.tfevents.*")), "tensorboard log missing"
     # 1200 agent-steps, a checkpoint every 600: at 600 and 1200 (SB3 counts 8 slots per vec step)
-    assert sorted(p.name for p in (run_dir / "checkpoints").glob("*.zip")) == [
-        "step_1200.zip",
-        "step_600.zip",
-    ]
-    state = json.loads((run_dir / "checkpoints" / "step_1200.json").read_text())
-    assert state["num_timesteps"] == 1200 and state["curriculum"]["episodes"] >= 1
+    from sb3_mapf.training.checkpoints import latest_checkpoint, list_checkpoints
+
+    assert [step for step, _ in list_checkpoints(run_dir / "checkpoints")] == [600, 1200]
+    state = latest_checkpoint(run_dir / "checkpoints").load_state()
+    assert state["num_timesteps"] == 1200 and state["callbacks"]["curriculum"]["episodes"] >= 1
     # the resolved config reads back, with the overrides applied
     cfg = load_config(run_dir / "config.yaml")
     assert cfg.train.total_timesteps == 1200 and cfg.env.max_steps == 30

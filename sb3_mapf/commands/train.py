@@ -18,9 +18,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--run-dir", type=Path, default=None, help="run directory (default: runs/<config name>)"
     )
     parser.add_argument("--no-eval", action="store_true", help="skip the final evaluation and picture")
+    parser.add_argument(
+        "--resume",
+        type=Path,
+        default=None,
+        metavar="RUN_DIR",
+        help="continue the run in RUN_DIR from its newest good checkpoint, with its saved config.yaml "
+        "(--set still applies, e.g. to raise train.total_timesteps); Ctrl-C/SIGTERM save a checkpoint",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
+    resume = getattr(args, "resume", None)
+    if resume is not None:
+        if args.config is not None or args.run_dir is not None:
+            return fail("--resume RUN_DIR uses the run's config.yaml and directory; drop --config/--run-dir")
+        if not (resume / "config.yaml").is_file():
+            return fail(f"cannot resume {str(resume)!r}: no config.yaml there (not a run directory)")
+        args.config, args.run_dir = resume / "config.yaml", resume
     try:
         config = config_from_args(args)
     except ConfigError as exc:
@@ -29,9 +44,17 @@ def run(args: argparse.Namespace) -> int:
         config.eval.enabled = False
         config.render.enabled = False
     run_dir = args.run_dir or Path("runs") / config.name
+    from sb3_mapf.training.checkpoints import CheckpointError, TrainingInterrupted
     from sb3_mapf.training.train import run_experiment
 
-    out = run_experiment(config, run_dir)
+    try:
+        out = run_experiment(config, run_dir, resume=resume is not None)
+    except CheckpointError as exc:
+        return fail(str(exc))
+    except TrainingInterrupted as exc:
+        where = f"checkpoint {exc.checkpoint.path} saved" if exc.checkpoint is not None else "stopped at once"
+        print(f"sb3-mapf: interrupted by {exc.args[0]}: {where}; continue: sb3-mapf train --resume {run_dir}")
+        return exc.exit_code
     if "result" in out:
         print(out["result"].to_markdown())
     for kind, path in out.items():

@@ -9,7 +9,8 @@ A run directory holds::
     config.yaml            the resolved config (load_config reads it back)
     progress.csv           the SB3 logger's metrics (plots: sb3-mapf plot RUN_DIR)
     events.out.tfevents.*  the same for tensorboard
-    checkpoints/           periodic checkpoints (model + curriculum state)
+    checkpoints/           crash-safe checkpoints step_<T>/ (model, buffer, RNG/env/curriculum state,
+                           manifest); train(..., resume=True) continues from the newest good one
     model.zip              the final model
     curriculum.json        the final curriculum state
     eval.md, eval_*.csv, eval.json, trajectory.png   (run_experiment, when the config asks)
@@ -27,7 +28,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.logger import configure
 
 from sb3_mapf.config import AlgoConfig, ExperimentConfig, save_config
-from sb3_mapf.training.checkpoints import CheckpointCallback
+from sb3_mapf.training.checkpoints import CheckpointCallback, resume_model
 from sb3_mapf.training.curriculum import CurriculumCallback, CurriculumSchedule
 
 __all__ = ["algo_kwargs", "build_model", "make_training_env", "run_experiment", "train"]
@@ -117,12 +118,15 @@ def train(
     config: ExperimentConfig,
     run_dir: str | Path,
     callbacks: list[BaseCallback] | None = None,
+    resume: bool = False,
 ) -> BaseAlgorithm:
     """Train as the config says and write the run directory (see the module docstring).
 
     :param config: the validated experiment config
     :param run_dir: the run directory (created)
     :param callbacks: extra SB3 callbacks (e.g. the tuner's pruning eval callback), run after ours
+    :param resume: continue from the newest good checkpoint in ``run_dir/checkpoints`` (see
+        :mod:`sb3_mapf.training.checkpoints`) instead of starting a new model
     :return: the trained model (its env is closed)
     """
     run_dir = Path(run_dir)
@@ -130,22 +134,31 @@ def train(
     save_config(config, run_dir / "config.yaml")
     venv = make_training_env(config)
     try:
-        model = build_model(config, venv)
+        restored = resume_model(config, run_dir, venv, algorithm_class(config.algo.name)) if resume else None
+        model = restored.model if restored is not None else build_model(config, venv)
         model.set_logger(configure(str(run_dir), list(config.train.loggers)))
+        if restored is not None:
+            restored.continue_log(model.logger)
         ours: list[BaseCallback] = []
         curriculum = None
         if config.curriculum.enabled:
             curriculum = CurriculumCallback(config.curriculum, verbose=config.train.verbose)
             ours.append(curriculum)
-        if config.train.checkpoint_freq:
-            stateful = {"curriculum": curriculum} if curriculum is not None else {}
-            ours.append(CheckpointCallback(config.train.checkpoint_freq, run_dir / "checkpoints", stateful))
+        stateful = {"curriculum": curriculum} if curriculum is not None else {}
+        if restored is not None:
+            restored.restore_callbacks(stateful)
+        # always present: with checkpoint_freq = 0 it only saves on SIGINT/SIGTERM
+        checkpoints = CheckpointCallback(
+            config.train.checkpoint_freq, run_dir / "checkpoints", stateful, resume=restored
+        )
+        ours.append(checkpoints)
         start = time.perf_counter()
         model.learn(
-            total_timesteps=config.train.total_timesteps,
+            total_timesteps=max(config.train.total_timesteps - model.num_timesteps, 0),
             callback=CallbackList(ours + list(callbacks or [])),
             log_interval=config.train.log_interval,
             progress_bar=config.train.progress_bar,
+            reset_num_timesteps=restored is None,
         )
         wall = time.perf_counter() - start
         model.save(run_dir / "model.zip")
@@ -169,8 +182,10 @@ def eval_env_kwargs(config: ExperimentConfig) -> dict[str, Any]:
     return kwargs
 
 
-def run_experiment(config: ExperimentConfig, run_dir: str | Path) -> dict[str, Any]:
+def run_experiment(config: ExperimentConfig, run_dir: str | Path, resume: bool = False) -> dict[str, Any]:
     """``sb3-mapf train``: :func:`train`, then the final evaluation and picture if the config enables them.
+
+    :param resume: continue the run in ``run_dir`` from its newest good checkpoint
 
     :return: paths of what was written (``model``, the eval tables, ``picture``) and the eval result
     """
@@ -178,7 +193,7 @@ def run_experiment(config: ExperimentConfig, run_dir: str | Path) -> dict[str, A
     from sb3_mapf.training.plots import render_trajectory
 
     run_dir = Path(run_dir)
-    model = train(config, run_dir)
+    model = train(config, run_dir, resume=resume)
     out: dict[str, Any] = {"model": run_dir / "model.zip"}
     if config.eval.enabled:
         result = evaluate(
