@@ -7,6 +7,7 @@ import math
 from pathlib import Path
 
 import gymnasium as gym
+import numpy as np
 import optuna
 import pytest
 import torch
@@ -14,6 +15,10 @@ import yaml
 from optuna.trial import TrialState
 from stable_baselines3 import TD3
 
+from sb3_mapf.cli import main as cli_main
+from sb3_mapf.config import load_config
+from sb3_mapf.envs import RewardWeights
+from sb3_mapf.training import EpisodeRecord, train
 from sb3_mapf.tuning import (
     PAPER_REWARD_WEIGHTS,
     SearchSpaceError,
@@ -31,6 +36,7 @@ from sb3_mapf.tuning import (
     write_trials_csv,
     write_tuned_config,
 )
+from sb3_mapf.tuning.objective import TrainingObjective, task_metrics
 from sb3_mapf.tuning.outputs import format_pareto_front, pareto_front, tuned_config_data
 from sb3_mapf.tuning.pruning import TrialDiverged, TrialEvalCallback
 from sb3_mapf.tuning.storage import describe_url
@@ -38,6 +44,8 @@ from sb3_mapf.tuning.study import split_trials, worker_seed
 
 REPO = Path(__file__).resolve().parents[1]
 SPACE_FILE = REPO / "tune" / "reward_weights.yaml"
+QUICKSTART = REPO / "configs" / "quickstart.yaml"
+TASK_KEYS = ("success_rate", "collision_rate", "mean_time")
 
 optuna.logging.set_verbosity(optuna.logging.WARNING)
 
@@ -79,8 +87,8 @@ def test_shipped_search_spaces_are_valid_and_contain_the_paper_defaults() -> Non
     assert space.names == ["k1", "k2", "k3", "k4", "k5", "s1", "s2"]
     assert [p.log for p in space.params] == [True, True, False, False, True, True, False]
     assert space.overrides({"k1": 12.5, "s2": -0.25}) == [
-        "env.reward_weights.k1=12.5",
-        "env.reward_weights.s2=-0.25",
+        "env.reward.k1=12.5",
+        "env.reward.s2=-0.25",
     ]
 
 
@@ -100,7 +108,7 @@ def test_shipped_search_spaces_are_valid_and_contain_the_paper_defaults() -> Non
         ({"k1": {"low": 1, "high": 2, "log": True, "step": 0.5}}, "'k1': step and log cannot be combined"),
         ({"x": {"low": 1, "high": 2, "target": "env..k"}}, "'x': target must be a dotted config path"),
         (
-            {"k1": {"low": 1, "high": 2}, "x": {"low": 1, "high": 2, "target": "env.reward_weights.k1"}},
+            {"k1": {"low": 1, "high": 2}, "x": {"low": 1, "high": 2, "target": "env.reward.k1"}},
             "same config",
         ),
     ],
@@ -287,6 +295,13 @@ def test_pruning_callback_prunes_a_trial_that_reports_badly(tmp_path: Path) -> N
     assert study.trials[2].intermediate_values == {50: 0.1}  # stopped at its first report
     assert study.trials[3].user_attrs["timesteps"] == 200
 
+    capped = optuna.create_study(direction="maximize")
+    trial = capped.ask()
+    callback = TrialEvalCallback(trial, evaluate=lambda m: 0.5, eval_freq=50, max_reports=2)
+    _pendulum_td3().learn(200, callback=callback)
+    capped.tell(trial, 0.5)
+    assert capped.trials[0].intermediate_values == {50: 0.5, 100: 0.5}
+
 
 def test_pruning_callback_fails_a_diverged_trial() -> None:
     model = _pendulum_td3()
@@ -307,16 +322,14 @@ def test_tuned_config_csv_and_plots(tmp_path: Path) -> None:
     space = load_search_space(SPACE_FILE)
     study = run_study(_settings(tmp_path, n_trials=4, enqueue=(space.default_trial(),)), distance_to_paper)
     base = tmp_path / "base.yaml"
-    base.write_text(
-        "# my config\nenv:\n  n_agents: 3\n  reward_weights:\n    k1: 1.0\nalgo:\n  batch_size: 64\n"
-    )
+    base.write_text("# my config\nenv:\n  n_agents: 3\n  reward:\n    k1: 1.0\nalgo:\n  batch_size: 64\n")
     seen: list[Path] = []
     path = write_tuned_config(study, space, base, tmp_path / "tuned" / "tiny.yaml", validate=seen.append)
     assert seen == [path]
     text = path.read_text()
     assert text.startswith(f"# Tuned by sb3-mapf tune: study 'tiny', trial {study.best_trial.number}")
     data = yaml.safe_load(text)
-    assert data["env"]["reward_weights"] == study.best_trial.params  # exact floats, all seven
+    assert data["env"]["reward"] == study.best_trial.params  # exact floats, all seven
     assert data["env"]["n_agents"] == 3 and data["algo"] == {"batch_size": 64}
 
     rows = list(csv.DictReader(write_trials_csv(study, tmp_path / "t.csv").open()))
@@ -333,7 +346,7 @@ def test_tuned_config_csv_and_plots(tmp_path: Path) -> None:
 def test_tuned_config_creates_missing_sections_and_rejects_non_mappings() -> None:
     space = parse_search_space({"params": {"k1": {"low": 1, "high": 20}}})
     assert tuned_config_data({"env": {"n_agents": 2}}, space, {"k1": 3.5}) == {
-        "env": {"n_agents": 2, "reward_weights": {"k1": 3.5}}
+        "env": {"n_agents": 2, "reward": {"k1": 3.5}}
     }
     with pytest.raises(ValueError, match="'env' in the base config is not a mapping"):
         tuned_config_data({"env": "env1"}, space, {"k1": 3.5})
@@ -368,3 +381,93 @@ def test_csv_leaves_nan_cells_empty(tmp_path: Path) -> None:
     study.optimize(fails_on_request, n_trials=2)
     rows = list(csv.DictReader(write_trials_csv(study, tmp_path / "t.csv").open()))
     assert rows[-1]["state"] == "FAIL" and rows[-1]["value"] == ""
+
+
+# ---------------------------------------------------------------------------- the real objective
+TINY = [
+    "train.total_timesteps=160",
+    "train.n_envs=2",
+    "train.checkpoint_freq=0",
+    "train.loggers=[csv]",
+    "algo.learning_starts=40",
+    "algo.batch_size=16",
+    "algo.actor_net=[16]",
+    "algo.critic_net=[16]",
+    "curriculum.enabled=false",
+    "env.max_steps=12",
+]
+
+
+def _episode(collisions: list[int], times: list[float], on_target: list[bool]) -> EpisodeRecord:
+    n = len(times)
+    return EpisodeRecord(
+        "env1", 0, 12, 0.12, np.array(times), np.array(on_target), np.array(collisions), np.ones(n)
+    )
+
+
+def test_task_metrics_pool_episodes_with_censored_times() -> None:
+    episodes = [
+        _episode([0, 0], [0.05, 0.07], [True, True]),  # success
+        _episode([1, 0], [0.04, float("nan")], [True, False]),  # a collision, one never arrived
+    ]
+    metrics = task_metrics(episodes)
+    assert metrics == TaskMetrics(success_rate=0.5, collision_rate=0.25, mean_time=pytest.approx(0.07))
+    assert metrics.mean_time == pytest.approx((0.05 + 0.07 + 0.04 + 0.12) / 4)
+    with pytest.raises(ValueError, match="at least one evaluation episode"):
+        task_metrics([])
+
+
+def test_evaluation_plan_ignores_the_trial_weights() -> None:
+    space = load_search_space(SPACE_FILE)
+    objective = TrainingObjective(base_config=str(QUICKSTART), space=space, overrides=tuple(TINY))
+    plan = objective.plan()
+    base = load_config(QUICKSTART, TINY)
+    assert plan.env_kwargs["reward_weights"] == RewardWeights(**base.env.reward.model_dump())
+    assert (plan.maps, plan.agents, plan.seed, plan.episodes) == (("env1",), (2,), 12345, 20)
+    assert plan.intermediate_episodes == 5
+
+
+def test_tune_command_reports_bad_input_clearly(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    space = tmp_path / "space.yaml"
+    space.write_text("params:\n  k1: {low: 1, high: 20}\n  depth: {low: 1, high: 3, target: algo.depth}\n")
+    argv = ["tune", "--config", str(QUICKSTART), "--study", "bad", "--studies-dir", str(tmp_path)]
+    assert cli_main([*argv, "--space", str(space)]) == 2
+    assert "algo.depth: unknown key 'depth'" in capsys.readouterr().err
+    assert cli_main([*argv, "--space", str(tmp_path / "none.yaml")]) == 2
+    assert "none.yaml' does not exist" in capsys.readouterr().err
+    assert cli_main([*argv, "--workers", "0"]) == 2
+    assert "--workers must be >= 1, got 0" in capsys.readouterr().err
+    assert cli_main([*argv, "--storage", "redis://x"]) == 2
+    assert "unsupported URL scheme" in capsys.readouterr().err
+    assert not (tmp_path / "bad").exists() or not list((tmp_path / "bad").glob("trials/*"))
+
+
+@pytest.mark.slow
+def test_tiny_real_study_runs_resumes_and_its_tuned_config_trains(tmp_path: Path) -> None:
+    out = tmp_path / "tuned.yaml"
+    argv = ["tune", "--config", str(QUICKSTART), "--study", "tiny", "--trials", "2", "--eval-episodes", "2"]
+    argv += ["--studies-dir", str(tmp_path), "--out", str(out), "--evaluations", "1", "--startup-trials", "1"]
+    for override in TINY:
+        argv += ["--set", override]
+    assert cli_main(argv) == 0
+    assert cli_main(argv) == 0  # resumes: two more trials in the same study
+    storage, _ = resolve_storage(None, "tiny", tmp_path)
+    study = optuna.load_study(study_name="tiny", storage=storage)
+    assert [t.number for t in study.trials] == [0, 1, 2, 3]
+    assert study.trials[0].params == PAPER_REWARD_WEIGHTS
+    assert all(t.state == TrialState.COMPLETE for t in study.trials)
+    assert study.user_attrs["base_config"] == str(QUICKSTART)
+    for t in study.trials:
+        assert 0.0 <= t.user_attrs["success_rate"] <= 1.0 and 0.0 <= t.user_attrs["collision_rate"] <= 1.0
+        assert t.value == pytest.approx(scalar_score(TaskMetrics(**{k: t.user_attrs[k] for k in TASK_KEYS})))
+        assert len(t.intermediate_values) == 1  # one report to the pruner at half the budget
+        assert (Path(t.user_attrs["run_dir"]) / "model.zip").is_file()
+    assert (tmp_path / "tiny" / "trials.csv").is_file() and (tmp_path / "tiny" / "history.png").is_file()
+
+    tuned = load_config(out)
+    assert tuned.env.reward.model_dump() == study.best_trial.params
+    assert (
+        tuned.name == "quickstart" and tuned.train.total_timesteps == 20000
+    )  # the base, not the tuning budget
+    model = train(load_config(out, TINY), tmp_path / "retrain")
+    assert model.num_timesteps >= 160

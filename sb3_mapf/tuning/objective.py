@@ -145,6 +145,7 @@ class TrainingObjective:
             evaluate=lambda model: scalar_score(plan.run(model, plan.intermediate_episodes)),
             eval_freq=total // (self.evaluations + 1) if self.evaluations else 0,
             report=self.mode == "single",
+            max_reports=self.evaluations,
         )
         run_dir = Path(self.trials_dir) / f"trial_{trial.number:04d}"
         model = train(config, run_dir, callbacks=[callback])

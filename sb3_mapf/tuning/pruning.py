@@ -39,6 +39,8 @@ class TrialEvalCallback(BaseCallback):
         agent-steps); 0 disables intermediate evaluation (divergence is then checked at the end only)
     :param report: report to the pruner; must be ``False`` for a multi-objective study, where
         Optuna supports no pruning
+    :param max_reports: stop evaluating after this many reports (``None``: no limit); the
+        objective uses it so that no intermediate evaluation duplicates the final one
     :param verbose: 1 prints each report
     """
 
@@ -48,6 +50,7 @@ class TrialEvalCallback(BaseCallback):
         evaluate: Callable[[BaseAlgorithm], float],
         eval_freq: int,
         report: bool = True,
+        max_reports: int | None = None,
         verbose: int = 0,
     ) -> None:
         super().__init__(verbose=verbose)
@@ -57,6 +60,7 @@ class TrialEvalCallback(BaseCallback):
         self.evaluate = evaluate
         self.eval_freq = eval_freq
         self.report = report
+        self.max_reports = max_reports
         self.is_pruned = False
         self.last_score: float | None = None
         self.n_reports = 0
@@ -69,7 +73,7 @@ class TrialEvalCallback(BaseCallback):
             self._next_eval += self.eval_freq
         if not parameters_finite(self.model):
             raise TrialDiverged(f"policy parameters became non-finite after {self.num_timesteps} timesteps")
-        if not self.report:
+        if not self.report or (self.max_reports is not None and self.n_reports >= self.max_reports):
             return True
         score = float(self.evaluate(self.model))
         if not math.isfinite(score):
