@@ -1,40 +1,52 @@
-# Baselines side by side (sb3-mapf benchmark): every method gets the same environment-step
-# budget (train.total_timesteps), the same seeds and the same evaluation episodes.
+# Baselines side by side (sb3-mapf benchmark): every learner gets the same budget
+# (train.total_timesteps agent-steps on the same vec env and curriculum), the same seeds,
+# and is evaluated on the same episodes (eval.seed...). 3 robots trained, 4 evaluated,
+# as in the paper's Tables 3-4.
+#
+# Budget: 300k agent-steps = 100k env steps of 3 agents = 25k vec steps of 4 copies; with
+# 60-step episodes that is >= 1666 episodes, so the five 300-episode stages all run.
 name: benchmark
 env:
   n_agents: 3
   map_name: env1
-  max_steps: 100
+  max_steps: 60
 algo:
   name: maddpg
   batch_size: 256
   learning_rate: 0.001
+  learning_starts: 3000
   buffer_size: 200000
   actor_net: [128, 128]
   critic_net: [256, 256]
 train:
-  total_timesteps: 200000
+  total_timesteps: 300000
   n_envs: 4
   num_cpus: 0
   checkpoint_freq: 0
   progress_bar: false
   verbose: 0
+  torch_threads: 1
 curriculum:
   enabled: true
   growth_steps: 5
   stages:
-    - {map_name: env1, episodes: 400, range_begin: [1, 4], range_end: [2, 8]}
-    - {map_name: env2, episodes: 400, range_begin: [2, 8], range_end: [3, 10]}
-    - {map_name: env3, episodes: 400, range_begin: [3, 10], range_end: [4, 12]}
-    - {map_name: env4, episodes: 400, range_begin: [4, 12], range_end: [5, 14]}
-    - {map_name: env5, episodes: 400, range_begin: [5, 14], range_end: [6, 16]}
+    - {map_name: env1, episodes: 300, range_begin: [1, 3], range_end: [2, 6]}
+    - {map_name: env2, episodes: 300, range_begin: [2, 6], range_end: [3, 8]}
+    - {map_name: env3, episodes: 300, range_begin: [3, 8], range_end: [4, 10]}
+    - {map_name: env4, episodes: 300, range_begin: [4, 10], range_end: [4, 12]}
+    - {map_name: env5, episodes: 300, range_begin: [4, 12], range_end: [4, 14]}
 eval:
   maps: [env1, env2, env3, env4, env5]
   agents: [4]
   episodes: 100
   seed: 12345
+  start_target_range: [4, 14]
 render:
   enabled: false
 benchmark:
   methods: [astar, random, ppo, dqn, ddpg, td3, maddpg, maddpg_gumbel, matd3]
   seeds: [0, 1, 2]
+  # SB3 PPO/DQN settings on top of sb3_mapf.training.benchmark.PPO_DEFAULTS / DQN_DEFAULTS
+  # SB3 PPO/DQN settings on top of sb3_mapf.training.benchmark.PPO_DEFAULTS / DQN_DEFAULTS
+  ppo_kwargs: {learning_rate: 0.0003}
+  dqn_kwargs: {learning_rate: 0.0005, target_update_interval: 2000}

@@ -191,6 +191,9 @@ class TrainConfig(_Strict):
     loggers: list[Literal["stdout", "csv", "tensorboard", "log", "json"]] = ["stdout", "csv", "tensorboard"]
     progress_bar: bool = False
     verbose: int = Field(1, ge=0, le=2)
+    torch_threads: int | None = Field(
+        None, ge=1, description="torch CPU threads while training (1 is fastest on small, shared CPUs)"
+    )
 
 
 class EvalConfig(_Strict):

@@ -53,6 +53,18 @@ PAPER_TABLE4 = {
     "total": [0.34, 0.35, 0.35, 0.38],
 }
 
+# SB3 settings for short budgets on small vec envs (SB3's own defaults: PPO n_steps=2048 per slot,
+# DQN a 1M-transition buffer of ~2 GB here). benchmark.ppo_kwargs / dqn_kwargs override them.
+PPO_DEFAULTS: dict[str, Any] = {"n_steps": 256, "batch_size": 256, "n_epochs": 5, "ent_coef": 0.01}
+DQN_DEFAULTS: dict[str, Any] = {
+    "buffer_size": 200_000,
+    "learning_starts": 1000,
+    "batch_size": 256,
+    "train_freq": 4,
+    "exploration_fraction": 0.2,
+    "target_update_interval": 1000,
+}
+
 METHOD_LABELS = {
     "astar": "A* expert (scripted)",
     "random": "random",
@@ -95,15 +107,28 @@ def _train_sb3(config: ExperimentConfig, method: str, seed: int, run_dir: Path) 
     venv = make_training_env(cfg, seed=seed)
     try:
         actor = cfg.algo.actor_net or [256, 256]
+        # same discount, networks, warm-up and replay size as the MADDPG family where they apply
+        shared: dict[str, Any] = {"gamma": cfg.algo.gamma or 0.95}
         if method == "ppo":
-            kwargs: dict[str, Any] = {"gamma": cfg.algo.gamma or 0.95, **config.benchmark.ppo_kwargs}
-            kwargs.setdefault(
-                "policy_kwargs", {"net_arch": {"pi": actor, "vf": cfg.algo.critic_net or actor}}
-            )
+            net = {"pi": actor, "vf": cfg.algo.critic_net or actor}
+            kwargs = {
+                **PPO_DEFAULTS,
+                **shared,
+                "policy_kwargs": {"net_arch": net},
+                **config.benchmark.ppo_kwargs,
+            }
             model = PPO("MlpPolicy", venv, seed=seed, verbose=0, device="cpu", **kwargs)
         else:
-            kwargs = {"gamma": cfg.algo.gamma or 0.95, **config.benchmark.dqn_kwargs}
-            kwargs.setdefault("policy_kwargs", {"net_arch": actor})
+            if cfg.algo.learning_starts is not None:
+                shared["learning_starts"] = cfg.algo.learning_starts
+            if cfg.algo.buffer_size is not None:
+                shared["buffer_size"] = cfg.algo.buffer_size * cfg.env.n_agents  # DQN stores agent-steps
+            kwargs = {
+                **DQN_DEFAULTS,
+                **shared,
+                "policy_kwargs": {"net_arch": actor},
+                **config.benchmark.dqn_kwargs,
+            }
             model = DQN("MlpPolicy", venv, seed=seed, verbose=0, device="cpu", **kwargs)
         model.set_logger(configure(str(run_dir), [f for f in cfg.train.loggers if f != "stdout"]))
         callbacks = [CurriculumCallback(cfg.curriculum)] if cfg.curriculum.enabled else []

@@ -75,7 +75,10 @@ def plot_training(run_dir: str | Path, out_dir: str | Path | None = None) -> dic
     x, xlabel = _x_axis(columns)
     written: dict[str, Path] = {}
 
-    loss_keys = sorted(k for k in columns if "critic_loss" in k)
+    # per-agent curves when the algorithm logs them (MADDPG/MATD3: train/critic_loss_agent_i), else the mean
+    loss_keys = sorted(k for k in columns if "critic_loss_agent" in k) or sorted(
+        k for k in columns if "critic_loss" in k
+    )
     if loss_keys:
         fig, ax = plt.subplots(figsize=(6, 4))
         drawn = [_curve(ax, x, columns[k], k.split("/", 1)[-1]) for k in loss_keys]

@@ -23,6 +23,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import torch as th
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.logger import configure
@@ -132,6 +133,9 @@ def train(
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     save_config(config, run_dir / "config.yaml")
+    threads = th.get_num_threads()
+    if config.train.torch_threads is not None:
+        th.set_num_threads(config.train.torch_threads)
     venv = make_training_env(config)
     try:
         restored = resume_model(config, run_dir, venv, algorithm_class(config.algo.name)) if resume else None
@@ -169,6 +173,7 @@ def train(
         (run_dir / "train_info.json").write_text(json.dumps(info, indent=1))
     finally:
         venv.close()
+        th.set_num_threads(threads)
     return model
 
 
