@@ -138,6 +138,7 @@ class TrainingObjective:
         # Several trials (and workers) print at once: keep training quiet, the runner reports.
         config.train.progress_bar = False
         config.train.verbose = 0
+        config.train.loggers = [name for name in config.train.loggers if name != "stdout"]
         plan = self.plan()
         total = config.train.total_timesteps
         callback = TrialEvalCallback(
