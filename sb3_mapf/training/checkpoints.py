@@ -42,10 +42,11 @@ from their stored next observation), which is correct for learning but not bit-e
 
 ``state.pkl`` and ``replay_buffer.pkl`` are pickles: load checkpoints you wrote yourself only.
 
-Test hook: ``SB3_MAPF_CHECKPOINT_PAUSE=<phase>:<seconds>`` makes the writer print
+Test hook: ``SB3_MAPF_CHECKPOINT_PAUSE=<phase>:<seconds>[:<min T>]`` makes the writer print
 ``CHECKPOINT_PAUSE <phase> <T>`` to stderr and sleep at ``phase`` (``model``, ``replay_buffer``,
 ``state``: the temporary file is written but not yet in place; ``manifest``: all files are in
-place, the manifest is not written), so a test can kill the process there deterministically.
+place, the manifest is not written), for checkpoints at ``T >= min T``, so that a test can kill
+the process there deterministically.
 """
 
 from __future__ import annotations
@@ -172,8 +173,8 @@ def _pause(phase: str, num_timesteps: int) -> None:
     spec = os.environ.get(PAUSE_ENV)
     if not spec:
         return
-    want, _, seconds = spec.partition(":")
-    if want == phase:
+    want, seconds, min_step = ([*spec.split(":"), "", ""])[:3]
+    if want == phase and num_timesteps >= int(min_step or 0):
         print(f"CHECKPOINT_PAUSE {phase} {num_timesteps}", file=sys.stderr, flush=True)
         time.sleep(float(seconds or 60))
 
@@ -466,6 +467,8 @@ def save_checkpoint(
     path = checkpoint_dir(directory, num_timesteps)
     path.mkdir(parents=True, exist_ok=True)
     (path / MANIFEST).unlink(missing_ok=True)  # re-saving a step: invalid until rewritten
+    for stale in path.glob(".*.tmp-*"):  # left by a writer that was killed
+        stale.unlink(missing_ok=True)
     _fsync_dir(Path(directory))
 
     def pause(phase: str) -> Callable[[], None]:
