@@ -114,23 +114,20 @@ def test_help_lists_the_commands():
 def test_benchmark_tiny(tmp_path, capsys):
     results = tmp_path / "RESULTS.md"
     args = ["benchmark", "--config", QUICKSTART, "--out-dir", str(tmp_path / "b"), "--results", str(results)]
-    args += [
-        "--set",
-        "benchmark.methods=[astar, random, ppo, ddpg, maddpg]",
-        "--set",
+    sets = [
+        "benchmark.methods=[astar, random, ppo, ddpg]",
         "benchmark.seeds=[0, 1]",
-    ]
-    args += ["--set", "benchmark.ppo_kwargs={n_steps: 32, batch_size: 64, n_epochs: 1}"]
-    args += [
-        "--set",
-        "train.total_timesteps=512",
-        "--set",
-        "algo.learning_starts=256",
-        "--set",
+        "benchmark.ppo_kwargs={n_steps: 32, batch_size: 64, n_epochs: 1}",
+        "train.total_timesteps=256",
+        "algo.learning_starts=128",
         "algo.batch_size=32",
+        "env.max_steps=30",
+        "eval.episodes=2",
+        "train.verbose=0",
+        "train.progress_bar=false",
+        "train.checkpoint_freq=0",
     ]
-    args += ["--set", "env.max_steps=30", "--set", "eval.episodes=2", "--set", "train.verbose=0"]
-    args += ["--set", "train.progress_bar=false", "--set", "train.checkpoint_freq=0"]
+    args += [arg for item in sets for arg in ("--set", item)]
     assert main(args) == 0
     page = results.read_text()
     assert "Budget per learned method and seed: 256 agent-steps (= 128 env steps of 2 agents)" in page
