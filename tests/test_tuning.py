@@ -423,8 +423,11 @@ def test_evaluation_plan_ignores_the_trial_weights() -> None:
     plan = objective.plan()
     base = load_config(QUICKSTART, TINY)
     assert plan.env_kwargs["reward_weights"] == RewardWeights(**base.env.reward.model_dump())
-    assert (plan.maps, plan.agents, plan.seed, plan.episodes) == (("env1",), (2,), 12345, 20)
-    assert plan.intermediate_episodes == 5
+    expected = (tuple(base.eval.maps), tuple(base.eval.agents), base.eval.seed, base.eval.episodes)
+    assert (plan.maps, plan.agents, plan.seed, plan.episodes) == expected
+    assert plan.intermediate_episodes == max(2, base.eval.episodes // 4)
+    custom = TrainingObjective(str(QUICKSTART), space, tuple(TINY), eval_episodes=9, eval_seed=5).plan()
+    assert (custom.episodes, custom.seed, custom.intermediate_episodes) == (9, 5, 2)
 
 
 def test_tune_command_reports_bad_input_clearly(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -464,10 +467,14 @@ def test_tiny_real_study_runs_resumes_and_its_tuned_config_trains(tmp_path: Path
         assert (Path(t.user_attrs["run_dir"]) / "model.zip").is_file()
     assert (tmp_path / "tiny" / "trials.csv").is_file() and (tmp_path / "tiny" / "history.png").is_file()
 
+    changed = tmp_path / "changed.yaml"
+    changed.write_text(QUICKSTART.read_text().replace("n_envs: 4", "n_envs: 3"))
+    assert cli_main([*argv, "--config", str(changed), "--trials", "0"]) == 2  # not the study's setup
+
     tuned = load_config(out)
     assert tuned.env.reward.model_dump() == study.best_trial.params
-    assert (
-        tuned.name == "quickstart" and tuned.train.total_timesteps == 20000
-    )  # the base, not the tuning budget
+    # the base config's budget, not the tuning one
+    assert tuned.train.total_timesteps == load_config(QUICKSTART).train.total_timesteps != 160
+    assert tuned.name == "quickstart"
     model = train(load_config(out, TINY), tmp_path / "retrain")
     assert model.num_timesteps >= 160

@@ -8,6 +8,7 @@ creating it or resuming it, then writes the tuned config, the trials CSV and the
 from __future__ import annotations
 
 import argparse
+import hashlib
 import shlex
 import sys
 from collections import Counter
@@ -91,6 +92,9 @@ def run(args: argparse.Namespace) -> int:
     if problem:
         return fail(problem)
     try:
+        if not args.config.is_file():
+            raise ConfigError(f"config file {str(args.config)!r} does not exist")
+        base_text = args.config.read_text()
         space = load_search_space(args.space)
         load_config(args.config, args.overrides)  # a bad base config fails here, not in every trial
         load_config(args.config, [*args.overrides, *space.overrides(_midpoints(space))])
@@ -109,12 +113,20 @@ def run(args: argparse.Namespace) -> int:
                 "command": shlex.join(["sb3-mapf", *sys.argv[1:]]) if sys.argv[1:] else "sb3-mapf tune",
                 "base_config": str(args.config),
                 "overrides": list(args.overrides),
+            },
+            must_match={
+                "base_config_sha256": _digest(base_text, args.overrides),
                 "search_space": space.raw,
             },
         )
         folder = study_folder(settings)
+        # Trials read this snapshot, not the file, so editing the config while a study runs
+        # cannot change its trials; named by content, so it can never be a stale one.
+        snapshot = folder / f"base_config-{settings.must_match['base_config_sha256'][:12]}.yaml"
+        snapshot.parent.mkdir(parents=True, exist_ok=True)
+        snapshot.write_text(base_text)
         objective = TrainingObjective(
-            base_config=str(args.config),
+            base_config=str(snapshot),
             space=space,
             overrides=tuple(args.overrides),
             trials_dir=str(folder / "trials"),
@@ -141,7 +153,7 @@ def run(args: argparse.Namespace) -> int:
         print(format_pareto_front(study))
     out = args.out or Path("configs") / "tuned" / f"{args.study}.yaml"
     try:
-        path = write_tuned_config(study, space, args.config, out, validate=load_config)
+        path = write_tuned_config(study, space, snapshot, out, validate=load_config, source=args.config)
     except ConfigError as error:
         return fail(f"the tuned config does not validate: {error}")
     from sb3_mapf.tuning.outputs import best_trial
@@ -151,6 +163,10 @@ def run(args: argparse.Namespace) -> int:
     print(f"best trial {best.number}: value(s) {', '.join(f'{v:.6g}' for v in best.values)}; {params}")
     print(f"tuned config: {path}  (sb3-mapf train --config {path})")
     return 0
+
+
+def _digest(text: str, overrides: list[str]) -> str:
+    return hashlib.sha256("\n".join([text, *overrides]).encode()).hexdigest()
 
 
 def _midpoints(space) -> dict[str, float | int]:

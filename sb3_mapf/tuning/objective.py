@@ -94,7 +94,8 @@ class TrainingObjective:
     :param intermediate_episodes: episodes of an intermediate evaluation (default: a quarter
         of the final ones, at least 2), cheaper because the pruner only needs a ranking
     :param eval_seed: evaluation seed (default: the config's ``eval.seed``)
-    :param torch_threads: torch intra-op threads per trial. 1 by default: these networks are
+    :param torch_threads: torch intra-op threads per trial where the config's
+        ``train.torch_threads`` leaves it open. 1 by default: these networks are
         small, and several threads per process on a shared or busy machine spend their time
         spinning (measured on 2 cores under load: 800 training steps 66 s with 2 threads,
         8 s with 1), the more so with ``--workers``
@@ -132,13 +133,15 @@ class TrainingObjective:
         from sb3_mapf.training import train
         from sb3_mapf.tuning.pruning import TrialDiverged, TrialEvalCallback, parameters_finite
 
-        torch.set_num_threads(self.torch_threads)
         values = self.space.suggest(trial)
         config = load_config(self.base_config, [*self.overrides, *self.space.overrides(values)])
         # Several trials (and workers) print at once: keep training quiet, the runner reports.
         config.train.progress_bar = False
         config.train.verbose = 0
         config.train.loggers = [name for name in config.train.loggers if name != "stdout"]
+        if config.train.torch_threads is None:
+            config.train.torch_threads = self.torch_threads
+        torch.set_num_threads(config.train.torch_threads)  # for the evaluations too
         plan = self.plan()
         total = config.train.total_timesteps
         callback = TrialEvalCallback(

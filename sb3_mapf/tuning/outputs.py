@@ -92,6 +92,7 @@ def write_tuned_config(
     base_config: str | Path,
     path: str | Path,
     validate: Callable[[Path], Any] | None = None,
+    source: str | Path | None = None,
 ) -> Path:
     """Write the best trial's values into a copy of the base config file.
 
@@ -101,6 +102,8 @@ def write_tuned_config(
     :param path: where to write the tuned config
     :param validate: called with the written path (e.g. :func:`sb3_mapf.config.load_config`)
         so that a config the pipeline would reject is reported here, not at training time
+    :param source: the name of the base config for the header (default: ``base_config``),
+        when ``base_config`` is a snapshot of it
     :return: the written path
     """
     trial = best_trial(study)
@@ -111,7 +114,7 @@ def write_tuned_config(
     values = ", ".join(f"{v:.6g}" for v in trial.values)
     header = (
         f"# Tuned by sb3-mapf tune: study {study.study_name!r}, trial {trial.number}, value(s) {values}.\n"
-        f"# Base config: {base_config}. Tuned: {', '.join(sorted(trial.params))}.\n"
+        f"# Base config: {source or base_config}. Tuned: {', '.join(sorted(trial.params))}.\n"
     )
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

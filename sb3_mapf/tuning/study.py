@@ -66,6 +66,8 @@ class StudySettings:
     :param grace_period: seconds without heartbeat before a trial counts as dead (database storage only)
     :param enqueue: parameter sets tried first when the study is new (e.g. the paper's weights)
     :param user_attrs: stored on the study when it is created (command line, config, search space)
+    :param must_match: study attributes that a resumed study must have with these values
+        (e.g. the base config's hash): resuming with a changed setup would make trials incomparable
     """
 
     study_name: str
@@ -83,6 +85,7 @@ class StudySettings:
     grace_period: int | None = None
     enqueue: tuple[dict[str, Any], ...] = ()
     user_attrs: dict[str, Any] = field(default_factory=dict)
+    must_match: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not self.study_name or any(c in self.study_name for c in "/\\") or self.study_name.startswith("."):
@@ -169,14 +172,18 @@ def open_study(settings: StudySettings, worker_index: int = 0) -> optuna.Study:
 def _initialise(study: optuna.Study, settings: StudySettings) -> None:
     # Only the process that finds the study without its attributes writes them, so a
     # resumed study keeps the command line that created it.
-    if "command" in study.user_attrs or "mode" in study.user_attrs:
-        if study.user_attrs.get("mode", settings.mode) != settings.mode:
-            raise TuningError(
-                f"study {settings.study_name!r} was created in mode {study.user_attrs['mode']!r}, "
-                f"not {settings.mode!r}"
-            )
+    if "mode" in study.user_attrs:
+        expected = {"mode": settings.mode, **settings.must_match}
+        for key, value in expected.items():
+            if key in study.user_attrs and study.user_attrs[key] != value:
+                raise TuningError(
+                    f"study {settings.study_name!r} was created with a different {key} "
+                    f"({study.user_attrs[key]!r}, now {value!r}); its trials would not be comparable: "
+                    "restore the original setup or use a new --study name"
+                )
         return
-    for key, value in {**settings.user_attrs, "mode": settings.mode, "seed": settings.seed}.items():
+    created = {**settings.user_attrs, **settings.must_match, "mode": settings.mode, "seed": settings.seed}
+    for key, value in created.items():
         study.set_user_attr(key, value)
     study.set_user_attr("created_at", time.strftime("%Y-%m-%dT%H:%M:%S%z"))
     if not study.trials:
