@@ -135,6 +135,8 @@ def parse_map(text: str, source: str = "<string>", name: str | None = None) -> G
     :raises MapFormatError: naming ``source`` and the 1-based line of the problem
     """
     lines = text.splitlines()
+    if not text.strip():
+        raise MapFormatError(f"{source}: the map file is empty")
     header: dict[str, str] = {}
     line_no = 0
     while line_no < len(lines):
@@ -201,6 +203,8 @@ def load_map(path: str | os.PathLike) -> GridMap:
     path = Path(path)
     try:
         text = path.read_text()
+    except UnicodeDecodeError as exc:
+        raise MapFormatError(f"{path}: not a text file (byte {exc.start} is not UTF-8)") from None
     except OSError as exc:
         raise FileNotFoundError(f"cannot read map file {str(path)!r}: {exc.strerror}") from exc
     return parse_map(text, source=str(path), name=path.stem)
