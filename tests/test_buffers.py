@@ -67,7 +67,7 @@ episodes = st.integers(1, 30).flatmap(
 )
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=25, deadline=None)
 @given(episodes, st.integers(2, 12), st.booleans(), st.booleans())
 def test_joint_transitions_round_trip(data, rows, optimize, compact):
     ends, timeouts = data

@@ -40,7 +40,7 @@ class MADDPG(MATD3):
         gradient_steps: int = 1,
         action_noise: ActionNoise | None = None,
         exploration_std: float = 0.1,
-        action_scheme: str = "gaussian_argmax",
+        action_scheme: str = "gumbel_softmax",
         gumbel_temperature: float = 1.0,
         replay_buffer_kwargs: dict[str, Any] | None = None,
         optimize_memory_usage: bool = True,

@@ -81,8 +81,9 @@ class MATD3(OffPolicyAlgorithm):
         it is vectorized over slots automatically). ``None``: Gaussian with ``exploration_std``
     :param exploration_std: std of the Gaussian exploration noise on the actor's outputs in [-1, 1]
         (Box actions without ``action_noise``, and the 9 outputs in ``gaussian_argmax``)
-    :param action_scheme: relaxation of Discrete actions: ``"gaussian_argmax"`` (the paper's) or
-        ``"gumbel_softmax"``; ignored for Box actions
+    :param action_scheme: relaxation of Discrete actions: ``"gumbel_softmax"`` (default, chosen by
+        ``benchmarks/discrete_relaxation.py``, see docs/TRAIN_BENCHMARK.md) or ``"gaussian_argmax"`` (the
+        paper's); ignored for Box actions
     :param gumbel_temperature: temperature of the Gumbel-softmax samples
     :param replay_buffer_kwargs: for :class:`~sb3_mapf.maddpg.buffers.JointReplayBuffer`: ``obs_segments``
         (``"auto"``: compact lattice storage when the env publishes ``obs_layout``; ``None``: float32) and
@@ -119,7 +120,7 @@ class MATD3(OffPolicyAlgorithm):
         gradient_steps: int = 1,
         action_noise: ActionNoise | None = None,
         exploration_std: float = 0.1,
-        action_scheme: str = "gaussian_argmax",
+        action_scheme: str = "gumbel_softmax",
         gumbel_temperature: float = 1.0,
         replay_buffer_kwargs: dict[str, Any] | None = None,
         optimize_memory_usage: bool = True,

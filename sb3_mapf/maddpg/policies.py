@@ -159,7 +159,7 @@ class MATD3Policy(BasePolicy):
         n_agents: int = 1,
         net_arch: list[int] | dict[str, list[int]] | None = None,
         activation_fn: type[nn.Module] = nn.ReLU,
-        action_scheme: str = "gaussian_argmax",
+        action_scheme: str = "gumbel_softmax",
         n_critics: int = 2,
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
