@@ -395,6 +395,7 @@ TINY = [
     "algo.critic_net=[16]",
     "curriculum.enabled=false",
     "env.max_steps=12",
+    "train.progress_bar=false",
 ]
 
 
