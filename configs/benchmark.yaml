@@ -3,8 +3,10 @@
 # and is evaluated on the same episodes (eval.seed...). 3 robots trained, 4 evaluated,
 # as in the paper's Tables 3-4.
 #
-# Budget: 300k agent-steps = 100k env steps of 3 agents = 25k vec steps of 4 copies; with
-# 60-step episodes that is >= 1666 episodes, so the five 300-episode stages all run.
+# Budget: 150k agent-steps = 50k env steps of 3 agents = 12.5k vec steps of 4 copies; with
+# 60-step episodes that is >= 833 episodes, so the five 150-episode stages all run. One
+# gradient step (256 joint transitions) every 4 vec steps keeps a MADDPG run near 10-15 min
+# on 2 idle cores (a gradient step of the 3-agent central critic costs ~0.2-0.5 s there).
 name: benchmark
 env:
   n_agents: 3
@@ -15,11 +17,13 @@ algo:
   batch_size: 256
   learning_rate: 0.001
   learning_starts: 3000
+  train_freq: 4
+  gradient_steps: 1
   buffer_size: 200000
   actor_net: [128, 128]
   critic_net: [256, 256]
 train:
-  total_timesteps: 300000
+  total_timesteps: 150000
   n_envs: 4
   num_cpus: 0
   checkpoint_freq: 0
@@ -30,11 +34,11 @@ curriculum:
   enabled: true
   growth_steps: 5
   stages:
-    - {map_name: env1, episodes: 300, range_begin: [1, 3], range_end: [2, 6]}
-    - {map_name: env2, episodes: 300, range_begin: [2, 6], range_end: [3, 8]}
-    - {map_name: env3, episodes: 300, range_begin: [3, 8], range_end: [4, 10]}
-    - {map_name: env4, episodes: 300, range_begin: [4, 10], range_end: [4, 12]}
-    - {map_name: env5, episodes: 300, range_begin: [4, 12], range_end: [4, 14]}
+    - {map_name: env1, episodes: 150, range_begin: [1, 3], range_end: [2, 6]}
+    - {map_name: env2, episodes: 150, range_begin: [2, 6], range_end: [3, 8]}
+    - {map_name: env3, episodes: 150, range_begin: [3, 8], range_end: [4, 10]}
+    - {map_name: env4, episodes: 150, range_begin: [4, 10], range_end: [4, 12]}
+    - {map_name: env5, episodes: 150, range_begin: [4, 12], range_end: [4, 14]}
 eval:
   maps: [env1, env2, env3, env4, env5]
   agents: [4]

@@ -264,6 +264,18 @@ def _paper_tables() -> str:
     )
 
 
+REGENERATE = """## Regenerate
+
+- This page: the command at the top (`--results docs/RESULTS.md` writes it here; every run also
+  writes `RESULTS.md` and `results.json` into its `--out-dir`).
+- The full comparison (3 robots trained through env1 → env5, 4 evaluated, 3 seeds, 9 methods):
+  `sb3-mapf benchmark --config configs/benchmark.yaml --results docs/RESULTS.md`
+  (150k agent-steps per learner and seed; estimated 4–6 h on 2 idle CPU cores).
+- The paper's setting, one run: `sb3-mapf train --config configs/paper.yaml --run-dir runs/paper`,
+  then `sb3-mapf evaluate runs/paper --agents 3 4 6 --maps env1 env2 env3 env4 env5 unknown`.
+"""
+
+
 def results_page(config: ExperimentConfig, report: BenchmarkReport) -> str:
     """The Markdown results page (``docs/RESULTS.md``)."""
     seeds = config.benchmark.seeds
@@ -329,7 +341,7 @@ def results_page(config: ExperimentConfig, report: BenchmarkReport) -> str:
             _metric_table(config, report, n, lambda m: m.aggregates["on_target_share"], "%"),
             "",
         ]
-    lines += ["## The paper's numbers", "", _paper_tables()]
+    lines += ["## The paper's numbers", "", _paper_tables(), REGENERATE]
     return "\n".join(lines)
 
 
