@@ -80,6 +80,9 @@ class EnvConfig(_Strict):
     goal_tolerance: float | None = Field(None, gt=0)
     cell_size: float | None = Field(None, gt=0)
     start_target_range: tuple[float, float] | None = None
+    # The learner's gamma for the terminal completion at success (see sb3_mapf.envs.rewards);
+    # unset keeps the env default (0.95, the paper's gamma); set algo.gamma and this together.
+    success_discount: float | None = Field(None, ge=0, lt=1)
     reward: RewardConfig = Field(default_factory=RewardConfig)
 
     @field_validator("start_target_range")
@@ -103,6 +106,7 @@ class EnvConfig(_Strict):
             "goal_tolerance",
             "cell_size",
             "start_target_range",
+            "success_discount",
         ):
             value = getattr(self, key)
             if value is not None:

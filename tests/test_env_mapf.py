@@ -65,7 +65,14 @@ def test_infos_keys():
         assert set(infos[a]) == keys and infos[a]["time_to_target"] == math.inf
         assert infos[a]["shortest_path_length"] >= 1.0
     _, _, _, _, infos = env.step(dict.fromkeys(env.agents, 0))
-    assert set(infos["agent_2"]["reward_terms"]) == {"goal", "collision", "collision_force", "dir", "stop"}
+    assert set(infos["agent_2"]["reward_terms"]) == {
+        "goal",
+        "collision",
+        "collision_force",
+        "dir",
+        "stop",
+        "terminal",
+    }
 
 
 def test_observation_hand_case():

@@ -86,3 +86,29 @@ def test_no_stop_penalty_on_target_and_custom_weights():
     env.reward_weights = RewardWeights()
     with pytest.raises(TypeError):
         env.reward_weights = (1, 2)
+
+
+@pytest.mark.parametrize("discount", [0.95, 0.5, None])
+def test_terminal_completion_at_success(discount):
+    """Arriving pays the final reward's discounted repetition, so ending is never worse than waiting."""
+    env = mapf_v0.parallel_env(
+        n_agents=1, map_name="env1", scenario={"starts": [(3, 3)], "targets": [(4, 3)]}, success_discount=discount
+    )
+    env.reset(seed=0)
+    _, rew, term, _, info = env.step({"agent_0": 1})  # half a cell east: not there yet
+    assert not term["agent_0"] and info["agent_0"]["reward_terms"]["terminal"] == 0.0
+    _, rew, term, _, info = env.step({"agent_0": 1})  # on the target centre: all on target
+    t = info["agent_0"]["reward_terms"]
+    assert term["agent_0"]
+    eq19 = sum(v for k, v in t.items() if k != "terminal")
+    # on target: goal s1 * exp(0) = 5; followed the expert -> -0.2; free of walls within 2.5 cells
+    assert t["goal"] == pytest.approx(5.0) and t["dir"] == pytest.approx(-0.2)
+    expected = 0.0 if discount is None else eq19 * discount / (1 - discount)
+    assert t["terminal"] == pytest.approx(expected)
+    assert rew["agent_0"] == pytest.approx(eq19 + expected)
+
+
+@pytest.mark.parametrize("bad", [1.0, -0.1, "0.9", True])
+def test_success_discount_validated(bad):
+    with pytest.raises(ValueError, match="success_discount must be None or a number in"):
+        mapf_v0.parallel_env(n_agents=1, success_discount=bad)

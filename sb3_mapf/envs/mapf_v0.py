@@ -24,7 +24,7 @@ from sb3_mapf.envs.expert import target_field
 from sb3_mapf.envs.maps import GridMap, get_map
 from sb3_mapf.envs.observation import OBS_LAYOUT, OBS_SIZE, PERSONAL_SIZE, build_observations
 from sb3_mapf.envs.rendering import HumanViewer, Trajectory, render_rgb, save_trajectory_png
-from sb3_mapf.envs.rewards import REWARD_TERMS, RewardWeights
+from sb3_mapf.envs.rewards import EQ19_TERMS, REWARD_TERMS, RewardWeights, terminal_completion
 from sb3_mapf.envs.world import World
 
 #: Reset options understood by ``reset(options=...)``.
@@ -76,6 +76,10 @@ class MAPFParallelEnv(ParallelEnv):
         start and target for random episodes, ``None`` for any
     :param scenario: fixed episode ``{"starts": [(col, row), ...], "targets": [(col, row), ...]}``
         (agents start at the cell centres); ``None`` for random episodes
+    :param success_discount: discount gamma of the learner, in [0, 1): when all agents reach their
+        targets (termination) each also gets ``r * gamma / (1 - gamma)``, the value of waiting on
+        target for ever, so that arriving is never worse than hovering (see
+        :mod:`sb3_mapf.envs.rewards`); ``None``: plain Eq. 19
     :param render_mode: ``None``, ``"rgb_array"`` or ``"human"``
     """
 
@@ -99,6 +103,7 @@ class MAPFParallelEnv(ParallelEnv):
         cell_size: float = 0.1,
         start_target_range: tuple[float, float] | None = None,
         scenario: Mapping[str, Sequence] | None = None,
+        success_discount: float | None = 0.95,
         render_mode: str | None = None,
     ) -> None:
         if isinstance(n_agents, bool) or not isinstance(n_agents, (int, np.integer)):
@@ -124,6 +129,13 @@ class MAPFParallelEnv(ParallelEnv):
                 f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}"
             )
 
+        if success_discount is not None and (
+            isinstance(success_discount, bool)
+            or not isinstance(success_discount, (int, float, np.integer, np.floating))
+            or not 0.0 <= success_discount < 1.0
+        ):
+            raise ValueError(f"success_discount must be None or a number in [0, 1), got {success_discount!r}")
+        self.success_discount = None if success_discount is None else float(success_discount)
         self.n_agents = int(n_agents)
         self.max_steps = int(max_steps)
         self.reward_weights = reward_weights
@@ -411,7 +423,7 @@ class MAPFParallelEnv(ParallelEnv):
         obs, min_gap = build_observations(world, self._expert)
         self._history.append(world.pos)
         n = self.n_agents
-        terms = np.empty((n, len(REWARD_TERMS)))
+        terms = np.empty((n, len(EQ19_TERMS)))
         total = np.empty(n)
         n_on = kernels.account(
             world.pos,
@@ -434,10 +446,15 @@ class MAPFParallelEnv(ParallelEnv):
             terms,
             total,
         )
-        reward = total.tolist()
-        term_rows = [dict(zip(REWARD_TERMS, row, strict=True)) for row in terms.tolist()]
-
         terminated = n_on == n
+        terminal = terminal_completion(total, self.success_discount if terminated else None)
+        total += terminal
+        reward = total.tolist()
+        term_rows = [
+            dict(zip(REWARD_TERMS, (*row, extra), strict=True))
+            for row, extra in zip(terms.tolist(), terminal.tolist(), strict=True)
+        ]
+
         truncated = (not terminated) and self._t >= self.max_steps
         agents = self.agents
         obs_d = {a: obs[i] for i, a in enumerate(agents)}

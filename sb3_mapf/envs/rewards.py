@@ -16,8 +16,17 @@
   (stopping on the target is what it should do, so it is not punished there).
 
 The env computes the terms in ``_kernels.account``; ``infos[agent]["reward_terms"]`` holds
-the five *weighted* terms (``goal = s1 * exp(...)``, ``collision = s2 * c_i``, ...), which
-sum to the agent's reward.
+the five *weighted* terms (``goal = s1 * exp(...)``, ``collision = s2 * c_i``, ...) and
+``terminal`` (below), which sum to the agent's reward.
+
+**Terminal completion** (``terminal``, our addition; ``success_discount=None`` in the env
+turns it off). Eq. 19 pays ``s1 - k3 = 4.8`` every step an agent waits on its target, and the
+episode *terminates* when all agents are on target — so ending the episode would cut off a
+stream worth ``4.8 / (1 - gamma) = 96`` under gamma = 0.95, and a learner is taught that the
+last agent should hover next to its target instead of arriving. At the terminating step each
+agent therefore also receives ``r_i * gamma / (1 - gamma)``: the discounted value of its
+final reward repeated for ever, i.e. exactly what waiting on target would have been worth.
+With it, arriving is never worse than hovering, for any learner (MADDPG, PPO, DQN).
 """
 
 from __future__ import annotations
@@ -27,7 +36,21 @@ from dataclasses import astuple, dataclass, fields
 
 import numpy as np
 
-REWARD_TERMS: tuple[str, ...] = ("goal", "collision", "collision_force", "dir", "stop")
+#: The five terms of Eq. 19, in the order the kernel computes them.
+EQ19_TERMS: tuple[str, ...] = ("goal", "collision", "collision_force", "dir", "stop")
+#: Every key of ``infos[agent]["reward_terms"]``: Eq. 19 plus the terminal completion.
+REWARD_TERMS: tuple[str, ...] = (*EQ19_TERMS, "terminal")
+
+
+def terminal_completion(final_rewards: np.ndarray, success_discount: float | None) -> np.ndarray:
+    """The reward added at the terminating step: ``r * gamma / (1 - gamma)`` per agent.
+
+    :param final_rewards: each agent's Eq. 19 reward at the terminating step
+    :param success_discount: the learner's discount gamma in [0, 1), or ``None`` for none
+    """
+    if success_discount is None:
+        return np.zeros_like(final_rewards)
+    return final_rewards * (success_discount / (1.0 - success_discount))
 
 
 @dataclass(frozen=True)
