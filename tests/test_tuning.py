@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import csv
 import math
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import gymnasium as gym
@@ -75,6 +78,17 @@ def always_fails(trial: optuna.Trial) -> float:
 def two_objectives(trial: optuna.Trial) -> tuple[float, float]:
     x = trial.suggest_float("x", 0.0, 1.0)
     return x, 1.0 + x  # success rises with x, time too: every trial is Pareto-optimal
+
+
+def quick_x(trial: optuna.Trial) -> float:
+    return -(trial.suggest_float("x", -1.0, 1.0) ** 2)
+
+
+def sleepy_x(trial: optuna.Trial) -> float:
+    """Stands for a long training run whose worker gets killed."""
+    trial.suggest_float("x", -1.0, 1.0)
+    time.sleep(120)
+    return 0.0
 
 
 # ---------------------------------------------------------------------------- search space
@@ -265,6 +279,37 @@ def test_two_worker_processes_share_the_embedded_journal(tmp_path: Path) -> None
     workers = [t.user_attrs["worker"] for t in study.trials]
     assert sorted(workers.count(w) for w in set(workers)) == [2, 3]
     assert len({w.rsplit(":", 1)[0] for w in workers}) == 2  # two processes
+
+
+def test_a_killed_embedded_worker_trial_is_failed_and_rerun(tmp_path: Path) -> None:
+    code = (
+        "import sys; sys.path.insert(0, sys.argv[1]); import test_tuning as t;"
+        "from sb3_mapf.tuning import StudySettings, run_study;"
+        "run_study(StudySettings(study_name='k', n_trials=1, studies_dir=sys.argv[2]), t.sleepy_x)"
+    )
+    doomed = subprocess.Popen([sys.executable, "-c", code, str(Path(__file__).parent), str(tmp_path)])
+    storage = None
+    deadline = time.monotonic() + 60
+    running: list = []
+    while time.monotonic() < deadline and not running:
+        time.sleep(0.3)
+        if (tmp_path / "k" / "journal.log").is_file():
+            storage = storage or resolve_storage(None, "k", tmp_path)[0]
+            try:
+                trials = optuna.load_study(study_name="k", storage=storage).get_trials(
+                    states=(TrialState.RUNNING,)
+                )
+            except KeyError:
+                continue
+            running = [t for t in trials if "x" in t.params and "worker" in t.user_attrs]
+    assert running, "the worker never started its trial"
+    doomed.kill()
+    doomed.wait(timeout=10)
+
+    study = run_study(StudySettings(study_name="k", n_trials=1, studies_dir=str(tmp_path)), quick_x)
+    first, retry = study.trials
+    assert first.state == TrialState.FAIL and retry.state == TrialState.COMPLETE
+    assert retry.params == first.params and retry.system_attrs["failed_trial"] == 0
 
 
 # ---------------------------------------------------------------------------- pruning

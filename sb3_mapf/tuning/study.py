@@ -36,7 +36,7 @@ import optuna
 from optuna.trial import FrozenTrial, TrialState
 
 from sb3_mapf.tuning.scoring import DIRECTIONS, MODES
-from sb3_mapf.tuning.storage import DEFAULT_STUDIES_DIR, resolve_storage
+from sb3_mapf.tuning.storage import DEFAULT_STUDIES_DIR, is_rdb_url, resolve_storage
 
 PRUNERS = ("median", "halving", "none")
 Objective = Callable[[optuna.Trial], Any]
@@ -266,6 +266,46 @@ def _worker_process(settings: StudySettings, objective: Objective, n_trials: int
         raise SystemExit(1) from None
 
 
+def recover_dead_local_trials(study: optuna.Study, max_retry: int = 2) -> list[int]:
+    """Fail and re-queue RUNNING trials whose worker process on this machine is gone.
+
+    The journal file has no heartbeat, so a trial of a killed embedded worker would stay
+    RUNNING for ever. Each trial records ``host:pid:index`` of its worker; a RUNNING trial
+    of this host whose pid no longer exists is marked FAIL and its parameters are queued
+    again, as :class:`~optuna.storages.RetryHeartbeatStaleTrialCallback` does for databases.
+    A trial of another host, or whose pid is alive (maybe reused), is left alone.
+
+    :param study: the study
+    :param max_retry: how many times one trial's parameters are queued again
+    :return: the numbers of the trials marked failed
+    """
+    from sb3_mapf.tuning.storage import _RetryCallback
+
+    host = socket.gethostname()
+    recovered = []
+    for trial in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+        worker_host, _, rest = str(trial.user_attrs.get("worker", "")).partition(":")
+        pid = rest.partition(":")[0]
+        if worker_host != host or not pid.isdigit() or _alive(int(pid)):
+            continue
+        study.tell(trial.number, state=TrialState.FAIL)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+            _RetryCallback(max_retry=max_retry)(study, study._storage.get_trial(trial._trial_id))
+        recovered.append(trial.number)
+    return recovered
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # exists, owned by someone else
+        return True
+    return True
+
+
 def run_study(settings: StudySettings, objective: Objective) -> optuna.Study:
     """Create or resume the study and run ``settings.n_trials`` trials in ``settings.workers`` processes.
 
@@ -276,6 +316,10 @@ def run_study(settings: StudySettings, objective: Objective) -> optuna.Study:
     """
     study = open_study(settings)
     _initialise(study, settings)
+    if settings.storage is None or not is_rdb_url(settings.storage):  # databases have heartbeats
+        recovered = recover_dead_local_trials(study)
+        if recovered:
+            print(f"trials {recovered} of dead workers marked failed; their parameters run again", flush=True)
     counts = split_trials(settings.n_trials, settings.workers)
     if settings.workers == 1:
         run_worker(settings, objective, counts[0], 0)
