@@ -524,3 +524,31 @@ def test_tiny_real_study_runs_resumes_and_its_tuned_config_trains(tmp_path: Path
     assert tuned.name == "quickstart"
     model = train(load_config(out, TINY), tmp_path / "retrain")
     assert model.num_timesteps >= 160
+
+
+@pytest.mark.slow
+def test_tiny_real_multi_objective_study_reports_its_pareto_front(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "tuned.yaml"
+    argv = ["tune", "--config", str(QUICKSTART), "--study", "pareto", "--trials", "2", "--mode", "multi"]
+    argv += [
+        "--eval-episodes",
+        "2",
+        "--studies-dir",
+        str(tmp_path),
+        "--out",
+        str(out),
+        "--startup-trials",
+        "1",
+    ]
+    for override in TINY:
+        argv += ["--set", override]
+    assert cli_main(argv) == 0
+    printed = capsys.readouterr().out
+    assert "Pareto front (success up, time down):" in printed
+    study = optuna.load_study(study_name="pareto", storage=resolve_storage(None, "pareto", tmp_path)[0])
+    assert [len(t.values) for t in study.trials] == [2, 2]
+    assert all(t.intermediate_values == {} for t in study.trials)  # no pruning reports in multi mode
+    assert (tmp_path / "pareto" / "pareto_front.png").is_file()
+    assert load_config(out).env.reward.model_dump() == best_trial(study).params

@@ -26,7 +26,7 @@ import socket
 import time
 import traceback
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -338,13 +338,6 @@ def run_study(settings: StudySettings, objective: Objective) -> optuna.Study:
         if failed:
             raise TuningError(f"worker processes {failed} exited with an error (see their output above)")
     return open_study(settings)
-
-
-def finished_trials(
-    study: optuna.Study, states: Sequence[TrialState] = (TrialState.COMPLETE,)
-) -> list[FrozenTrial]:
-    """:return: the study's trials in ``states``, in trial-number order."""
-    return sorted(study.get_trials(deepcopy=False, states=tuple(states)), key=lambda t: t.number)
 
 
 def study_folder(settings: StudySettings) -> Path:
