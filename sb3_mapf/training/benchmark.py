@@ -148,6 +148,7 @@ def train_method(config: ExperimentConfig, method: str, seed: int, run_dir: str 
         return _train_sb3(config, method, seed, run_dir)
     cfg = method_config(config, method, seed)
     cfg.eval.enabled = cfg.render.enabled = False
+    cfg.train.loggers = [f for f in cfg.train.loggers if f != "stdout"]  # one line per run is enough
     return train(cfg, run_dir)
 
 
