@@ -18,6 +18,7 @@ from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 import torch as th
+import torch.nn.functional as F
 from gymnasium import spaces
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
@@ -60,6 +61,34 @@ def auto_obs_segments(env: VecEnv | None, obs_dim: int) -> list[ObsSegment] | No
     return segments
 
 
+def _check_guide(
+    expert_action_slice: Any, warmup_expert_prob: float, bc_pretrain_steps: int, bc_coef: float
+) -> tuple[int, int] | None:
+    """Validate the expert-guidance options; return the slice as a tuple of two ints (or ``None``)."""
+    if not 0.0 <= warmup_expert_prob <= 1.0:
+        raise ValueError(f"warmup_expert_prob must be in [0, 1], got {warmup_expert_prob!r}")
+    if not isinstance(bc_pretrain_steps, int | np.integer) or bc_pretrain_steps < 0:
+        raise ValueError(f"bc_pretrain_steps must be a non-negative integer, got {bc_pretrain_steps!r}")
+    if not bc_coef >= 0:
+        raise ValueError(f"bc_coef must be >= 0, got {bc_coef!r}")
+    if expert_action_slice is None:
+        if warmup_expert_prob > 0 or bc_pretrain_steps > 0 or bc_coef > 0:
+            raise ValueError(
+                "warmup_expert_prob, bc_pretrain_steps and bc_coef need expert_action_slice=(start, stop), "
+                "where the observation holds the guide's action (mapf_v0: (7, 16))"
+            )
+        return None
+    if isinstance(expert_action_slice, slice):
+        expert_action_slice = (expert_action_slice.start, expert_action_slice.stop)
+    try:
+        start, stop = (int(v) for v in expert_action_slice)
+    except (TypeError, ValueError):
+        raise ValueError(f"expert_action_slice must be (start, stop), got {expert_action_slice!r}") from None
+    if not 0 <= start < stop:
+        raise ValueError(f"expert_action_slice must have 0 <= start < stop, got {expert_action_slice!r}")
+    return start, stop
+
+
 class MATD3(OffPolicyAlgorithm):
     """Multi-agent TD3 (and, configured as :class:`~sb3_mapf.MADDPG`, MADDPG) for parameter-shared envs.
 
@@ -85,6 +114,15 @@ class MATD3(OffPolicyAlgorithm):
         ``benchmarks/discrete_relaxation.py``, see docs/TRAIN_BENCHMARK.md) or ``"gaussian_argmax"`` (the
         paper's); ignored for Box actions
     :param gumbel_temperature: temperature of the Gumbel-softmax samples
+    :param expert_action_slice: ``(start, stop)`` of a guide action inside each agent's observation (a
+        one-hot or score vector over the Discrete actions, e.g. ``(7, 16)`` for mapf_v0's A* expert
+        direction); its argmax is the guide's action. Needed by the three options below; Discrete only
+    :param warmup_expert_prob: during ``learning_starts``, each slot takes the guide's action with this
+        probability instead of a uniformly random one (0: SB3's uniform warm-up)
+    :param bc_pretrain_steps: behaviour-cloning updates of the shared actor (cross-entropy to the guide's
+        action on replayed observations) run once, just before the first RL update
+    :param bc_coef: weight of the same cross-entropy added to every actor loss, scaled by ``mean |Q|`` of
+        the batch as in TD3+BC (Fujimoto & Gu 2021) so that it does not depend on the reward scale
     :param replay_buffer_kwargs: for :class:`~sb3_mapf.maddpg.buffers.JointReplayBuffer`: ``obs_segments``
         (``"auto"``: compact lattice storage when the env publishes ``obs_layout``; ``None``: float32) and
         ``strict``
@@ -122,6 +160,10 @@ class MATD3(OffPolicyAlgorithm):
         exploration_std: float = 0.1,
         action_scheme: str = "gumbel_softmax",
         gumbel_temperature: float = 1.0,
+        expert_action_slice: tuple[int, int] | None = None,
+        warmup_expert_prob: float = 0.0,
+        bc_pretrain_steps: int = 0,
+        bc_coef: float = 0.0,
         replay_buffer_kwargs: dict[str, Any] | None = None,
         optimize_memory_usage: bool = True,
         policy_delay: int = 2,
@@ -151,6 +193,9 @@ class MATD3(OffPolicyAlgorithm):
             raise ValueError(f"gamma must be in [0, 1], got {gamma!r}")
         if exploration_std < 0:
             raise ValueError(f"exploration_std must be >= 0, got {exploration_std!r}")
+        expert_action_slice = _check_guide(
+            expert_action_slice, warmup_expert_prob, bc_pretrain_steps, bc_coef
+        )
         super().__init__(
             policy,
             env,  # type: ignore[arg-type]
@@ -180,6 +225,11 @@ class MATD3(OffPolicyAlgorithm):
         self.exploration_std = exploration_std
         self.action_scheme = action_scheme
         self.gumbel_temperature = gumbel_temperature
+        self.expert_action_slice = expert_action_slice
+        self.warmup_expert_prob = float(warmup_expert_prob)
+        self.bc_pretrain_steps = int(bc_pretrain_steps)
+        self.bc_coef = float(bc_coef)
+        self._bc_pretrained = False
         self.policy_delay = policy_delay
         self.target_policy_noise = target_policy_noise
         self.target_noise_clip = target_noise_clip
@@ -232,6 +282,19 @@ class MATD3(OffPolicyAlgorithm):
         ).to(self.device)
         self._convert_train_freq()
         self._create_aliases()
+        if self.expert_action_slice is not None:
+            # saved models store the slice as a JSON list
+            start, stop = self.expert_action_slice = tuple(int(v) for v in self.expert_action_slice)
+            if not isinstance(self.action_space, spaces.Discrete):
+                raise ValueError(
+                    f"expert_action_slice needs a Discrete action space, got {self.action_space}"
+                )
+            n_actions = int(self.action_space.n)
+            if stop - start != n_actions or stop > self.policy.obs_dim:
+                raise ValueError(
+                    f"expert_action_slice {self.expert_action_slice} must cover {n_actions} values (one per "
+                    f"action) inside the observation of size {self.policy.obs_dim}"
+                )
 
     def _create_aliases(self) -> None:
         self.actor = self.policy.actor
@@ -276,6 +339,8 @@ class MATD3(OffPolicyAlgorithm):
                 )
                 vector = np.clip(out + noise, -1.0, 1.0).astype(np.float32)
             return self.policy.unscale_action(vector), vector
+        if warmup and self.warmup_expert_prob > 0:
+            return self._guided_warmup_action(n)
         if self.policy.gumbel:
             if warmup:
                 actions = np.random.randint(0, a_dim, size=n)
@@ -292,7 +357,58 @@ class MATD3(OffPolicyAlgorithm):
             )
         return np.argmax(vector, axis=-1), vector
 
+    def expert_actions(self, obs: np.ndarray | th.Tensor) -> Any:
+        """The guide's action (argmax over ``expert_action_slice``) for each observation row."""
+        if self.expert_action_slice is None:
+            raise ValueError("this model has no expert_action_slice")
+        start, stop = self.expert_action_slice
+        return obs[..., start:stop].argmax(-1)
+
+    def _guided_warmup_action(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """Warm-up mixing the guide's action (probability ``warmup_expert_prob``) with uniform random ones."""
+        a_dim = self.policy.action_dim
+        random_actions = np.random.randint(0, a_dim, size=n)
+        guided = np.random.uniform(size=n) < self.warmup_expert_prob
+        actions = np.where(guided, self.expert_actions(np.asarray(self._last_obs)), random_actions)
+        one_hot = np.eye(a_dim, dtype=np.float32)[actions]
+        if self.policy.gumbel:
+            return actions, one_hot
+        # gaussian_argmax: the stored vector must lie in [-1, 1]^n and have the executed argmax
+        vector = np.clip(
+            2.0 * one_hot - 1.0 + np.random.normal(0, self.exploration_std, one_hot.shape), -1, 1
+        )
+        vector[np.arange(n), actions] = 1.0
+        return actions, vector.astype(np.float32)
+
     # -- learning ----------------------------------------------------------------------------------
+    def _bc_loss(self, actor_out: th.Tensor, obs: th.Tensor) -> th.Tensor:
+        """Cross-entropy of the actor's outputs (as logits) to the guide's action, mean over rows."""
+        labels = self.expert_actions(obs).reshape(-1)
+        return F.cross_entropy(actor_out.reshape(-1, actor_out.shape[-1]), labels)
+
+    def pretrain_actor(self, steps: int, batch_size: int | None = None) -> float:
+        """Behaviour cloning: ``steps`` cross-entropy updates of the actor to the guide on replayed obs.
+
+        The target actor is copied from the actor afterwards.
+
+        :param steps: number of updates
+        :param batch_size: joint transitions per update (default: the model's ``batch_size``)
+        :return: the last loss
+        """
+        batch_size = batch_size or self.batch_size
+        loss_value = float("nan")
+        self.policy.set_training_mode(True)
+        for _ in range(steps):
+            obs = self.replay_buffer.sample(batch_size).observations
+            loss = self._bc_loss(self.actor(obs), obs)
+            self.actor.optimizer.zero_grad()
+            loss.backward()
+            self.actor.optimizer.step()
+            loss_value = loss.item()
+        self.actor_target.load_state_dict(self.actor.state_dict())
+        self.logger.record("train/bc_pretrain_loss", loss_value)
+        return loss_value
+
     def _target_actions(self, next_obs: th.Tensor) -> th.Tensor:
         out = self.actor_target(next_obs)
         if self.policy.gumbel:
@@ -307,9 +423,12 @@ class MATD3(OffPolicyAlgorithm):
         return out
 
     def train(self, gradient_steps: int, batch_size: int = 1024) -> None:
+        if self.bc_pretrain_steps > 0 and not self._bc_pretrained:
+            self._bc_pretrained = True
+            self.pretrain_actor(self.bc_pretrain_steps, batch_size)
         self.policy.set_training_mode(True)
         self._update_learning_rate([self.actor.optimizer, self.critic.optimizer])
-        actor_losses, critic_losses, agent_losses = [], [], []
+        actor_losses, critic_losses, agent_losses, bc_losses = [], [], [], []
 
         for _ in range(gradient_steps):
             self._n_updates += 1
@@ -333,10 +452,14 @@ class MATD3(OffPolicyAlgorithm):
 
             # Actor (delayed): maximise Q_i with only agent i's own action from the current policy
             if self._n_updates % self.policy_delay == 0:
-                ego_actions = self.policy.action_vector(
-                    self.actor(data.observations), temperature=self.gumbel_temperature
-                )
-                actor_loss = -self.critic.q1_forward(data.observations, data.actions, ego_actions).mean()
+                actor_out = self.actor(data.observations)
+                ego_actions = self.policy.action_vector(actor_out, temperature=self.gumbel_temperature)
+                q = self.critic.q1_forward(data.observations, data.actions, ego_actions)
+                actor_loss = -q.mean()
+                if self.bc_coef > 0:
+                    bc = self._bc_loss(actor_out, data.observations)
+                    actor_loss = actor_loss + self.bc_coef * q.abs().mean().detach() * bc
+                    bc_losses.append(bc.item())
                 self.actor.optimizer.zero_grad()
                 actor_loss.backward()
                 self.actor.optimizer.step()
@@ -350,6 +473,8 @@ class MATD3(OffPolicyAlgorithm):
             self.logger.record(f"train/critic_loss_agent_{i}", float(loss))
         if actor_losses:
             self.logger.record("train/actor_loss", float(np.mean(actor_losses)))
+        if bc_losses:
+            self.logger.record("train/bc_loss", float(np.mean(bc_losses)))
 
     def learn(
         self: SelfMATD3,
