@@ -12,7 +12,7 @@ Example (the small run recorded in docs/TUNING.md)::
     sb3-mapf tune --config configs/quickstart.yaml --study bench --trials 6 \\
         --set train.total_timesteps=4000 --eval-episodes 20
     python benchmarks/tune_reward_weights.py --config configs/quickstart.yaml \\
-        --tuned configs/tuned/bench.yaml --seeds 0 1 --set train.total_timesteps=4000
+        --study bench --seeds 1 2 --eval-seed 5000 --set train.total_timesteps=4000
 """
 
 from __future__ import annotations
@@ -35,14 +35,36 @@ def reward_overrides(weights: dict[str, float]) -> list[str]:
     return [f"env.reward.{name}={value!r}" for name, value in weights.items()]
 
 
-def variants(tuned_config: Path | None) -> dict[str, dict[str, float]]:
-    """:return: the reward weights of each compared variant, by label."""
+def variants(
+    tuned_config: Path | None, study_name: str | None, storage: str | None
+) -> dict[str, dict[str, float]]:
+    """The reward weights of each compared variant, by label.
+
+    With ``study_name``, "tuned" is the study's best trial; when that is the enqueued paper
+    defaults, the best *sampled* trial is compared as well, so the table says what the
+    search itself found.
+    """
     out = {
         "paper defaults": dict(PAPER_REWARD_WEIGHTS),
         "no expert term (k3=k4=0)": {**PAPER_REWARD_WEIGHTS, "k3": 0.0, "k4": 0.0},
     }
     if tuned_config is not None:
         out["tuned"] = {k: float(v) for k, v in load_config(tuned_config).env.reward.model_dump().items()}
+    if study_name is not None:
+        import optuna
+        from optuna.trial import TrialState
+
+        from sb3_mapf.tuning import resolve_storage
+
+        study = optuna.load_study(study_name=study_name, storage=resolve_storage(storage, study_name)[0])
+        best = study.best_trial
+        out[f"tuned (trial {best.number})"] = {**PAPER_REWARD_WEIGHTS, **best.params}
+        sampled = [
+            t for t in study.get_trials(states=(TrialState.COMPLETE,)) if not t.user_attrs.get("enqueued")
+        ]
+        if best.user_attrs.get("enqueued") and sampled:
+            runner_up = max(sampled, key=lambda t: t.value)
+            out[f"best sampled (trial {runner_up.number})"] = {**PAPER_REWARD_WEIGHTS, **runner_up.params}
     return out
 
 
@@ -50,6 +72,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--config", type=Path, default=Path("configs/quickstart.yaml"))
     parser.add_argument("--tuned", type=Path, default=None, help="tuned config (sb3-mapf tune output)")
+    parser.add_argument("--study", default=None, help="take the tuned weights from this study instead")
+    parser.add_argument("--storage", default=None, help="the study's storage (default: its embedded journal)")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1], help="training seeds")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     parser.add_argument("--eval-episodes", type=int, default=None, help="default: the config's eval.episodes")
@@ -69,8 +93,14 @@ def main() -> None:
     ).plan()
     results: dict[str, list[TaskMetrics]] = {}
     walls: dict[str, float] = {}
+    compared = variants(args.tuned, args.study, args.storage)
     with tempfile.TemporaryDirectory() as tmp:
-        for label, weights in variants(args.tuned).items():
+        for label, weights in compared.items():
+            same = [other for other in results if compared[other] == weights]
+            if same:  # same weights, same seeds: training is deterministic, reuse the runs
+                results[label] = results[same[0]]
+                print(f"{label}: same weights as {same[0]!r}, reusing its runs", flush=True)
+                continue
             start = time.perf_counter()
             for seed in args.seeds:
                 overrides = [*args.overrides, *reward_overrides(weights), f"train.seed={seed}"]
@@ -105,7 +135,7 @@ def main() -> None:
             f"| {label} | {s.mean():.3f} ± {s.std():.3f} | {c.mean():.3f} ± {c.std():.3f} | "
             f"{t.mean():.3f} ± {t.std():.3f} | {score.mean():.4f} | {ratio_s} | {ratio_t} |"
         )
-    for label, weights in variants(args.tuned).items():
+    for label, weights in compared.items():
         print(f"\n{label}: " + ", ".join(f"{k}={v:.4g}" for k, v in weights.items()), end="")
     print()
 
