@@ -106,6 +106,7 @@ def main() -> None:
                 overrides = [*args.overrides, *reward_overrides(weights), f"train.seed={seed}"]
                 config = load_config(args.config, overrides)
                 config.train.progress_bar, config.train.verbose = False, 0
+                config.train.loggers = [name for name in config.train.loggers if name != "stdout"]
                 model = train(config, Path(tmp) / f"{label[:5]}-{seed}")
                 results.setdefault(label, []).append(plan.run(model, plan.episodes))
             walls[label] = time.perf_counter() - start
