@@ -97,6 +97,9 @@ def test_shipped_search_spaces_are_valid_and_contain_the_paper_defaults() -> Non
         space = load_search_space(path)
         assert space.enqueue_defaults
         assert space.default_trial() == {k: v for k, v in PAPER_REWARD_WEIGHTS.items() if k in space.names}
+        # every target exists in the config schema and accepts values from the range
+        for bound in ("low", "high"):
+            load_config(QUICKSTART, space.overrides({p.name: getattr(p, bound) for p in space.params}))
     space = load_search_space(SPACE_FILE)
     assert space.names == ["k1", "k2", "k3", "k4", "k5", "s1", "s2"]
     assert [p.log for p in space.params] == [True, True, False, False, True, True, False]

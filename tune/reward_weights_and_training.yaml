@@ -9,5 +9,5 @@ params:
   s2: {low: -2.0, high: 0.0}
   learning_rate: {low: 1.0e-4, high: 3.0e-3, log: true}
   tau: {low: 0.002, high: 0.05, log: true}              # paper: 0.01
-  exploration_noise: {low: 0.05, high: 0.5, log: true}
+  exploration_std: {low: 0.05, high: 0.5, log: true}   # Gaussian exploration noise
 enqueue_defaults: true
