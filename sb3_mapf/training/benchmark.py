@@ -271,7 +271,7 @@ REGENERATE = """## Regenerate
   writes `RESULTS.md` and `results.json` into its `--out-dir`).
 - The full comparison (3 robots trained through env1 → env5, 4 evaluated, 3 seeds, 9 methods):
   `sb3-mapf benchmark --config configs/benchmark.yaml --results docs/RESULTS.md`
-  (150k agent-steps per learner and seed; estimated 4–6 h on 2 idle CPU cores).
+  (150k agent-steps per learner and seed; estimated 5–8 h on 2 idle CPU cores, not yet measured at full size).
 - The paper's setting, one run: `sb3-mapf train --config configs/paper.yaml --run-dir runs/paper`,
   then `sb3-mapf evaluate runs/paper --agents 3 4 6 --maps env1 env2 env3 env4 env5 unknown`.
 """
