@@ -20,9 +20,10 @@ import numpy as np
 FREE_CHARS = frozenset(".GS")
 BLOCKED_CHARS = frozenset("@OTW")
 
-#: Directory of the shipped maps (``configs/maps`` at the repository root); override with
-#: the environment variable ``SB3_MAPF_MAPS_DIR``.
-MAPS_DIR = Path(os.environ.get("SB3_MAPF_MAPS_DIR", Path(__file__).resolve().parents[2] / "configs" / "maps"))
+#: Directory of the shipped maps: package data (``sb3_mapf/envs/maps``, also reachable as
+#: ``configs/maps`` in a checkout), so a plain ``pip install`` finds them; override with the
+#: environment variable ``SB3_MAPF_MAPS_DIR``.
+MAPS_DIR = Path(os.environ.get("SB3_MAPF_MAPS_DIR", Path(__file__).resolve().parent / "maps"))
 
 #: Built-in map names, in curriculum order; ``unknown`` is for generalisation tests only.
 BUILTIN_MAPS: tuple[str, ...] = ("env1", "env2", "env3", "env4", "env5", "unknown")
