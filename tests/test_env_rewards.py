@@ -92,7 +92,10 @@ def test_no_stop_penalty_on_target_and_custom_weights():
 def test_terminal_completion_at_success(discount):
     """Arriving pays the final reward's discounted repetition, so ending is never worse than waiting."""
     env = mapf_v0.parallel_env(
-        n_agents=1, map_name="env1", scenario={"starts": [(3, 3)], "targets": [(4, 3)]}, success_discount=discount
+        n_agents=1,
+        map_name="env1",
+        scenario={"starts": [(3, 3)], "targets": [(4, 3)]},
+        success_discount=discount,
     )
     env.reset(seed=0)
     _, rew, term, _, info = env.step({"agent_0": 1})  # half a cell east: not there yet
