@@ -447,12 +447,17 @@ class MAPFParallelEnv(ParallelEnv):
             total,
         )
         terminated = n_on == n
-        terminal = terminal_completion(total, self.success_discount if terminated else None)
-        total += terminal
+        if terminated and self.success_discount is not None:
+            terminal = terminal_completion(total, self.success_discount)
+            total += terminal
+            extras = terminal.tolist()
+        else:
+            extras = [0.0] * n
         reward = total.tolist()
+        # A literal per agent: this runs every step and dict(zip(...)) costs 3x more (REWARD_TERMS order).
         term_rows = [
-            dict(zip(REWARD_TERMS, (*row, extra), strict=True))
-            for row, extra in zip(terms.tolist(), terminal.tolist(), strict=True)
+            {"goal": g, "collision": c, "collision_force": f, "dir": d, "stop": s, "terminal": e}
+            for (g, c, f, d, s), e in zip(terms.tolist(), extras, strict=True)
         ]
 
         truncated = (not terminated) and self._t >= self.max_steps

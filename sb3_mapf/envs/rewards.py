@@ -42,14 +42,12 @@ EQ19_TERMS: tuple[str, ...] = ("goal", "collision", "collision_force", "dir", "s
 REWARD_TERMS: tuple[str, ...] = (*EQ19_TERMS, "terminal")
 
 
-def terminal_completion(final_rewards: np.ndarray, success_discount: float | None) -> np.ndarray:
+def terminal_completion(final_rewards: np.ndarray, success_discount: float) -> np.ndarray:
     """The reward added at the terminating step: ``r * gamma / (1 - gamma)`` per agent.
 
     :param final_rewards: each agent's Eq. 19 reward at the terminating step
-    :param success_discount: the learner's discount gamma in [0, 1), or ``None`` for none
+    :param success_discount: the learner's discount gamma in [0, 1)
     """
-    if success_discount is None:
-        return np.zeros_like(final_rewards)
     return final_rewards * (success_discount / (1.0 - success_discount))
 
 
