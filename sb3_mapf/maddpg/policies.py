@@ -151,6 +151,9 @@ class MATD3Policy(BasePolicy):
     :param optimizer_kwargs: optimizer keyword arguments
     """
 
+    #: The critic's class: what it sees of the joint observation (the central one sees all N agents).
+    critic_class: type[CentralCritic] = CentralCritic
+
     def __init__(
         self,
         observation_space: spaces.Space,
@@ -198,7 +201,7 @@ class MATD3Policy(BasePolicy):
             )
 
         def make_critic() -> CentralCritic:
-            return CentralCritic(
+            return self.critic_class(
                 self.obs_dim,
                 self.action_dim,
                 self.n_agents,

@@ -116,25 +116,7 @@ class IndependentCritic(CentralCritic):
 class IndependentPolicy(MATD3Policy):
     """:class:`~sb3_mapf.maddpg.policies.MATD3Policy` with :class:`IndependentCritic` critics."""
 
-    def _build(self, lr_schedule: Any) -> None:
-        super()._build(lr_schedule)
-
-        def make_critic() -> IndependentCritic:
-            return IndependentCritic(
-                self.obs_dim,
-                self.action_dim,
-                self.n_agents,
-                self.net_arch["qf"],
-                self.activation_fn,
-                self.n_critics,
-            )
-
-        self.critic, self.critic_target = make_critic(), make_critic()
-        self.critic_target.load_state_dict(self.critic.state_dict())
-        self.critic.optimizer = self.optimizer_class(
-            self.critic.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
-        )
-        self.critic_target.train(False)
+    critic_class = IndependentCritic
 
 
 def load_model(path: str | Path, algo: str | None = None) -> Any:
