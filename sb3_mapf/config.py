@@ -80,9 +80,10 @@ class EnvConfig(_Strict):
     goal_tolerance: float | None = Field(None, gt=0)
     cell_size: float | None = Field(None, gt=0)
     start_target_range: tuple[float, float] | None = None
-    # The learner's gamma for the terminal completion at success (see sb3_mapf.envs.rewards);
-    # unset keeps the env default (0.95, the paper's gamma); set algo.gamma and this together.
-    success_discount: float | None = Field(None, ge=0, lt=1)
+    # The learner's gamma for the terminal completion at success (see sb3_mapf.envs.rewards):
+    # set algo.gamma and this together; null turns the completion off (plain Eq. 19). Unlike the
+    # fields above, null is a value here, so the default is spelled out (the env's, the paper's gamma).
+    success_discount: float | None = Field(0.95, ge=0, lt=1)
     reward: RewardConfig = Field(default_factory=RewardConfig)
 
     @field_validator("start_target_range")
@@ -106,11 +107,11 @@ class EnvConfig(_Strict):
             "goal_tolerance",
             "cell_size",
             "start_target_range",
-            "success_discount",
         ):
             value = getattr(self, key)
             if value is not None:
                 kwargs[key] = tuple(value) if key == "start_target_range" else value
+        kwargs["success_discount"] = self.success_discount
         kwargs["reward_weights"] = RewardWeights(**self.reward.model_dump())
         kwargs.update(replace)
         return kwargs

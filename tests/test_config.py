@@ -158,3 +158,15 @@ def test_assignment_is_validated():
     cfg = load_config()
     with pytest.raises(ValueError, match="greater than or equal to 1"):
         cfg.train.n_envs = 0
+
+
+def test_success_discount_reaches_the_env_and_null_turns_it_off():
+    from sb3_mapf.envs import mapf_v0
+
+    default = load_config().env.env_kwargs()
+    assert default["success_discount"] == 0.95
+    off = load_config(overrides=["env.success_discount=null"]).env.env_kwargs()
+    assert off["success_discount"] is None
+    assert mapf_v0.parallel_env(**off).success_discount is None
+    with pytest.raises(ConfigError, match="success_discount"):
+        load_config(overrides=["env.success_discount=1.0"])
