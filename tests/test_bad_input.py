@@ -44,11 +44,10 @@ def test_truncated_or_mutated_map_text(cut, pos, char):
             grid = parse_map(text, source="m.map")
         except MapFormatError as exc:
             _check_map_error(exc, "m.map", len(text.splitlines()))
-        else:  # whatever parses is a valid map of the declared size
-            assert grid.blocked.shape == (
-                int(text.split("height")[1].split()[0]),
-                int(text.split("width")[1].split()[0]),
-            )
+        else:  # whatever parses is a valid map of the declared size (header keys in any case)
+            height = re.search(r"height\s+(\d+)", text, re.IGNORECASE)
+            width = re.search(r"width\s+(\d+)", text, re.IGNORECASE)
+            assert grid.blocked.shape == (int(height.group(1)), int(width.group(1)))
             assert (~grid.blocked).any()
 
 
