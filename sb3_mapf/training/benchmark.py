@@ -23,9 +23,8 @@ from stable_baselines3.common.logger import configure
 from sb3_mapf.config import ExperimentConfig, save_config
 from sb3_mapf.training.baselines import SCRIPTED_METHODS, make_scripted_policy
 from sb3_mapf.training.curriculum import CurriculumCallback
-from sb3_mapf.training.evaluation import evaluate
 from sb3_mapf.training.tables import EvalResult, format_value, markdown_table
-from sb3_mapf.training.train import eval_env_kwargs, make_training_env, train
+from sb3_mapf.training.train import evaluate_with_config, make_training_env, train
 
 __all__ = [
     "BenchmarkReport",
@@ -183,16 +182,7 @@ def run_benchmark(config: ExperimentConfig, out_dir: str | Path, command: str = 
             t0 = time.perf_counter()
             policy = train_method(config, method, seed, out / method / f"seed{seed}")
             wall[method].append(time.perf_counter() - t0)
-            result = evaluate(
-                policy,
-                maps=config.eval.maps,
-                n_agents=config.eval.agents,
-                episodes=config.eval.episodes,
-                seed=config.eval.seed,
-                deterministic=config.eval.deterministic,
-                method=method,
-                **eval_env_kwargs(config),
-            )
+            result = evaluate_with_config(policy, config, method)
             result.write(out / method / f"seed{seed}", stem="eval")
             results[method][seed] = result
             print(f"benchmark: {method} seed {seed}: {time.perf_counter() - t0:.1f} s", flush=True)

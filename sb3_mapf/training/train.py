@@ -187,6 +187,22 @@ def eval_env_kwargs(config: ExperimentConfig) -> dict[str, Any]:
     return kwargs
 
 
+def evaluate_with_config(policy: Any, config: ExperimentConfig, method: str) -> Any:
+    """Evaluate a model or policy on the episodes the config's ``eval`` section names."""
+    from sb3_mapf.training.evaluation import evaluate
+
+    return evaluate(
+        policy,
+        maps=config.eval.maps,
+        n_agents=config.eval.agents,
+        episodes=config.eval.episodes,
+        seed=config.eval.seed,
+        deterministic=config.eval.deterministic,
+        method=method,
+        **eval_env_kwargs(config),
+    )
+
+
 def run_experiment(config: ExperimentConfig, run_dir: str | Path, resume: bool = False) -> dict[str, Any]:
     """``sb3-mapf train``: :func:`train`, then the final evaluation and picture if the config enables them.
 
@@ -194,23 +210,13 @@ def run_experiment(config: ExperimentConfig, run_dir: str | Path, resume: bool =
 
     :return: paths of what was written (``model``, the eval tables, ``picture``) and the eval result
     """
-    from sb3_mapf.training.evaluation import evaluate
     from sb3_mapf.training.plots import render_trajectory
 
     run_dir = Path(run_dir)
     model = train(config, run_dir, resume=resume)
     out: dict[str, Any] = {"model": run_dir / "model.zip"}
     if config.eval.enabled:
-        result = evaluate(
-            model,
-            maps=config.eval.maps,
-            n_agents=config.eval.agents,
-            episodes=config.eval.episodes,
-            seed=config.eval.seed,
-            deterministic=config.eval.deterministic,
-            method=config.algo.name,
-            **eval_env_kwargs(config),
-        )
+        result = evaluate_with_config(model, config, method=config.algo.name)
         out.update(result.write(run_dir, stem="eval"))
         out["result"] = result
     if config.render.enabled:
