@@ -69,7 +69,8 @@ def test_plain_supersuit_worker_seeds_overlap():
 
 @pytest.mark.parametrize("num_cpus", [0, 2])
 def test_timeouts_are_reported(num_cpus):
-    plain = plain_supersuit(n_envs=1, n_agents=2, max_steps=2)
+    # terminate=False: the episode can only end by the time limit, whatever the (unseeded) starts
+    plain = plain_supersuit(n_envs=1, n_agents=2, max_steps=2, terminate=False)
     plain.reset()
     plain.step(np.ones(2, dtype=np.int64))
     _, _, dones, infos = plain.step(np.ones(2, dtype=np.int64))
@@ -160,12 +161,13 @@ def test_bad_envs():
     with pytest.raises(TypeError, match="ParallelEnv"):
         make_vec_env(lambda: object())
     # plain SuperSuit dies on an agent-dropping env with a bare AssertionError; we name the problem
-    plain = plain_supersuit(n_envs=1, drop_agent_at=2)
+    # terminate=False: an unseeded start with every agent on target would end the episode first
+    plain = plain_supersuit(n_envs=1, drop_agent_at=2, terminate=False)
     plain.reset()
     plain.step(np.ones(3, dtype=np.int64))
     with pytest.raises(AssertionError):
         plain.step(np.ones(3, dtype=np.int64))
-    venv = make_vec_env(ToyParallelEnv, drop_agent_at=2)
+    venv = make_vec_env(ToyParallelEnv, drop_agent_at=2, terminate=False)
     venv.reset()
     venv.step(np.ones(3, dtype=np.int64))
     with pytest.raises(AgentSetChangedError, match="agent_0"):
