@@ -38,7 +38,18 @@ __all__ = [
 ]
 
 ALGORITHMS = ("maddpg", "matd3")
-BENCHMARK_METHODS = ("astar", "random", "ppo", "dqn", "ddpg", "td3", "maddpg", "maddpg_gumbel", "matd3")
+BENCHMARK_METHODS = (
+    "astar",
+    "yield",
+    "random",
+    "ppo",
+    "dqn",
+    "ddpg",
+    "td3",
+    "maddpg",
+    "maddpg_gumbel",
+    "matd3",
+)
 
 
 class ConfigError(ValueError):
@@ -84,6 +95,9 @@ class EnvConfig(_Strict):
     # set algo.gamma and this together; null turns the completion off (plain Eq. 19). Unlike the
     # fields above, null is a value here, so the default is spelled out (the env's, the paper's gamma).
     success_discount: float | None = Field(0.95, ge=0, lt=1)
+    # What the observation's expert one-hot (and the reward's expert term) shows: the blind A*
+    # move (the paper) or that move made safe against the agents in view (sb3_mapf.envs.world).
+    guide: Literal["astar", "yield"] = "astar"
     reward: RewardConfig = Field(default_factory=RewardConfig)
 
     @field_validator("start_target_range")
@@ -112,6 +126,7 @@ class EnvConfig(_Strict):
             if value is not None:
                 kwargs[key] = tuple(value) if key == "start_target_range" else value
         kwargs["success_discount"] = self.success_discount
+        kwargs["guide"] = self.guide
         kwargs["reward_weights"] = RewardWeights(**self.reward.model_dump())
         kwargs.update(replace)
         return kwargs

@@ -89,7 +89,7 @@ def test_out_of_range_and_bad_choice():
     assert "algo.name = 'ppo': Input should be 'maddpg' or 'matd3'" in msg
     assert "env.start_target_range = [6, 2]: Value error, must be [lo, hi] with 0 <= lo <= hi" in msg
     with pytest.raises(
-        ConfigError, match=r"benchmark\.methods\.1 = 'sac': Input should be 'astar', 'random'"
+        ConfigError, match=r"benchmark\.methods\.1 = 'sac': Input should be 'astar', 'yield', 'random'"
     ):
         load_config(overrides=["benchmark.methods=[ppo, sac]"])
     with pytest.raises(ConfigError, match="must end in .png or .gif, got 'x.jpg'"):

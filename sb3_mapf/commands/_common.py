@@ -9,7 +9,7 @@ from typing import Any
 
 from sb3_mapf.config import ConfigError, ExperimentConfig, load_config
 
-SCRIPTED = ("astar", "random")
+SCRIPTED = ("astar", "yield", "random")
 
 
 def add_config_arguments(parser: argparse.ArgumentParser, required: bool = False) -> None:

@@ -163,6 +163,94 @@ def expert_actions(
 
 
 @njit(cache=True)
+def potential_one(i, x, y, field_nbr, offsets):
+    """``min_n |p - centre(n)| + distance(n)`` over the cell of ``p`` and its allowed neighbours."""
+    c = int(math.floor(x))
+    rw = int(math.floor(y))
+    phi = np.inf
+    for k in range(9):
+        nd = field_nbr[i, rw, c, k]
+        if nd < np.inf:
+            v = math.hypot(x - (c + 0.5 + offsets[k, 0]), y - (rw + 0.5 + offsets[k, 1])) + nd
+            if v < phi:
+                phi = v
+    return phi
+
+
+@njit(cache=True)
+def yield_move_safe(i, x1, y1, pos, moving, r, speed):
+    """May agent ``i`` end its step at ``(x1, y1)`` under the yield rule's pairwise margins?"""
+    n = pos.shape[0]
+    x0 = pos[i, 0]
+    y0 = pos[i, 1]
+    for j in range(n):
+        if j == i:
+            continue
+        dx = pos[j, 0] - x0
+        dy = pos[j, 1] - y0
+        if abs(dx) >= _NEIGHBOUR_RANGE or abs(dy) >= _NEIGHBOUR_RANGE:
+            continue  # not visible; also too far to reach in one step
+        higher = dx > 0.0 or (dx == 0.0 and dy > 0.0)
+        if higher:
+            margin = 2.0 * r + (speed if moving[j] else 0.0)
+        else:
+            margin = 2.0 * r + (speed if not moving[i] else 0.0)
+        if math.hypot(x1 - pos[j, 0], y1 - pos[j, 1]) < margin + EPS:
+            return False
+    return True
+
+
+@njit(cache=True)
+def yield_actions(
+    pos, vel, on_target, expert, field_nbr, offsets, moves, padded, pad, r, speed, backoff, backoff_range, out
+):
+    """The yield guide per agent (see ``World.yield_actions`` for the rule)."""
+    n = pos.shape[0]
+    moving = np.empty(n, dtype=np.bool_)
+    for j in range(n):
+        moving[j] = vel[j, 0] != 0.0 or vel[j, 1] != 0.0
+    for i in range(n):
+        x = pos[i, 0]
+        y = pos[i, 1]
+        a = expert[i]
+        if a == 0:
+            out[i] = 0
+            continue
+        x1, y1, hit = resolve_walls_one(x, y, moves[a, 0], moves[a, 1], padded, pad, r)
+        if not hit and yield_move_safe(i, x1, y1, pos, moving, r, speed):
+            out[i] = a
+            continue
+        # Blocked: the allowed move (or stay) of least potential. An off-target agent also
+        # rewards distance from the agents of higher priority near it, so that in a head-on
+        # meeting the lower one backs out of the way instead of both waiting for ever.
+        back = backoff > 0.0 and not on_target[i]
+        best = potential_one(i, x, y, field_nbr, offsets)
+        best_a = 0
+        for b in range(1, 9):
+            x1, y1, hit = resolve_walls_one(x, y, moves[b, 0], moves[b, 1], padded, pad, r)
+            if hit or not yield_move_safe(i, x1, y1, pos, moving, r, speed):
+                continue
+            cost = potential_one(i, x1, y1, field_nbr, offsets)
+            if back:
+                nearest = np.inf
+                for j in range(n):
+                    dx = pos[j, 0] - x
+                    dy = pos[j, 1] - y
+                    if j == i or math.hypot(dx, dy) >= backoff_range:
+                        continue
+                    if dx > 0.0 or (dx == 0.0 and dy > 0.0):
+                        d = math.hypot(x1 - pos[j, 0], y1 - pos[j, 1])
+                        if d < nearest:
+                            nearest = d
+                if nearest < np.inf:
+                    cost -= backoff * nearest
+            if cost < best - 1e-12:
+                best = cost
+                best_a = b
+        out[i] = best_a
+
+
+@njit(cache=True)
 def wall_gap_one(x, y, c, rw, win_dx, win_dy, r):
     """Gap from the disc at ``(x, y)`` (cell ``c, rw``) to the nearest blocked window cell; inf if none."""
     fx = x - c

@@ -27,6 +27,8 @@ from sb3_mapf.envs.rendering import HumanViewer, Trajectory, render_rgb, save_tr
 from sb3_mapf.envs.rewards import EQ19_TERMS, REWARD_TERMS, RewardWeights, terminal_completion
 from sb3_mapf.envs.world import World
 
+#: Values of the ``guide`` argument (what the observation's expert one-hot shows).
+GUIDES = ("astar", "yield")
 #: Reset options understood by ``reset(options=...)``.
 RESET_OPTIONS = ("map_name", "start_target_range", "scenario")
 _PLACEMENT_TRIES = 200
@@ -80,6 +82,11 @@ class MAPFParallelEnv(ParallelEnv):
         targets (termination) each also gets ``r * gamma / (1 - gamma)``, the value of waiting on
         target for ever, so that arriving is never worse than hovering (see
         :mod:`sb3_mapf.envs.rewards`); ``None``: plain Eq. 19
+    :param guide: what the expert one-hot of the observation (``personal[7:16]``) and the reward's
+        expert-direction term refer to: ``"astar"`` the first move of the agent's own shortest path,
+        blind to the other agents (the paper); ``"yield"`` that move made safe against the agents
+        the agent sees (:meth:`~sb3_mapf.envs.world.World.yield_actions`, a decentralized rule under
+        which agents that all follow it never collide)
     :param render_mode: ``None``, ``"rgb_array"`` or ``"human"``
     """
 
@@ -104,6 +111,7 @@ class MAPFParallelEnv(ParallelEnv):
         start_target_range: tuple[float, float] | None = None,
         scenario: Mapping[str, Sequence] | None = None,
         success_discount: float | None = 0.95,
+        guide: str = "astar",
         render_mode: str | None = None,
     ) -> None:
         if isinstance(n_agents, bool) or not isinstance(n_agents, (int, np.integer)):
@@ -136,6 +144,9 @@ class MAPFParallelEnv(ParallelEnv):
         ):
             raise ValueError(f"success_discount must be None or a number in [0, 1), got {success_discount!r}")
         self.success_discount = None if success_discount is None else float(success_discount)
+        if guide not in GUIDES:
+            raise ValueError(f"guide must be one of {list(GUIDES)}, got {guide!r}")
+        self.guide = guide
         self.n_agents = int(n_agents)
         self.max_steps = int(max_steps)
         self.reward_weights = reward_weights
@@ -340,12 +351,19 @@ class MAPFParallelEnv(ParallelEnv):
         self._path_length = np.zeros(n)
         self._time_to_target = np.full(n, np.inf)
         self._shortest = world.path_to_go().tolist()
-        self._expert = world.expert_actions()
+        self._expert = self._guide_actions()
         self._history = [world.pos.copy()]
         obs, _ = build_observations(world, self._expert)
         zero_terms = dict.fromkeys(REWARD_TERMS, 0.0)
         infos = self._infos([dict(zero_terms) for _ in range(n)])
         return {a: obs[i] for i, a in enumerate(self.agents)}, infos
+
+    def _guide_actions(self) -> np.ndarray:
+        """The guide's action per agent at the current state (what the observation shows)."""
+        expert = self.world.expert_actions()
+        if self.guide == "yield":
+            return self.world.yield_actions(expert)
+        return expert
 
     def _infos(self, terms: list[dict]) -> dict[str, dict]:
         on = self.world.on_target.tolist()
@@ -419,7 +437,7 @@ class MAPFParallelEnv(ParallelEnv):
         expert_before = self._expert
         world.step(acts)
         self._t += 1
-        self._expert = world.expert_actions()
+        self._expert = self._guide_actions()
         obs, min_gap = build_observations(world, self._expert)
         self._history.append(world.pos)
         n = self.n_agents
@@ -522,4 +540,4 @@ def env(**kwargs: Any):
     return parallel_to_aec(parallel_env(**kwargs))
 
 
-__all__ = ["MAPFParallelEnv", "parallel_env", "raw_env", "env", "OBS_LAYOUT", "PERSONAL_SIZE"]
+__all__ = ["GUIDES", "MAPFParallelEnv", "parallel_env", "raw_env", "env", "OBS_LAYOUT", "PERSONAL_SIZE"]

@@ -39,6 +39,9 @@ WINDOW_RADIUS = 4
 WINDOW_SIZE = 2 * WINDOW_RADIUS + 1
 #: Ray length cap (cells) of the personal observation.
 RAY_CAP = 4.0
+#: Back-off weight and range (cells) of the ``yield`` guide (measured in docs/LEARNING.md).
+YIELD_BACKOFF = 0.8
+YIELD_BACKOFF_RANGE = 2.5
 
 _WIN_DX = np.tile(
     np.arange(-WINDOW_RADIUS, WINDOW_RADIUS + 1), WINDOW_SIZE
@@ -229,6 +232,51 @@ class World:
             tables.padded,
             tables.pad,
             self.radius,
+            out,
+        )
+        return out
+
+    def yield_actions(
+        self, expert: np.ndarray, backoff: float = YIELD_BACKOFF, backoff_range: float = YIELD_BACKOFF_RANGE
+    ) -> np.ndarray:
+        """The expert's moves made safe against the other agents each agent sees (the ``yield`` guide).
+
+        A decentralized rule: agent ``i`` uses only its own expert move and distance field and the
+        positions and last displacements of the agents inside its 9x9 window, all of which its
+        observation holds. Pairs are ranked by position (the one further right, then further up,
+        has priority), which both agents of a pair see alike. Agent ``i`` may end its step at
+        ``p'`` only if no wall shortens the move and, for every visible agent ``j`` at ``p_j``,
+        ``|p' - p_j| >= 2 r + m`` with ``m = max_speed`` when ``j`` has priority and moved last step
+        (it may come closer by that much) or when ``j`` does not and ``i`` itself stood still
+        (a restarting agent gives way), else ``m = 0``. Staying is always allowed. If every agent
+        follows the rule no two discs ever overlap (the pair cases are checked in the tests), so
+        there is no collision of any kind. An agent takes its expert move when that is allowed;
+        otherwise the allowed move (or stay) of least potential ``min_n |p' - centre(n)| + distance(n)``
+        where an off-target agent subtracts ``backoff`` x the distance from ``p'`` to the nearest
+        agent of priority within ``backoff_range`` cells, so that in a head-on meeting the lower
+        one backs out of the way instead of both waiting for ever.
+
+        :param expert: ``(N,)`` the expert actions at the current positions (:meth:`expert_actions`)
+        :param backoff: weight of the back-off term (0 turns it off)
+        :param backoff_range: cells within which a stationary agent of priority triggers it
+        :return: ``(N,)`` int64 actions
+        """
+        out = np.empty(self.n_agents, dtype=np.int64)
+        tables = self.tables
+        _kernels.yield_actions(
+            self.pos,
+            self.vel,
+            self.on_target,
+            np.ascontiguousarray(expert, dtype=np.int64),
+            self.field_nbr,
+            ACTION_OFFSETS,
+            self.moves,
+            tables.padded,
+            tables.pad,
+            self.radius,
+            self.max_speed,
+            float(backoff),
+            float(backoff_range),
             out,
         )
         return out

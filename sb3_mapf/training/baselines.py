@@ -1,8 +1,11 @@
 """Baselines for the side-by-side comparison, all evaluated through the same path.
 
-* ``astar``: the A* expert followed blindly (scripted, no learning). It executes the expert
-  action that the env puts in every observation (``personal[7:16]``, one-hot over the 9
-  actions: the first move of the agent's shortest path, ignoring the other agents).
+* ``astar``: the A* expert followed blindly (scripted, no learning): the first move of each
+  agent's own shortest path, ignoring the other agents (what ``personal[7:16]`` of the
+  observation shows with the env's default ``guide="astar"``).
+* ``yield``: the yield guide followed (scripted, no learning): that move made safe against the
+  agents each agent sees (:meth:`~sb3_mapf.envs.world.World.yield_actions`; the one-hot of the
+  observation with ``guide="yield"``).
 * ``random``: uniformly random actions (seeded per episode).
 * ``ppo`` / ``dqn``: SB3 PPO and DQN with parameter sharing through SuperSuit, the usual
   PettingZoo + SB3 recipe: one network for all agents, trained on the same vec env
@@ -39,7 +42,7 @@ __all__ = [
     "make_scripted_policy",
 ]
 
-SCRIPTED_METHODS = ("astar", "random")
+SCRIPTED_METHODS = ("astar", "yield", "random")
 LEARNED_METHODS = ("ppo", "dqn", "ddpg", "td3", "maddpg", "maddpg_gumbel", "matd3")
 
 # Where the expert's one-hot action sits in the observation (see sb3_mapf.envs.observation).
@@ -47,12 +50,33 @@ EXPERT_SLICE = slice(OBS_LAYOUT.personal.start + 7, OBS_LAYOUT.personal.start + 
 
 
 class ExpertPolicy:
-    """Follow the A* expert blindly: the greedy first move of each agent's own shortest path."""
+    """Follow a guide: the A* expert blindly, or the yield guide.
 
-    name = "astar"
+    After ``reset(env, seed)`` on a ``mapf_v0`` env the actions come from the env's world,
+    whatever guide its observations show; without it (another env, or no reset hook) they are
+    the one-hot of the observation (``personal[7:16]``), i.e. the env's own guide.
+
+    :param guide: ``"astar"`` (the first move of each agent's own shortest path) or ``"yield"``
+    """
+
+    def __init__(self, guide: str = "astar") -> None:
+        if guide not in ("astar", "yield"):
+            raise ValueError(f"guide must be 'astar' or 'yield', got {guide!r}")
+        self.guide = self.name = guide
+        self.world: Any = None
+
+    def reset(self, env: Any, seed: int) -> None:
+        raw = env.unwrapped if hasattr(env, "unwrapped") else env
+        self.world = getattr(raw, "world", None)
 
     def __call__(self, obs: dict[str, np.ndarray]) -> dict[str, int]:
-        return {a: int(np.argmax(np.asarray(o)[EXPERT_SLICE])) for a, o in obs.items()}
+        if self.world is None:
+            return {a: int(np.argmax(np.asarray(o)[EXPERT_SLICE])) for a, o in obs.items()}
+        actions = self.world.expert_actions()
+        if self.guide == "yield":
+            actions = self.world.yield_actions(actions)
+        agents = [f"agent_{i}" for i in range(len(actions))]
+        return {a: int(actions[i]) for i, a in enumerate(agents) if a in obs}
 
 
 class RandomPolicy:
@@ -77,9 +101,9 @@ class RandomPolicy:
 
 
 def make_scripted_policy(name: str, seed: int = 0) -> Any:
-    """``"astar"`` → :class:`ExpertPolicy`, ``"random"`` → :class:`RandomPolicy`."""
-    if name == "astar":
-        return ExpertPolicy()
+    """``"astar"`` / ``"yield"`` → :class:`ExpertPolicy`, ``"random"`` → :class:`RandomPolicy`."""
+    if name in ("astar", "yield"):
+        return ExpertPolicy(name)
     if name == "random":
         return RandomPolicy(seed)
     raise ValueError(f"unknown scripted policy {name!r}; allowed: {', '.join(SCRIPTED_METHODS)}")

@@ -66,6 +66,7 @@ DQN_DEFAULTS: dict[str, Any] = {
 
 METHOD_LABELS = {
     "astar": "A* expert (scripted)",
+    "yield": "yield guide (scripted)",
     "random": "random",
     "ppo": "PPO, shared (SuperSuit)",
     "dqn": "DQN, shared (SuperSuit)",
@@ -176,8 +177,8 @@ def run_benchmark(config: ExperimentConfig, out_dir: str | Path, command: str = 
     start_all = time.perf_counter()
     for method in config.benchmark.methods:
         results[method], wall[method] = {}, []
-        # the expert is deterministic: one evaluation stands for every seed
-        seeds = config.benchmark.seeds[:1] if method == "astar" else config.benchmark.seeds
+        # the guides are deterministic: one evaluation stands for every seed
+        seeds = config.benchmark.seeds[:1] if method in ("astar", "yield") else config.benchmark.seeds
         for seed in seeds:
             t0 = time.perf_counter()
             policy = train_method(config, method, seed, out / method / f"seed{seed}")
@@ -285,8 +286,8 @@ def results_page(config: ExperimentConfig, report: BenchmarkReport) -> str:
             if config.curriculum.enabled
             else f"off (map {config.env.map_name})"
         ),
-        f"- Seeds: {', '.join(map(str, seeds))} (mean ± standard deviation over seeds; the A* expert is "
-        "deterministic and evaluated once)",
+        f"- Seeds: {', '.join(map(str, seeds))} (mean ± standard deviation over seeds; "
+        "the scripted guides are deterministic and evaluated once)",
         f"- Evaluation: {config.eval.episodes} episodes per map, seeds {config.eval.seed}…"
         f"{config.eval.seed + config.eval.episodes - 1} (identical starts and targets for every method), "
         f"teams of {', '.join(map(str, config.eval.agents))} agents, deterministic actors",
