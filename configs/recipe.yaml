@@ -1,21 +1,25 @@
-# The recipe that learns on 2 shared CPU cores in ~10-20 min (docs/LEARNING.md has the measurements):
-# 3 robots trained through env1 -> env5, evaluated with 3, 4 and 6 on env1-env5 + unknown.
-# Measured: it reaches the A* expert's level (identical to the expert on every evaluation episode);
-# plain MADDPG at the same budget reaches no target at all. It does NOT beat the expert: see
-# docs/LEARNING.md for what was tried to move the actor past it (bc_coef 0.05, Gaussian exploration).
+# The recipe that meets the issue-4 targets on 2 CPU cores in a few minutes (docs/LEARNING.md has
+# the measurements): 3 robots trained through env1 -> env5, evaluated with 3, 4 and 6 on env1-env5
+# + unknown.
 #
-# What makes it work at this budget is the A* guide that mapf_v0 already puts in every observation
-# (personal[7:16], one-hot expert direction), used env-agnostically through expert_action_slice:
-#   * warm-up with the guide's action in 80 % of the slots (20 % uniform random) instead of 100 % random,
-#   * a behaviour-cloning pretrain of the shared actor on those observations before the first RL update,
-#   * a TD3+BC-style cross-entropy term in every actor loss, scaled by mean |Q|, so that the critic can
-#     move the actor away from the guide only where that pays (yield / sidestep).
+# Two things make it work at this budget:
+#   * env.guide: yield -- the expert one-hot that mapf_v0 puts in every observation (personal[7:16])
+#     is the A* move made safe against the agents in view (sb3_mapf.envs.world.World.yield_actions),
+#     a decentralized rule under which agents never collide. With the paper's blind A* move
+#     (--set env.guide=astar) the same recipe reaches the blind expert's 60-86 % and no more.
+#   * the guide used env-agnostically through expert_action_slice:
+#       - warm-up with the guide's action in 80 % of the slots (20 % uniform random),
+#       - a behaviour-cloning pretrain of the shared actor before the first RL update,
+#       - a TD3+BC-style cross-entropy term in every actor loss, scaled by mean |Q|, so that the
+#         critic can move the actor away from the guide only where that pays.
 # Small networks, batch 256, one update per 4 vec steps and one torch thread keep an update cheap.
+# `sb3-mapf benchmark --config configs/recipe.yaml` compares every method in this setting.
 name: recipe
 env:
   n_agents: 3
   map_name: env1
   max_steps: 100
+  guide: yield
 algo:
   name: maddpg
   action_scheme: gumbel_softmax
@@ -50,10 +54,16 @@ curriculum:
     - {map_name: env4, episodes: 120, range_begin: [4, 12], range_end: [4, 14]}
     - {map_name: env5, episodes: 120, range_begin: [4, 14], range_end: [4, 14]}
 eval:
-  maps: [env1, env2, env3, env4, env5]
-  agents: [4]
-  episodes: 50
+  maps: [env1, env2, env3, env4, env5, unknown]
+  agents: [3, 4, 6]
+  episodes: 100
   seed: 12345
   start_target_range: [4, 14]
 render:
   enabled: false
+benchmark:
+  methods: [astar, yield, random, ppo, dqn, ddpg, td3, maddpg, maddpg_gumbel, matd3]
+  seeds: [0, 1]
+  # SB3 PPO/DQN settings on top of sb3_mapf.training.benchmark.PPO_DEFAULTS / DQN_DEFAULTS
+  ppo_kwargs: {learning_rate: 0.0003}
+  dqn_kwargs: {learning_rate: 0.0005, target_update_interval: 2000}

@@ -90,6 +90,20 @@ def test_scripted_policies_evaluate_without_training(tmp_path, capsys):
     assert float(rand["on_target_share"]) < 1.0
 
 
+def test_yield_guide_evaluates_without_collisions(tmp_path):
+    args = ["--maps", "env2", "--agents", "6", "--episodes", "10", "--config", QUICKSTART]
+    args += ["--set", "env.max_steps=100", "--set", "eval.start_target_range=[4, 14]", "--out"]
+    summary = {}
+    for name in ("astar", "yield"):
+        assert main(["evaluate", name, *args, str(tmp_path / name)]) == 0
+        with (tmp_path / name / "eval_summary.csv").open() as fh:
+            summary[name] = next(csv.DictReader(fh))
+    # same episodes: the blind expert pushes into other agents, the yield guide never does
+    assert float(summary["astar"]["agent_collision_rate"]) > 0.1
+    assert float(summary["yield"]["agent_collision_rate"]) == 0.0
+    assert float(summary["yield"]["success_rate"]) > float(summary["astar"]["success_rate"])
+
+
 def test_bad_input_is_a_clear_error(tmp_path, capsys):
     assert main(["train", "--config", QUICKSTART, "--set", "train.n_env=2"]) == 2
     err = capsys.readouterr().err

@@ -9,7 +9,7 @@ index  content
 2-3    velocity = last step's actual displacement / max_speed
 4-5    vector to own target centre / map diagonal
 6      distance to own target centre / map diagonal
-7-15   expert action, one-hot over the 9 actions
+7-15   expert action, one-hot over the 9 actions (the env's ``guide``: blind A* or yield)
 16     expert path length to go (cells, from the agent's cell) / map diagonal
 17-18  last *commanded* direction (unit action vector; differs from 2-3 when blocked)
 19     on-target flag (1.0 / 0.0)

@@ -260,9 +260,12 @@ REGENERATE = """## Regenerate
 
 - This page: the command at the top (`--results docs/RESULTS.md` writes it here; every run also
   writes `RESULTS.md` and `results.json` into its `--out-dir`).
-- The full comparison (3 robots trained through env1 → env5, 4 evaluated, 3 seeds, 9 methods):
-  `sb3-mapf benchmark --config configs/benchmark.yaml --results docs/RESULTS.md`
-  (150k agent-steps per learner and seed; estimated 5–8 h on 2 idle CPU cores, not yet measured at full size).
+- With the yield guide in the observations (`configs/recipe.yaml`: 3 robots trained through
+  env1 → env5, 3/4/6 evaluated on env1–env5 + `unknown`, 2 seeds, 10 methods):
+  `sb3-mapf benchmark --config configs/recipe.yaml --results docs/RESULTS.md`.
+- With the paper's blind A* direction and no guidance (`configs/benchmark.yaml`, 3 seeds at 150k
+  agent-steps; `docs/RESULTS_BLIND_EXPERT.md` is its 2-seed, 90k-step run):
+  `sb3-mapf benchmark --config configs/benchmark.yaml --results docs/RESULTS_BLIND_EXPERT.md`.
 - The paper's setting, one run: `sb3-mapf train --config configs/paper.yaml --run-dir runs/paper`,
   then `sb3-mapf evaluate runs/paper --agents 3 4 6 --maps env1 env2 env3 env4 env5 unknown`.
 """
