@@ -24,8 +24,13 @@ def test_parallel_api(map_name):
     parallel_api_test(mapf_v0.parallel_env(n_agents=3, map_name=map_name, max_steps=150), num_cycles=300)
 
 
-def test_parallel_seed():
-    parallel_seed_test(lambda: mapf_v0.parallel_env(n_agents=4, map_name="env5"), num_cycles=200)
+@pytest.mark.parametrize("guide", ["astar", "yield"])
+def test_parallel_seed(guide):
+    parallel_seed_test(lambda: mapf_v0.parallel_env(n_agents=4, map_name="env5", guide=guide), num_cycles=200)
+
+
+def test_parallel_api_yield_guide():
+    parallel_api_test(mapf_v0.parallel_env(n_agents=4, map_name="env3", guide="yield"), num_cycles=200)
 
 
 def test_aec_api():
