@@ -29,6 +29,8 @@ METRICS = {
 def _load(directory: str) -> dict[tuple[str, int], dict]:
     path = Path(directory)
     path = path / "eval.json" if path.is_dir() else path
+    if not path.is_file():
+        raise SystemExit(f"learning_table: no eval.json at {path} (run sb3-mapf train/evaluate there first)")
     data = json.loads(path.read_text())
     return {(m["map_name"], int(m["n_agents"])): m for m in data["metrics"]}
 

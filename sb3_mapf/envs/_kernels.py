@@ -114,6 +114,21 @@ def physics_step(
 
 
 @njit(cache=True)
+def potential_one(i, x, y, field_nbr, offsets):
+    """``min_n |p - centre(n)| + distance(n)`` over the cell of ``p`` and its allowed neighbours."""
+    c = int(math.floor(x))
+    rw = int(math.floor(y))
+    phi = np.inf
+    for k in range(9):
+        nd = field_nbr[i, rw, c, k]
+        if nd < np.inf:
+            v = math.hypot(x - (c + 0.5 + offsets[k, 0]), y - (rw + 0.5 + offsets[k, 1])) + nd
+            if v < phi:
+                phi = v
+    return phi
+
+
+@njit(cache=True)
 def expert_actions(
     pos, target_cells, on_target, field_action, field_nbr, offsets, moves, padded, pad, r, out
 ):
@@ -137,15 +152,7 @@ def expert_actions(
             phi_here = np.inf
             for b in range(9):
                 x1, y1, hit_b = resolve_walls_one(x, y, moves[b, 0], moves[b, 1], padded, pad, r)
-                cc = int(math.floor(x1))
-                rr = int(math.floor(y1))
-                phi = np.inf
-                for k in range(9):
-                    nd = field_nbr[i, rr, cc, k]
-                    if nd < np.inf:
-                        v = math.hypot(x1 - (cc + 0.5 + offsets[k, 0]), y1 - (rr + 0.5 + offsets[k, 1])) + nd
-                        if v < phi:
-                            phi = v
+                phi = potential_one(i, x1, y1, field_nbr, offsets)
                 if b == 0:
                     phi_here = phi
                 if hit_b:
@@ -160,21 +167,6 @@ def expert_actions(
             else:
                 a = best_hit_a
         out[i] = a
-
-
-@njit(cache=True)
-def potential_one(i, x, y, field_nbr, offsets):
-    """``min_n |p - centre(n)| + distance(n)`` over the cell of ``p`` and its allowed neighbours."""
-    c = int(math.floor(x))
-    rw = int(math.floor(y))
-    phi = np.inf
-    for k in range(9):
-        nd = field_nbr[i, rw, c, k]
-        if nd < np.inf:
-            v = math.hypot(x - (c + 0.5 + offsets[k, 0]), y - (rw + 0.5 + offsets[k, 1])) + nd
-            if v < phi:
-                phi = v
-    return phi
 
 
 @njit(cache=True)
