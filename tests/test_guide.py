@@ -142,7 +142,7 @@ def test_astar_policy_stays_blind_on_a_yield_env():
     policy = ExpertPolicy("astar")
     policy.reset(env, 0)
     assert list(policy(obs).values()) == env.unwrapped.world.expert_actions().tolist()
-    with pytest.raises(ValueError, match="guide must be 'astar' or 'yield', got 'nope'"):
+    with pytest.raises(ValueError, match=r"guide must be one of \['astar', 'yield'\], got 'nope'"):
         ExpertPolicy("nope")
 
 

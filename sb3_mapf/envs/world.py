@@ -258,7 +258,7 @@ class World:
 
         :param expert: ``(N,)`` the expert actions at the current positions (:meth:`expert_actions`)
         :param backoff: weight of the back-off term (0 turns it off)
-        :param backoff_range: cells within which a stationary agent of priority triggers it
+        :param backoff_range: cells within which an agent of priority counts for the back-off term
         :return: ``(N,)`` int64 actions
         """
         out = np.empty(self.n_agents, dtype=np.int64)

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 import torch as th
 
+from sb3_mapf.envs.mapf_v0 import GUIDES
 from sb3_mapf.envs.observation import OBS_LAYOUT
 from sb3_mapf.maddpg.policies import CentralCritic, MATD3Policy
 
@@ -60,14 +61,16 @@ class ExpertPolicy:
     """
 
     def __init__(self, guide: str = "astar") -> None:
-        if guide not in ("astar", "yield"):
-            raise ValueError(f"guide must be 'astar' or 'yield', got {guide!r}")
+        if guide not in GUIDES:
+            raise ValueError(f"guide must be one of {list(GUIDES)}, got {guide!r}")
         self.guide = self.name = guide
         self.world: Any = None
+        self.agents: list[str] = []
 
     def reset(self, env: Any, seed: int) -> None:
         raw = env.unwrapped if hasattr(env, "unwrapped") else env
         self.world = getattr(raw, "world", None)
+        self.agents = list(getattr(raw, "possible_agents", []))
 
     def __call__(self, obs: dict[str, np.ndarray]) -> dict[str, int]:
         if self.world is None:
@@ -75,8 +78,7 @@ class ExpertPolicy:
         actions = self.world.expert_actions()
         if self.guide == "yield":
             actions = self.world.yield_actions(actions)
-        agents = [f"agent_{i}" for i in range(len(actions))]
-        return {a: int(actions[i]) for i, a in enumerate(agents) if a in obs}
+        return {a: int(actions[i]) for i, a in enumerate(self.agents) if a in obs}
 
 
 class RandomPolicy:
@@ -102,7 +104,7 @@ class RandomPolicy:
 
 def make_scripted_policy(name: str, seed: int = 0) -> Any:
     """``"astar"`` / ``"yield"`` → :class:`ExpertPolicy`, ``"random"`` → :class:`RandomPolicy`."""
-    if name in ("astar", "yield"):
+    if name in GUIDES:
         return ExpertPolicy(name)
     if name == "random":
         return RandomPolicy(seed)

@@ -21,6 +21,7 @@ import numpy as np
 from stable_baselines3.common.logger import configure
 
 from sb3_mapf.config import ExperimentConfig, save_config
+from sb3_mapf.envs.mapf_v0 import GUIDES
 from sb3_mapf.training.baselines import SCRIPTED_METHODS, make_scripted_policy
 from sb3_mapf.training.curriculum import CurriculumCallback
 from sb3_mapf.training.tables import EvalResult, format_value, markdown_table
@@ -178,7 +179,7 @@ def run_benchmark(config: ExperimentConfig, out_dir: str | Path, command: str = 
     for method in config.benchmark.methods:
         results[method], wall[method] = {}, []
         # the guides are deterministic: one evaluation stands for every seed
-        seeds = config.benchmark.seeds[:1] if method in ("astar", "yield") else config.benchmark.seeds
+        seeds = config.benchmark.seeds[:1] if method in GUIDES else config.benchmark.seeds
         for seed in seeds:
             t0 = time.perf_counter()
             policy = train_method(config, method, seed, out / method / f"seed{seed}")
