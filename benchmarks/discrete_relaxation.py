@@ -17,24 +17,25 @@ import time
 import numpy as np
 import torch as th
 
-from sb3_mapf import MADDPG, make_vec_env, predict_actions
-from sb3_mapf.envs import mapf_v0
+from sb3_mapf import MADDPG, make_vec_env
+from sb3_mapf.training import evaluate
+from sb3_mapf.training.baselines import RandomPolicy
 
 ENV = dict(n_agents=2, map_name="env1", start_target_range=(1, 3), max_steps=30)
 
 
 def on_target_rate(model, episodes: int = 30, random_policy: bool = False) -> float:
-    env = mapf_v0.parallel_env(**ENV)
-    rng = np.random.default_rng(123)
-    hits = []
-    for e in range(episodes):
-        obs, _ = env.reset(seed=1000 + e)
-        infos = {}
-        while env.agents:
-            actions = {a: int(rng.integers(9)) for a in obs} if random_policy else predict_actions(model, obs)
-            obs, _, _, _, infos = env.step(actions)
-        hits += [infos[a]["on_target"] for a in infos]
-    return float(np.mean(hits))
+    """Share of agents on their target at the end of ``episodes`` fixed episodes (greedy policy)."""
+    policy = RandomPolicy(seed=123) if random_policy else model
+    result = evaluate(
+        policy,
+        maps=[ENV["map_name"]],
+        n_agents=ENV["n_agents"],
+        episodes=episodes,
+        seed=1000,
+        **{k: v for k, v in ENV.items() if k not in ("map_name", "n_agents")},
+    )
+    return result.get(ENV["map_name"], ENV["n_agents"]).aggregates["on_target_share"]
 
 
 def train(scheme: str, seed: int, steps: int) -> tuple[float, float]:
