@@ -2,16 +2,12 @@
 
 from __future__ import annotations
 
-import importlib.util
 import math
-from pathlib import Path
 
 import pytest
+from bench_scripts import load
 
-_PATH = Path(__file__).resolve().parents[1] / "benchmarks" / "learning_table.py"
-_spec = importlib.util.spec_from_file_location("learning_table", _PATH)
-learning_table = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(learning_table)
+learning_table = load("learning_table")
 
 
 def test_permutation_p_by_hand():

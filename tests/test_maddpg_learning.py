@@ -4,26 +4,13 @@ from __future__ import annotations
 
 import pytest
 import torch as th
+from bench_scripts import load
 
 from sb3_mapf import MADDPG, make_vec_env
-from sb3_mapf.training import evaluate
-from sb3_mapf.training.baselines import RandomPolicy
 
-ENV = dict(n_agents=2, map_name="env1", start_target_range=(1, 3), max_steps=30)
-
-
-def on_target_rate(model, episodes: int = 30, random_policy: bool = False) -> float:
-    """Share of agents on their target at the end of ``episodes`` fixed episodes (greedy policy)."""
-    policy = RandomPolicy(seed=123) if random_policy else model
-    result = evaluate(
-        policy,
-        maps=[ENV["map_name"]],
-        n_agents=ENV["n_agents"],
-        episodes=episodes,
-        seed=1000,
-        **{k: v for k, v in ENV.items() if k not in ("map_name", "n_agents")},
-    )
-    return result.get(ENV["map_name"], ENV["n_agents"]).aggregates["on_target_share"]
+# the benchmark's setting and measurement (benchmarks/discrete_relaxation.py), not a copy of them
+_relaxation = load("discrete_relaxation")
+ENV, on_target_rate = _relaxation.ENV, _relaxation.on_target_rate
 
 
 @pytest.mark.slow
