@@ -145,9 +145,6 @@ def test_guide_options_survive_save_load(tmp_path):
 @pytest.mark.parametrize(
     "kwargs, match",
     [
-        (dict(bc_coef=0.5), "need expert_action_slice"),
-        (dict(warmup_expert_prob=0.5), "need expert_action_slice"),
-        (dict(bc_pretrain_steps=10), "need expert_action_slice"),
         (dict(expert_action_slice=EXPERT, warmup_expert_prob=1.5), r"warmup_expert_prob must be in \[0, 1\]"),
         (dict(expert_action_slice=EXPERT, bc_pretrain_steps=-1), "bc_pretrain_steps must be"),
         (dict(expert_action_slice=EXPERT, bc_coef=-1.0), "bc_coef must be >= 0"),
@@ -160,6 +157,15 @@ def test_guide_options_survive_save_load(tmp_path):
 def test_bad_guide_options(kwargs, match):
     with pytest.raises(ValueError, match=match):
         MADDPG("MlpPolicy", _venv(n_envs=1), **SMALL, **kwargs)
+
+
+@pytest.mark.parametrize(
+    "kwargs", [dict(bc_coef=0.5), dict(warmup_expert_prob=0.5), dict(bc_pretrain_steps=10)]
+)
+def test_guide_options_need_a_slice(kwargs):
+    venv = make_vec_env(ToyParallelEnv, n_envs=1, seed=0, n_agents=2)  # publishes no obs_layout
+    with pytest.raises(ValueError, match="need expert_action_slice"):
+        MADDPG("MlpPolicy", venv, **SMALL, **kwargs)
 
 
 def test_guide_needs_discrete_actions():

@@ -18,7 +18,6 @@ from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 import torch as th
-import torch.nn.functional as F
 from gymnasium import spaces
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
@@ -27,13 +26,30 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedul
 from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.common.vec_env import VecEnv
 
+from sb3_mapf.maddpg.action_schemes import ActionScheme
 from sb3_mapf.maddpg.buffers import JointReplayBuffer, ObsSegment
-from sb3_mapf.maddpg.policies import ACTION_SCHEMES, MATD3Policy, MlpPolicy
+from sb3_mapf.maddpg.policies import IndependentPolicy, MATD3Policy, MlpPolicy
 from sb3_mapf.vec_env import get_n_agents
 
 SelfMATD3 = TypeVar("SelfMATD3", bound="MATD3")
 
-__all__ = ["MATD3", "auto_obs_segments"]
+__all__ = ["MATD3", "auto_obs_segments", "obs_layout_slice"]
+
+
+def obs_layout_slice(env: VecEnv | None, name: str) -> slice | None:
+    """The slice ``name`` of the ``obs_layout`` an env publishes (``mapf_v0``'s ObsLayout), or ``None``.
+
+    :param env: the vec env (``None``, or an env without ``obs_layout``: ``None``)
+    :param name: a part of the observation, e.g. ``"lattice"`` or ``"expert"``
+    """
+    if env is None:
+        return None
+    try:
+        layout = env.get_attr("obs_layout", indices=[0])[0]
+    except (AttributeError, TypeError):
+        return None
+    part = layout.get(name) if isinstance(layout, dict) else getattr(layout, name, None)
+    return part if isinstance(part, slice) else None
 
 
 def auto_obs_segments(env: VecEnv | None, obs_dim: int) -> list[ObsSegment] | None:
@@ -43,14 +59,8 @@ def auto_obs_segments(env: VecEnv | None, obs_dim: int) -> list[ObsSegment] | No
     ``2 * x`` (exact: checked on every insert, promoted to float32 otherwise); the rest stays float32.
     Any other env: ``None`` (float32).
     """
-    if env is None:
-        return None
-    try:
-        layout = env.get_attr("obs_layout", indices=[0])[0]
-    except (AttributeError, TypeError):
-        return None
-    lattice = layout.get("lattice") if isinstance(layout, dict) else getattr(layout, "lattice", None)
-    if not isinstance(lattice, slice):
+    lattice = obs_layout_slice(env, "lattice")
+    if lattice is None:
         return None
     start, stop = lattice.start or 0, lattice.stop if lattice.stop is not None else obs_dim
     segments = [ObsSegment(start, stop, "uint8", 0.5)]
@@ -61,32 +71,14 @@ def auto_obs_segments(env: VecEnv | None, obs_dim: int) -> list[ObsSegment] | No
     return segments
 
 
-def _check_guide(
-    expert_action_slice: Any, warmup_expert_prob: float, bc_pretrain_steps: int, bc_coef: float
-) -> tuple[int, int] | None:
-    """Validate the expert-guidance options; return the slice as a tuple of two ints (or ``None``)."""
+def _check_guide_options(warmup_expert_prob: float, bc_pretrain_steps: int, bc_coef: float) -> None:
+    """Validate the expert-guidance options (the slice they read is checked with the spaces)."""
     if not 0.0 <= warmup_expert_prob <= 1.0:
         raise ValueError(f"warmup_expert_prob must be in [0, 1], got {warmup_expert_prob!r}")
     if not isinstance(bc_pretrain_steps, int | np.integer) or bc_pretrain_steps < 0:
         raise ValueError(f"bc_pretrain_steps must be a non-negative integer, got {bc_pretrain_steps!r}")
     if not bc_coef >= 0:
         raise ValueError(f"bc_coef must be >= 0, got {bc_coef!r}")
-    if expert_action_slice is None:
-        if warmup_expert_prob > 0 or bc_pretrain_steps > 0 or bc_coef > 0:
-            raise ValueError(
-                "warmup_expert_prob, bc_pretrain_steps and bc_coef need expert_action_slice=(start, stop), "
-                "where the observation holds the guide's action (mapf_v0: (7, 16))"
-            )
-        return None
-    if isinstance(expert_action_slice, slice):
-        expert_action_slice = (expert_action_slice.start, expert_action_slice.stop)
-    try:
-        start, stop = (int(v) for v in expert_action_slice)
-    except (TypeError, ValueError):
-        raise ValueError(f"expert_action_slice must be (start, stop), got {expert_action_slice!r}") from None
-    if not 0 <= start < stop:
-        raise ValueError(f"expert_action_slice must have 0 <= start < stop, got {expert_action_slice!r}")
-    return start, stop
 
 
 class MATD3(OffPolicyAlgorithm):
@@ -96,7 +88,8 @@ class MATD3(OffPolicyAlgorithm):
     critic(s) see the observations and actions of all N agents of one env copy and give one Q value per
     agent for per-agent rewards (see :mod:`sb3_mapf.maddpg.policies`).
 
-    :param policy: ``"MlpPolicy"`` or a :class:`~sb3_mapf.maddpg.policies.MATD3Policy` subclass
+    :param policy: ``"MlpPolicy"`` (central critic), ``"IndependentPolicy"`` (each agent's critic sees only
+        its own observation and action) or a :class:`~sb3_mapf.maddpg.policies.MATD3Policy` subclass
     :param env: a vec env from :func:`sb3_mapf.make_vec_env` (it knows N); ``None`` only for loading
     :param learning_rate: learning rate of actor and critic (Adam), constant or schedule
     :param buffer_size: replay capacity in joint transitions
@@ -110,13 +103,15 @@ class MATD3(OffPolicyAlgorithm):
         it is vectorized over slots automatically). ``None``: Gaussian with ``exploration_std``
     :param exploration_std: std of the Gaussian exploration noise on the actor's outputs in [-1, 1]
         (Box actions without ``action_noise``, and the 9 outputs in ``gaussian_argmax``)
-    :param action_scheme: relaxation of Discrete actions: ``"gumbel_softmax"`` (default, chosen by
+    :param action_scheme: relaxation of Discrete actions, a key of
+        :data:`~sb3_mapf.maddpg.action_schemes.ACTION_SCHEMES`: ``"gumbel_softmax"`` (default, chosen by
         ``benchmarks/discrete_relaxation.py``, see docs/TRAIN_BENCHMARK.md) or ``"gaussian_argmax"`` (the
         paper's); ignored for Box actions
     :param gumbel_temperature: temperature of the Gumbel-softmax samples
     :param expert_action_slice: ``(start, stop)`` of a guide action inside each agent's observation (a
-        one-hot or score vector over the Discrete actions, e.g. ``(7, 16)`` for mapf_v0's A* expert
-        direction); its argmax is the guide's action. Needed by the three options below; Discrete only
+        one-hot or score vector over the Discrete actions); its argmax is the guide's action. Needed by
+        the three options below; Discrete only. ``None``: the env's ``obs_layout.expert`` slice when one
+        of those options is used (mapf_v0's A* expert direction)
     :param warmup_expert_prob: during ``learning_starts``, each slot takes the guide's action with this
         probability instead of a uniformly random one (0: SB3's uniform warm-up)
     :param bc_pretrain_steps: behaviour-cloning updates of the shared actor (cross-entropy to the guide's
@@ -140,7 +135,10 @@ class MATD3(OffPolicyAlgorithm):
     :param _init_setup_model: build the networks now
     """
 
-    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy}
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
+        "MlpPolicy": MlpPolicy,
+        "IndependentPolicy": IndependentPolicy,
+    }
     policy: MATD3Policy
     replay_buffer: JointReplayBuffer
 
@@ -180,8 +178,6 @@ class MATD3(OffPolicyAlgorithm):
     ):
         if isinstance(env, str):
             raise TypeError(f"env must be a vec env from sb3_mapf.make_vec_env, not a name ({env!r})")
-        if action_scheme not in ACTION_SCHEMES:
-            raise ValueError(f"action_scheme must be one of {ACTION_SCHEMES}, got {action_scheme!r}")
         for name, value in dict(
             batch_size=batch_size, policy_delay=policy_delay, n_critics=n_critics
         ).items():
@@ -193,9 +189,7 @@ class MATD3(OffPolicyAlgorithm):
             raise ValueError(f"gamma must be in [0, 1], got {gamma!r}")
         if exploration_std < 0:
             raise ValueError(f"exploration_std must be >= 0, got {exploration_std!r}")
-        expert_action_slice = _check_guide(
-            expert_action_slice, warmup_expert_prob, bc_pretrain_steps, bc_coef
-        )
+        _check_guide_options(warmup_expert_prob, bc_pretrain_steps, bc_coef)
         super().__init__(
             policy,
             env,  # type: ignore[arg-type]
@@ -249,8 +243,6 @@ class MATD3(OffPolicyAlgorithm):
             )
 
     def _setup_model(self) -> None:
-        self._setup_lr_schedule()
-        self.set_random_seed(self.seed)
         if self.env is not None:
             self._check_env_agents(self.env)
         if self.n_agents is None:
@@ -260,41 +252,47 @@ class MATD3(OffPolicyAlgorithm):
         self.policy_kwargs.update(
             n_agents=self.n_agents, action_scheme=self.action_scheme, n_critics=self.n_critics
         )
-
-        if self.replay_buffer is None:
-            kwargs = dict(self.replay_buffer_kwargs)
-            segments = kwargs.pop("obs_segments", "auto")
-            if segments == "auto":
-                segments = auto_obs_segments(self.env, int(self.observation_space.shape[0]))
-            self.replay_buffer = JointReplayBuffer(
-                self.buffer_size,
-                self.observation_space,
-                self.action_space,
-                device=self.device,
-                n_envs=self.n_envs,
-                optimize_memory_usage=self.optimize_memory_usage,
-                n_agents=self.n_agents,
-                obs_segments=segments,
-                **kwargs,
+        # a new dict: SB3 keeps the caller's, which may be shared with other models
+        self.replay_buffer_kwargs = {**self.replay_buffer_kwargs, "n_agents": self.n_agents}
+        if self.replay_buffer_kwargs.get("obs_segments", "auto") == "auto":
+            self.replay_buffer_kwargs["obs_segments"] = auto_obs_segments(
+                self.env, int(self.observation_space.shape[0])
             )
-        self.policy = self.policy_class(
-            self.observation_space, self.action_space, self.lr_schedule, **self.policy_kwargs
-        ).to(self.device)
-        self._convert_train_freq()
+        super()._setup_model()
         self._create_aliases()
-        if self.expert_action_slice is not None:
-            # saved models store the slice as a JSON list
-            start, stop = self.expert_action_slice = tuple(int(v) for v in self.expert_action_slice)
-            if not isinstance(self.action_space, spaces.Discrete):
+        self._setup_expert_slice()
+
+    def _setup_expert_slice(self) -> None:
+        """Resolve ``expert_action_slice`` (the argument, else the env's ``obs_layout.expert``); check it."""
+        guided = self.warmup_expert_prob > 0 or self.bc_pretrain_steps > 0 or self.bc_coef > 0
+        value: Any = self.expert_action_slice
+        if value is None and guided:
+            value = obs_layout_slice(self.env, "expert")
+        if value is None:
+            if guided:
                 raise ValueError(
-                    f"expert_action_slice needs a Discrete action space, got {self.action_space}"
+                    "warmup_expert_prob, bc_pretrain_steps and bc_coef need expert_action_slice="
+                    "(start, stop), where the observation holds the guide's action, or an env whose "
+                    "obs_layout has an 'expert' slice"
                 )
-            n_actions = int(self.action_space.n)
-            if stop - start != n_actions or stop > self.policy.obs_dim:
-                raise ValueError(
-                    f"expert_action_slice {self.expert_action_slice} must cover {n_actions} values (one per "
-                    f"action) inside the observation of size {self.policy.obs_dim}"
-                )
+            return
+        if isinstance(value, slice):
+            value = (0 if value.start is None else value.start, value.stop)
+        try:  # saved models store the slice as a JSON list
+            start, stop = (int(v) for v in value)
+        except (TypeError, ValueError):
+            raise ValueError(f"expert_action_slice must be (start, stop), got {value!r}") from None
+        if not 0 <= start < stop:
+            raise ValueError(f"expert_action_slice must have 0 <= start < stop, got {value!r}")
+        if not isinstance(self.action_space, spaces.Discrete):
+            raise ValueError(f"expert_action_slice needs a Discrete action space, got {self.action_space}")
+        n_actions = int(self.action_space.n)
+        if stop - start != n_actions or stop > self.policy.obs_dim:
+            raise ValueError(
+                f"expert_action_slice {(start, stop)} must cover {n_actions} values (one per action) inside "
+                f"the observation of size {self.policy.obs_dim}"
+            )
+        self.expert_action_slice = (start, stop)
 
     def _create_aliases(self) -> None:
         self.actor = self.policy.actor
@@ -318,44 +316,29 @@ class MATD3(OffPolicyAlgorithm):
             )
 
     # -- acting ------------------------------------------------------------------------------------
+    @property
+    def scheme(self) -> ActionScheme:
+        """The action scheme with this model's current exploration and smoothing settings."""
+        return self.policy.scheme_class(
+            self.action_space,
+            exploration_std=self.exploration_std,
+            temperature=self.gumbel_temperature,
+            target_noise=self.target_policy_noise,
+            target_noise_clip=self.target_noise_clip,
+        )
+
     def _sample_action(
         self, learning_starts: int, action_noise: ActionNoise | None = None, n_envs: int = 1
     ) -> tuple[np.ndarray, np.ndarray]:
         """Exploration: return (actions for the env, action vectors for the buffer), one row per slot."""
-        n, a_dim = n_envs, self.policy.action_dim
-        warmup = self.num_timesteps < learning_starts
-        if not warmup:
-            with th.no_grad():
-                obs = th.as_tensor(self._last_obs, dtype=th.float32, device=self.device)
-                out = self.actor(obs).cpu().numpy()
-        if isinstance(self.action_space, spaces.Box):
-            if warmup:
-                vector = np.random.uniform(-1.0, 1.0, size=(n, a_dim)).astype(np.float32)
-            else:
-                noise = (
-                    action_noise()
-                    if action_noise is not None
-                    else np.random.normal(0, self.exploration_std, out.shape)
-                )
-                vector = np.clip(out + noise, -1.0, 1.0).astype(np.float32)
-            return self.policy.unscale_action(vector), vector
-        if warmup and self.warmup_expert_prob > 0:
-            return self._guided_warmup_action(n)
-        if self.policy.gumbel:
-            if warmup:
-                actions = np.random.randint(0, a_dim, size=n)
-            else:
-                gumbel = -np.log(-np.log(np.random.uniform(1e-10, 1.0, size=out.shape)))
-                actions = np.argmax(out / self.gumbel_temperature + gumbel, axis=-1)
-            return actions, np.eye(a_dim, dtype=np.float32)[actions]
-        # gaussian_argmax (paper): noisy continuous vector stored, its argmax executed
-        if warmup:
-            vector = np.random.uniform(-1.0, 1.0, size=(n, a_dim)).astype(np.float32)
-        else:
-            vector = np.clip(out + np.random.normal(0, self.exploration_std, out.shape), -1.0, 1.0).astype(
-                np.float32
-            )
-        return np.argmax(vector, axis=-1), vector
+        if self.num_timesteps < learning_starts:
+            if self.warmup_expert_prob > 0:
+                return self._guided_warmup_action(n_envs)
+            return self.scheme.random(n_envs)
+        with th.no_grad():
+            obs = th.as_tensor(self._last_obs, dtype=th.float32, device=self.device)
+            out = self.actor(obs).cpu().numpy()
+        return self.scheme.explore(out, action_noise)
 
     def expert_actions(self, obs: np.ndarray | th.Tensor) -> Any:
         """The guide's action (argmax over ``expert_action_slice``) for each observation row."""
@@ -366,26 +349,12 @@ class MATD3(OffPolicyAlgorithm):
 
     def _guided_warmup_action(self, n: int) -> tuple[np.ndarray, np.ndarray]:
         """Warm-up mixing the guide's action (probability ``warmup_expert_prob``) with uniform random ones."""
-        a_dim = self.policy.action_dim
-        random_actions = np.random.randint(0, a_dim, size=n)
+        random_actions = np.random.randint(0, self.policy.action_dim, size=n)
         guided = np.random.uniform(size=n) < self.warmup_expert_prob
         actions = np.where(guided, self.expert_actions(np.asarray(self._last_obs)), random_actions)
-        one_hot = np.eye(a_dim, dtype=np.float32)[actions]
-        if self.policy.gumbel:
-            return actions, one_hot
-        # gaussian_argmax: the stored vector must lie in [-1, 1]^n and have the executed argmax
-        vector = np.clip(
-            2.0 * one_hot - 1.0 + np.random.normal(0, self.exploration_std, one_hot.shape), -1, 1
-        )
-        vector[np.arange(n), actions] = 1.0
-        return actions, vector.astype(np.float32)
+        return actions, self.scheme.encode(actions)
 
     # -- learning ----------------------------------------------------------------------------------
-    def _bc_loss(self, actor_out: th.Tensor, obs: th.Tensor) -> th.Tensor:
-        """Cross-entropy of the actor's outputs (as logits) to the guide's action, mean over rows."""
-        labels = self.expert_actions(obs).reshape(-1)
-        return F.cross_entropy(actor_out.reshape(-1, actor_out.shape[-1]), labels)
-
     def pretrain_actor(self, steps: int, batch_size: int | None = None) -> float:
         """Behaviour cloning: ``steps`` cross-entropy updates of the actor to the guide on replayed obs.
 
@@ -396,11 +365,12 @@ class MATD3(OffPolicyAlgorithm):
         :return: the last loss
         """
         batch_size = batch_size or self.batch_size
+        scheme = self.scheme
         loss_value = float("nan")
         self.policy.set_training_mode(True)
         for _ in range(steps):
             obs = self.replay_buffer.sample(batch_size).observations
-            loss = self._bc_loss(self.actor(obs), obs)
+            loss = scheme.bc_loss(self.actor(obs), self.expert_actions(obs))
             self.actor.optimizer.zero_grad()
             loss.backward()
             self.actor.optimizer.step()
@@ -409,25 +379,13 @@ class MATD3(OffPolicyAlgorithm):
         self.logger.record("train/bc_pretrain_loss", loss_value)
         return loss_value
 
-    def _target_actions(self, next_obs: th.Tensor) -> th.Tensor:
-        out = self.actor_target(next_obs)
-        if self.policy.gumbel:
-            return self.policy.action_vector(out, hard=True)  # argmax one-hot
-        if self.target_policy_noise > 0:  # target policy smoothing (TD3)
-            noise = (
-                th.randn_like(out)
-                .mul_(self.target_policy_noise)
-                .clamp_(-self.target_noise_clip, self.target_noise_clip)
-            )
-            out = (out + noise).clamp(-1.0, 1.0)
-        return out
-
     def train(self, gradient_steps: int, batch_size: int = 1024) -> None:
         if self.bc_pretrain_steps > 0 and not self._bc_pretrained:
             self._bc_pretrained = True
             self.pretrain_actor(self.bc_pretrain_steps, batch_size)
         self.policy.set_training_mode(True)
         self._update_learning_rate([self.actor.optimizer, self.critic.optimizer])
+        scheme = self.scheme
         actor_losses, critic_losses, agent_losses, bc_losses = [], [], [], []
 
         for _ in range(gradient_steps):
@@ -436,7 +394,7 @@ class MATD3(OffPolicyAlgorithm):
 
             # Targets: y_i = r_i + gamma * (1 - d_i) * min_c Q'_c,i(o', mu'(o'))
             with th.no_grad():
-                next_actions = self._target_actions(data.next_observations)
+                next_actions = scheme.target(self.actor_target(data.next_observations))
                 next_q = th.stack(self.critic_target(data.next_observations, next_actions)).min(dim=0).values
                 target_q = data.rewards + (1.0 - data.dones) * self.gamma * next_q
 
@@ -453,11 +411,11 @@ class MATD3(OffPolicyAlgorithm):
             # Actor (delayed): maximise Q_i with only agent i's own action from the current policy
             if self._n_updates % self.policy_delay == 0:
                 actor_out = self.actor(data.observations)
-                ego_actions = self.policy.action_vector(actor_out, temperature=self.gumbel_temperature)
+                ego_actions = scheme.relax(actor_out)
                 q = self.critic.q1_forward(data.observations, data.actions, ego_actions)
                 actor_loss = -q.mean()
                 if self.bc_coef > 0:
-                    bc = self._bc_loss(actor_out, data.observations)
+                    bc = scheme.bc_loss(actor_out, self.expert_actions(data.observations))
                     actor_loss = actor_loss + self.bc_coef * q.abs().mean().detach() * bc
                     bc_losses.append(bc.item())
                 self.actor.optimizer.zero_grad()

@@ -7,15 +7,11 @@
   ego-first ordering**: agent ``i``'s input is ``[o_i, a_i, o_{i+1}, a_{i+1}, ..., o_{i-1}, a_{i-1}]``
   (indices mod N), so the first block always belongs to the agent whose value is estimated. The N
   rotations are stacked into the batch and evaluated with one matmul per layer.
+* :class:`IndependentCritic` / :class:`IndependentPolicy`: the same with each agent's critic seeing only its
+  own observation and action (the "independent DDPG/TD3" baseline).
 
-Action vectors (what the critic sees, size ``A``):
-
-* ``Box``: the tanh output in [-1, 1] (scaled to the action bounds when executed);
-* ``Discrete(n)``, ``action_scheme="gaussian_argmax"`` (paper, Eq. 18): tanh outputs in [-1, 1]^n;
-  exploration adds Gaussian noise, the argmax is executed, the noisy vector is stored for the critic;
-* ``Discrete(n)``, ``action_scheme="gumbel_softmax"``: the actor outputs logits; exploration samples a
-  hard Gumbel-softmax one-hot, the actor update uses the straight-through estimator, and target actions
-  are argmax one-hots.
+How actor outputs become actions (what the critic sees, the executed action, exploration) is the action
+scheme's: :mod:`sb3_mapf.maddpg.action_schemes`.
 """
 
 from __future__ import annotations
@@ -23,18 +19,23 @@ from __future__ import annotations
 from typing import Any
 
 import torch as th
-import torch.nn.functional as F
 from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.torch_layers import create_mlp
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
+from sb3_mapf.maddpg.action_schemes import action_scheme_class
 from sb3_mapf.maddpg.buffers import action_vector_dim
 
-__all__ = ["ACTION_SCHEMES", "CentralCritic", "MATD3Policy", "MlpPolicy", "SharedActor"]
-
-ACTION_SCHEMES = ("gaussian_argmax", "gumbel_softmax")
+__all__ = [
+    "CentralCritic",
+    "IndependentCritic",
+    "IndependentPolicy",
+    "MATD3Policy",
+    "MlpPolicy",
+    "SharedActor",
+]
 
 
 class SharedActor(nn.Module):
@@ -94,13 +95,17 @@ class CentralCritic(nn.Module):
             n_agents,
             n_critics,
         )
-        in_dim = n_agents * (obs_dim + action_dim)
+        in_dim = self.n_input_blocks() * (obs_dim + action_dim)
         self.q_networks = nn.ModuleList(
             [nn.Sequential(*create_mlp(in_dim, 1, net_arch, activation_fn)) for _ in range(n_critics)]
         )
         # rotation[i, k] = (i + k) mod N: block k of agent i's input comes from agent (i + k) mod N
         idx = th.arange(n_agents)
         self.register_buffer("rotation", (idx[:, None] + idx[None, :]) % n_agents, persistent=False)
+
+    def n_input_blocks(self) -> int:
+        """How many agents' ``(observation, action)`` blocks one critic input holds: all N."""
+        return self.n_agents
 
     def joint_input(
         self, obs: th.Tensor, actions: th.Tensor, ego_actions: th.Tensor | None = None
@@ -145,7 +150,9 @@ class MATD3Policy(BasePolicy):
         critic ``[512, 512, 512, 512]``: the paper's "five layers of 512" read as five linear layers
         (four hidden of 512 and the output)
     :param activation_fn: activation function
-    :param action_scheme: discrete relaxation, ``"gaussian_argmax"`` or ``"gumbel_softmax"`` (ignored for Box)
+    :param action_scheme: relaxation of Discrete actions, a key of
+        :data:`~sb3_mapf.maddpg.action_schemes.ACTION_SCHEMES` (Box actions: always
+        :class:`~sb3_mapf.maddpg.action_schemes.BoxActions`)
     :param n_critics: number of central critics
     :param optimizer_class: optimizer
     :param optimizer_kwargs: optimizer keyword arguments
@@ -169,8 +176,8 @@ class MATD3Policy(BasePolicy):
     ):
         if not (isinstance(observation_space, spaces.Box) and len(observation_space.shape) == 1):
             raise ValueError(f"MATD3Policy needs a flat Box observation space, got {observation_space}")
-        if action_scheme not in ACTION_SCHEMES:
-            raise ValueError(f"action_scheme must be one of {ACTION_SCHEMES}, got {action_scheme!r}")
+        #: :class:`~sb3_mapf.maddpg.action_schemes.ActionScheme` subclass: the actor's head, the greedy action
+        self.scheme_class = action_scheme_class(action_scheme, action_space)
         self.discrete = isinstance(action_space, spaces.Discrete)
         super().__init__(
             observation_space,
@@ -191,13 +198,16 @@ class MATD3Policy(BasePolicy):
         self.n_critics = n_critics
         self.obs_dim = int(observation_space.shape[0])
         self.action_dim = action_vector_dim(action_space)
-        self.gumbel = self.discrete and action_scheme == "gumbel_softmax"
         self._build(lr_schedule)
 
     def _build(self, lr_schedule: Schedule) -> None:
         def make_actor() -> SharedActor:
             return SharedActor(
-                self.obs_dim, self.action_dim, self.net_arch["pi"], self.activation_fn, squash=not self.gumbel
+                self.obs_dim,
+                self.action_dim,
+                self.net_arch["pi"],
+                self.activation_fn,
+                squash=self.scheme_class.squash,
             )
 
         def make_critic() -> CentralCritic:
@@ -246,27 +256,36 @@ class MATD3Policy(BasePolicy):
 
     def _predict(self, observation: PyTorchObs, deterministic: bool = True) -> th.Tensor:
         # exploration noise is added by the algorithm (training only); predict is always the greedy action
-        out = self.actor(observation)
-        return out.argmax(dim=-1) if self.discrete else out
-
-    def action_vector(
-        self, actor_output: th.Tensor, hard: bool = False, temperature: float = 1.0
-    ) -> th.Tensor:
-        """The critic's action vector from actor outputs.
-
-        Gumbel-softmax: ``hard=False`` gives a straight-through hard sample (actor update), ``hard=True``
-        the argmax one-hot (targets). Otherwise the actor output itself.
-        """
-        if not self.gumbel:
-            return actor_output
-        if hard:
-            return F.one_hot(actor_output.argmax(dim=-1), self.action_dim).to(actor_output.dtype)
-        return F.gumbel_softmax(actor_output, tau=temperature, hard=True)
+        return self.scheme_class.greedy(self.actor(observation))
 
     def set_training_mode(self, mode: bool) -> None:
         self.actor.train(mode)
         self.critic.train(mode)
         self.training = mode
+
+
+class IndependentCritic(CentralCritic):
+    """Per-agent critic ``Q(o_i, a_i)``: same widths as the central critic, no other agent's input.
+
+    Drop-in for :class:`CentralCritic` (same call signature and ``(B, N)`` outputs), so the MADDPG/MATD3
+    update runs unchanged: that is what makes the comparison "central critic vs. not" and nothing else.
+    """
+
+    def n_input_blocks(self) -> int:
+        """One block: the agent's own observation and action."""
+        return 1
+
+    def joint_input(
+        self, obs: th.Tensor, actions: th.Tensor, ego_actions: th.Tensor | None = None
+    ) -> th.Tensor:
+        """Each agent's own block only: ``(B, N, obs_dim + action_dim)``."""
+        return th.cat([obs, actions if ego_actions is None else ego_actions], dim=-1)
+
+
+class IndependentPolicy(MATD3Policy):
+    """:class:`MATD3Policy` with :class:`IndependentCritic` critics (independent shared DDPG/TD3)."""
+
+    critic_class = IndependentCritic
 
 
 MlpPolicy = MATD3Policy
