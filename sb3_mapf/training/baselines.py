@@ -26,11 +26,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import torch as th
 
 from sb3_mapf.envs.mapf_v0 import GUIDES
 from sb3_mapf.envs.observation import OBS_LAYOUT
-from sb3_mapf.maddpg.policies import CentralCritic, MATD3Policy
+from sb3_mapf.maddpg.policies import IndependentCritic, IndependentPolicy
 
 __all__ = [
     "ExpertPolicy",
@@ -109,40 +108,6 @@ def make_scripted_policy(name: str, seed: int = 0) -> Any:
     if name == "random":
         return RandomPolicy(seed)
     raise ValueError(f"unknown scripted policy {name!r}; allowed: {', '.join(SCRIPTED_METHODS)}")
-
-
-class IndependentCritic(CentralCritic):
-    """Per-agent critic ``Q(o_i, a_i)``: same widths as the central critic, no other agent's input.
-
-    Drop-in for :class:`~sb3_mapf.maddpg.policies.CentralCritic` (same call signature and
-    ``(B, N)`` outputs), so the MADDPG/MATD3 update runs unchanged: that is what makes the
-    comparison "central critic vs. not" and nothing else.
-    """
-
-    def __init__(
-        self,
-        obs_dim: int,
-        action_dim: int,
-        n_agents: int,
-        net_arch: list[int],
-        activation_fn: type[th.nn.Module] = th.nn.ReLU,
-        n_critics: int = 2,
-    ) -> None:
-        # built as a 1-agent central critic: input obs_dim + action_dim
-        super().__init__(obs_dim, action_dim, 1, net_arch, activation_fn, n_critics)
-        self.n_agents = n_agents
-
-    def joint_input(
-        self, obs: th.Tensor, actions: th.Tensor, ego_actions: th.Tensor | None = None
-    ) -> th.Tensor:
-        """Each agent's own block only: ``(B, N, obs_dim + action_dim)``."""
-        return th.cat([obs, actions if ego_actions is None else ego_actions], dim=-1)
-
-
-class IndependentPolicy(MATD3Policy):
-    """:class:`~sb3_mapf.maddpg.policies.MATD3Policy` with :class:`IndependentCritic` critics."""
-
-    critic_class = IndependentCritic
 
 
 def load_model(path: str | Path, algo: str | None = None) -> Any:
