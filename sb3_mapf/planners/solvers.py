@@ -1,0 +1,171 @@
+"""Grid MAPF solvers for the whole team: PIBT and LaCAM of ``pymapf``.
+
+``pymapf`` (PyPI, MIT) is pure Python. Its PIBT and LaCAM plan the first 16 ... 128 agents of the
+MovingAI scenario ``random-32-32-10-random-1`` in well under a second (``benchmarks/planner_speed.py``,
+figures in ``docs/PLANNERS.md``); a plan is made once per episode and again only when the world
+leaves it, so the library is used as it is. Cells are ``(col, row)`` in the env's frame; ``pymapf``
+indexes ``grid[row][col]`` and its cells are ``(row, col)``, which is the same grid read the other
+way round, so no flip is needed (only MovingAI ``.scen`` files count rows from the top).
+
+Moves are 4-connected: a straight grid move at the env's speed is a whole number of env steps, a
+diagonal one is not (its length is sqrt 2), and the tracking proof needs every robot at a cell
+centre at every grid step.
+"""
+
+from __future__ import annotations
+
+import random
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from pymapf.algorithms import PIBT, LaCAM, pibt_step
+from pymapf.algorithms.search import distance_table
+from pymapf.core import Agent, MAPFProblem, Solution, find_first_conflict
+from pymapf.core import GridMap as PymapfGrid
+
+from sb3_mapf.envs.maps import GridMap
+from sb3_mapf.planners.validity import plan_conflicts
+
+__all__ = ["SOLVERS", "GridPlan", "solve"]
+
+#: Names of the grid solvers.
+SOLVERS = ("pibt", "lacam")
+
+
+@dataclass
+class GridPlan:
+    """A joint plan on the grid.
+
+    :param cells: ``(T + 1, N, 2)`` int ``(col, row)``; row ``t`` is the configuration at grid step ``t``
+    :param solver: which solver made it (``"pibt"``, ``"lacam"``, or ``"pibt-window"`` when the
+        complete solve failed and a window of PIBT steps was planned instead)
+    :param complete: every agent is at its goal in the last row
+    :param seconds: planning wall time
+    """
+
+    cells: np.ndarray
+    solver: str
+    complete: bool
+    seconds: float
+
+    def as_paths(self) -> dict[str, list[tuple[int, int]]]:
+        """The plan in ``pymapf``'s form ``{agent: [(row, col), ...]}`` (for its own validity check)."""
+        return {str(i): [(int(r), int(c)) for c, r in self.cells[:, i]] for i in range(self.cells.shape[1])}
+
+
+_GRIDS: dict[str, PymapfGrid] = {}
+
+
+def pymapf_grid(grid_map: GridMap) -> PymapfGrid:
+    """``pymapf``'s grid of ``grid_map`` (cached per map content)."""
+    grid = _GRIDS.get(grid_map.key)
+    if grid is None:
+        grid = _GRIDS[grid_map.key] = PymapfGrid(grid_map.blocked)
+    return grid
+
+
+def _to_cells(solution: Solution, n: int) -> np.ndarray:
+    """Pad the trimmed per-agent paths (each parks on its goal) into one ``(T + 1, N, 2)`` array."""
+    paths = [solution.paths[str(i)] for i in range(n)]
+    horizon = max(len(p) for p in paths)
+    out = np.empty((horizon, n, 2), dtype=np.int64)
+    for i, path in enumerate(paths):
+        arr = np.array([(c, r) for r, c in path], dtype=np.int64)
+        out[: len(arr), i] = arr
+        out[len(arr) :, i] = arr[-1]
+    return out
+
+
+def _pibt_window(
+    grid: PymapfGrid, starts: np.ndarray, goals: np.ndarray, steps: int, seed: int
+) -> np.ndarray:
+    """``steps`` steps of PIBT (iterative MAPF, Okumura et al. 2022) with ``pymapf``'s ``pibt_step``.
+
+    What PIBT does when it is not asked for a complete plan: every step moves every agent, and
+    priorities grow while an agent is away from its goal, so a partial plan still makes progress.
+    """
+    n = len(starts)
+    names = [str(i) for i in range(n)]
+    goal_d = {str(i): (int(goals[i, 1]), int(goals[i, 0])) for i in range(n)}
+    positions = {str(i): (int(starts[i, 1]), int(starts[i, 0])) for i in range(n)}
+    tables = {name: distance_table(grid, goal) for name, goal in goal_d.items()}
+
+    def distance(name: str, cell: tuple[int, int]) -> float:
+        return tables[name].get(cell, float("inf"))
+
+    base = {name: k / (n + 1) for k, name in enumerate(names)}
+    priorities = dict(base)
+    rng = random.Random(seed)
+    rows = [np.array(starts, dtype=np.int64)]
+    for _ in range(steps):
+        if positions == goal_d:
+            break
+        nxt = pibt_step(grid, names, positions, goal_d, priorities, distance, rng=rng)
+        if nxt is None:
+            break
+        positions = nxt
+        for name in names:
+            priorities[name] = base[name] if positions[name] == goal_d[name] else priorities[name] + 1
+        rows.append(np.array([(positions[s][1], positions[s][0]) for s in names], dtype=np.int64))
+    return np.stack(rows)
+
+
+def solve(
+    solver: str,
+    grid_map: GridMap,
+    starts: np.ndarray,
+    goals: np.ndarray,
+    seed: int = 0,
+    time_limit: float = 10.0,
+    window: int = 64,
+) -> GridPlan:
+    """Plan every agent from ``starts`` to ``goals`` (both ``(N, 2)`` distinct free ``(col, row)`` cells).
+
+    The complete solve (``pymapf``'s ``PIBT`` or ``LaCAM``) is tried first; when it fails (PIBT can
+    livelock, LaCAM can run out of ``time_limit``), ``window`` steps of PIBT are planned instead, so
+    the robots keep moving and the policy plans again at the window's end. Every plan is checked by
+    ``pymapf``'s own ``find_first_conflict`` and by :func:`~sb3_mapf.planners.validity.plan_conflicts`;
+    an invalid one raises, it is never executed.
+
+    :param solver: ``"pibt"`` or ``"lacam"``
+    :param grid_map: the map
+    :param starts: ``(N, 2)`` start cells
+    :param goals: ``(N, 2)`` goal cells
+    :param seed: tie-breaking seed of the solver
+    :param time_limit: seconds for LaCAM
+    :param window: PIBT steps of the fallback plan
+    :return: the plan
+    """
+    if solver not in SOLVERS:
+        raise ValueError(f"unknown grid solver {solver!r}; allowed: {', '.join(SOLVERS)}")
+    starts = np.asarray(starts, dtype=np.int64)
+    goals = np.asarray(goals, dtype=np.int64)
+    n = len(starts)
+    grid = pymapf_grid(grid_map)
+    started = time.perf_counter()
+    agents = [
+        Agent(str(i), (int(starts[i, 1]), int(starts[i, 0])), (int(goals[i, 1]), int(goals[i, 0])))
+        for i in range(n)
+    ]
+    problem = MAPFProblem(grid, agents)
+    if solver == "pibt":
+        engine = PIBT(seed=seed, time_limit=time_limit)
+    else:
+        engine = LaCAM(time_limit=time_limit, seed=seed)
+    solution = engine.solve(problem)
+    if solution is not None:
+        cells = _to_cells(solution, n)
+        name = solver
+        if find_first_conflict(solution.paths) is not None:
+            raise RuntimeError(f"pymapf {solver} returned a plan its own check rejects: {solution.first_conflict()}")
+    else:
+        cells = _pibt_window(grid, starts, goals, window, seed)
+        name = "pibt-window"
+    plan = GridPlan(cells, name, bool((cells[-1] == goals).all()), time.perf_counter() - started)
+    if name == "pibt-window" and find_first_conflict(plan.as_paths()) is not None:
+        raise RuntimeError(f"pymapf pibt_step made a plan its own check rejects: {find_first_conflict(plan.as_paths())}")
+    problems = plan_conflicts(cells, grid_map.blocked)
+    if problems or not (cells[0] == starts).all():
+        raise RuntimeError(f"{name} plan is invalid: {problems or 'it does not start at the starts'}")
+    return plan
