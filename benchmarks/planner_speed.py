@@ -25,12 +25,16 @@ import numpy as np
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
+from pymapf.core import find_first_conflict  # noqa: E402
+
 from sb3_mapf.envs import mapf_v0  # noqa: E402
 from sb3_mapf.envs.maps import load_map  # noqa: E402
 from sb3_mapf.planners import make_planner_policy, plan_conflicts, solve  # noqa: E402
 from sb3_mapf.training.evaluation import run_episode  # noqa: E402
 
-MOVINGAI = Path(os.environ.get("SB3_MAPF_MOVINGAI", Path(__file__).resolve().parents[1] / "../shared/movingai"))
+MOVINGAI = Path(
+    os.environ.get("SB3_MAPF_MOVINGAI", Path(__file__).resolve().parents[1] / "../shared/movingai")
+)
 if not MOVINGAI.is_dir():
     MOVINGAI = Path("/work/shared/movingai")
 
@@ -61,8 +65,10 @@ def random_instance(grid_map, k: int, seed: int) -> dict[str, list[tuple[int, in
     rng = np.random.default_rng(seed)
     s = rng.choice(len(rows), k, replace=False)
     t = rng.choice(len(rows), k, replace=False)
-    return {"starts": list(zip(cols[s].tolist(), rows[s].tolist(), strict=True)),
-            "targets": list(zip(cols[t].tolist(), rows[t].tolist(), strict=True))}
+    return {
+        "starts": list(zip(cols[s].tolist(), rows[s].tolist(), strict=True)),
+        "targets": list(zip(cols[t].tolist(), rows[t].tolist(), strict=True)),
+    }
 
 
 def plan_row(grid_map, inst, solver: str) -> str:
@@ -71,8 +77,12 @@ def plan_row(grid_map, inst, solver: str) -> str:
     plan = solve(solver, grid_map, starts, goals, time_limit=60.0)
     dt = time.perf_counter() - t
     cells = plan.cells
-    soc = int(sum((cells[:, i] != goals[i]).any(axis=1).nonzero()[0].max(initial=-1) + 1 for i in range(len(goals))))
-    ok = "ok" if not plan_conflicts(cells, grid_map.blocked) else "INVALID"
+    soc = int(
+        sum((cells[:, i] != goals[i]).any(axis=1).nonzero()[0].max(initial=-1) + 1 for i in range(len(goals)))
+    )
+    ours = "ok" if not plan_conflicts(cells, grid_map.blocked) else "INVALID"
+    theirs = "ok" if find_first_conflict(plan.as_paths()) is None else "INVALID"
+    ok = f"check: ours {ours}, pymapf's {theirs};"
     done = "solved" if plan.complete else f"partial ({plan.solver})"
     return f"{dt:7.3f} s  soc {soc:6d}  makespan {len(cells) - 1:4d}  {ok} {done}"
 
@@ -111,9 +121,11 @@ def part_tracking(quick: bool, episodes: int, max_steps: int) -> None:
     for k in (8, 16) if quick else (16, 32, 64, 128):
         for method in ("pibt", "lacam", "orca"):
             rec, dt = play(method, path, first_k_agents(scen, k, m32.height), max_steps, 0)
-            line = (f"random-1 K={k:4d} {method:5s}  success {int(all(rec.on_target))}  on target "
-                    f"{sum(rec.on_target):4d}/{k}  collisions {sum(rec.collisions):4d}  steps {rec.steps:4d}  "
-                    f"{dt:6.2f} s")
+            line = (
+                f"random-1 K={k:4d} {method:5s}  success {int(all(rec.on_target))}  on target "
+                f"{sum(rec.on_target):4d}/{k}  collisions {sum(rec.collisions):4d}  steps {rec.steps:4d}  "
+                f"{dt:6.2f} s"
+            )
             wins, coll, on = 0, 0, 0
             for e in range(episodes):
                 rec, _ = play(method, path, random_instance(m32, k, seed=1000 + e), max_steps, e)
@@ -121,8 +133,10 @@ def part_tracking(quick: bool, episodes: int, max_steps: int) -> None:
                 coll += sum(rec.collisions)
                 on += sum(rec.on_target)
             if episodes:
-                line += (f"  | {episodes} random: success {wins / episodes:6.1%}  on target "
-                         f"{on / (episodes * k):6.1%}  collisions {coll}")
+                line += (
+                    f"  | {episodes} random: success {wins / episodes:6.1%}  on target "
+                    f"{on / (episodes * k):6.1%}  collisions {coll}"
+                )
             print(line, flush=True)
 
 

@@ -36,7 +36,7 @@ def make_planner_policy(name: str, seed: int = 0, **kwargs: Any) -> PlannerPolic
     """The policy of a planner method.
 
     :param name: ``"pibt"``, ``"lacam"`` or ``"orca"``
-    :param seed: tie-breaking seed of the grid solvers (ORCA is deterministic and ignores it)
+    :param seed: tie-breaking seed of the grid solvers, the jitter seed of ORCA
     :param kwargs: further arguments of :class:`PlannerPolicy` (``time_limit``, ``replan_every``,
         ``window``) or :class:`ORCAPolicy` (``time_horizon``, ``margin``, ...)
     :raises ValueError: for an unknown name, naming the allowed ones
@@ -44,5 +44,5 @@ def make_planner_policy(name: str, seed: int = 0, **kwargs: Any) -> PlannerPolic
     if name in ("pibt", "lacam"):
         return PlannerPolicy(name, seed=seed, **kwargs)
     if name == "orca":
-        return ORCAPolicy(**kwargs)
+        return ORCAPolicy(seed=seed, **kwargs)
     raise ValueError(f"unknown planner method {name!r}; allowed: {', '.join(PLANNER_METHODS)}")

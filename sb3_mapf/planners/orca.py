@@ -11,6 +11,9 @@ neighbour for ``time_horizon`` steps, assuming the neighbours take half of the a
   the target centre. Preferred velocity: towards it at ``max_speed`` (slower for the last bit).
 * **Walls**: the map's blocked cells and the border are RVO2 polygon obstacles (runs of blocked
   cells per row merged into rectangles), so ORCA's velocities also keep off the walls.
+* **Symmetry**: as in RVO2's own examples, each preferred velocity gets a small random turn
+  (``jitter`` radians at most, seeded per episode), so that perfectly symmetric meetings do not
+  stall with every robot waiting for the others.
 * **Discs**: ORCA's radius is the env's plus ``margin``, slack for the mapping below.
 * **Mapping to the 9 actions**: speed below ``max_speed / 2`` -> stop; otherwise the move whose
   direction is closest in angle to ORCA's velocity. If a wall would shorten that move (the
@@ -58,6 +61,8 @@ class ORCAPolicy:
     :param neighbour_dist: cells within which other robots are considered
     :param max_neighbours: most robots considered per robot
     :param margin: added to the disc radius in ORCA (cells)
+    :param jitter: largest random turn of the preferred velocities (radians)
+    :param seed: base seed of the jitter (episode ``s`` draws from ``default_rng([seed, s])``)
     """
 
     name = "orca"
@@ -69,18 +74,28 @@ class ORCAPolicy:
         neighbour_dist: float = 3.0,
         max_neighbours: int = 10,
         margin: float = 0.05,
+        jitter: float = 0.1,
+        seed: int = 0,
     ) -> None:
-        for label, value in (("time_horizon", time_horizon), ("time_horizon_obst", time_horizon_obst),
-                             ("neighbour_dist", neighbour_dist)):
+        for label, value in (
+            ("time_horizon", time_horizon),
+            ("time_horizon_obst", time_horizon_obst),
+            ("neighbour_dist", neighbour_dist),
+        ):
             if not value > 0:
                 raise ValueError(f"{label} must be > 0, got {value!r}")
         if int(max_neighbours) < 1 or margin < 0:
-            raise ValueError(f"max_neighbours must be >= 1 and margin >= 0, got {max_neighbours!r}, {margin!r}")
+            raise ValueError(
+                f"max_neighbours must be >= 1 and margin >= 0, got {max_neighbours!r}, {margin!r}"
+            )
         self.time_horizon = float(time_horizon)
         self.time_horizon_obst = float(time_horizon_obst)
         self.neighbour_dist = float(neighbour_dist)
         self.max_neighbours = int(max_neighbours)
         self.margin = float(margin)
+        self.jitter = float(jitter)
+        self.seed = int(seed)
+        self.rng = np.random.default_rng(seed)
         self.world: Any = None
         self.agents: list[str] = []
         self._sim: Any = None
@@ -93,6 +108,7 @@ class ORCAPolicy:
             raise TypeError(f"orca needs a mapf_v0 env (with .world), got {type(raw).__name__}")
         self.world = world
         self.agents = list(raw.possible_agents)
+        self.rng = np.random.default_rng([self.seed, int(seed)])
 
     def __call__(self, obs: dict[str, np.ndarray]) -> dict[str, int]:
         if self.world is None:
@@ -106,8 +122,12 @@ class ORCAPolicy:
             sim = pyrvo.RVOSimulator()
             sim.set_time_step(1.0)  # velocities in cells per env step
             sim.set_agent_defaults(
-                self.neighbour_dist, self.max_neighbours, self.time_horizon, self.time_horizon_obst,
-                world.radius + self.margin, world.max_speed,
+                self.neighbour_dist,
+                self.max_neighbours,
+                self.time_horizon,
+                self.time_horizon_obst,
+                world.radius + self.margin,
+                world.max_speed,
             )
             for x0, y0, x1, y1 in obstacle_rectangles(world.grid_map):
                 sim.add_obstacle([(x0, y0), (x1, y0), (x1, y1), (x0, y1)])  # counter-clockwise
@@ -130,6 +150,9 @@ class ORCAPolicy:
         norm = np.hypot(d[:, 0], d[:, 1])
         scale = np.where(norm > world.max_speed, world.max_speed / np.maximum(norm, 1e-12), 1.0)
         pref = d * scale[:, None]
+        turn = self.rng.uniform(-self.jitter, self.jitter, world.n_agents)
+        cos, sin = np.cos(turn), np.sin(turn)
+        pref = np.stack([cos * pref[:, 0] - sin * pref[:, 1], sin * pref[:, 0] + cos * pref[:, 1]], axis=1)
         pref[world.on_target] = 0.0
         return pref
 
@@ -150,7 +173,9 @@ class ORCAPolicy:
         speed = np.hypot(vel[:, 0], vel[:, 1])
         cos = (vel @ ACTION_DIRECTIONS[1:].T) / np.maximum(speed, 1e-12)[:, None]  # (N, 8)
         n = world.n_agents
-        _, hit = world.resolve_walls(np.repeat(world.pos, N_ACTIONS - 1, axis=0), np.tile(world.moves[1:], (n, 1)))
+        _, hit = world.resolve_walls(
+            np.repeat(world.pos, N_ACTIONS - 1, axis=0), np.tile(world.moves[1:], (n, 1))
+        )
         cos = np.where(hit.reshape(n, N_ACTIONS - 1), -np.inf, cos)
         best = np.argmax(cos, axis=1)
         ok = (speed >= world.max_speed / 2) & (cos[np.arange(n), best] > 0)

@@ -22,6 +22,7 @@ from sb3_mapf.planners.tracking import (
     check_geometry,
     plan_actions,
     recentre_actions,
+    recentre_search,
     safe_actions,
     steps_per_cell,
 )
@@ -91,6 +92,8 @@ class PlannerPolicy:
         self._expected: np.ndarray | None = None
         self._k = 0
         self._homes: np.ndarray | None = None
+        # robot -> (expected position, remaining actions) of a searched re-centring sequence
+        self._sequences: dict[int, tuple[np.ndarray, list[int]]] = {}
         #: Number of grid plans made, wall time spent planning, safety-filter interventions.
         self.n_plans = 0
         self.plan_seconds = 0.0
@@ -140,13 +143,36 @@ class PlannerPolicy:
             if self._homes is None or np.abs(pos - self._homes - 0.5).max() > 1.5:
                 self._homes = assign_homes(pos, world.grid_map.blocked)
             self.recentre_steps += 1
-            return self._filtered(world, recentre_actions(world, self._homes, _table(world.max_speed)))
+            return self._filtered(world, self._recentre(world))
         self._homes = None
+        self._sequences = {}
         if (cells == world.target_cells).all():
             return np.zeros(len(pos), dtype=np.int64)
         self._make_plan(world, cells)
         self._k = 1
         return self._filtered(world, self._actions[0])
+
+    def _recentre(self, world: Any) -> np.ndarray:
+        """Re-centring actions; robots the look-ahead cannot bring closer follow a searched sequence."""
+        actions = recentre_actions(world, self._homes, _table(world.max_speed))
+        for i in np.nonzero(actions < 0)[0].tolist():
+            cached = self._sequences.get(i)
+            if cached is None or not np.array_equal(cached[0], world.pos[i]) or not cached[1]:
+                allowed = ~world.grid_map.blocked.copy()
+                others = np.delete(self._homes, i, axis=0)
+                allowed[others[:, 1], others[:, 0]] = False
+                found = recentre_search(world, i, allowed)
+                if found is None:
+                    self._sequences.pop(i, None)
+                    actions[i] = 0  # boxed in for now; the others' moves may free it
+                    continue
+                seq, cell = found
+                self._homes[i] = cell
+                cached = (world.pos[i].copy(), seq)
+            first = cached[1][0]
+            self._sequences[i] = (world.pos[i] + world.moves[first], cached[1][1:])
+            actions[i] = first
+        return actions
 
     def _due(self, k: int, max_speed: float) -> bool:
         """Is a periodic replan due at env step ``k`` of the plan?"""

@@ -119,14 +119,17 @@ def solve(
     seed: int = 0,
     time_limit: float = 10.0,
     window: int = 64,
+    solver_check: bool = False,
 ) -> GridPlan:
     """Plan every agent from ``starts`` to ``goals`` (both ``(N, 2)`` distinct free ``(col, row)`` cells).
 
     The complete solve (``pymapf``'s ``PIBT`` or ``LaCAM``) is tried first; when it fails (PIBT can
     livelock, LaCAM can run out of ``time_limit``), ``window`` steps of PIBT are planned instead, so
     the robots keep moving and the policy plans again at the window's end. Every plan is checked by
-    ``pymapf``'s own ``find_first_conflict`` and by :func:`~sb3_mapf.planners.validity.plan_conflicts`;
-    an invalid one raises, it is never executed.
+    :func:`~sb3_mapf.planners.validity.plan_conflicts` (vectorised), and with ``solver_check`` also
+    by ``pymapf``'s own ``find_first_conflict`` (pure Python over all pairs and steps: 6 s at 256
+    agents on ``random-64-64-10``, so tests and benchmarks use it, the policy does not); an invalid
+    plan raises, it is never executed.
 
     :param solver: ``"pibt"`` or ``"lacam"``
     :param grid_map: the map
@@ -135,6 +138,7 @@ def solve(
     :param seed: tie-breaking seed of the solver
     :param time_limit: seconds for LaCAM
     :param window: PIBT steps of the fallback plan
+    :param solver_check: also run ``pymapf``'s own validity check
     :return: the plan
     """
     if solver not in SOLVERS:
@@ -157,14 +161,18 @@ def solve(
     if solution is not None:
         cells = _to_cells(solution, n)
         name = solver
-        if find_first_conflict(solution.paths) is not None:
-            raise RuntimeError(f"pymapf {solver} returned a plan its own check rejects: {solution.first_conflict()}")
+        if solver_check and find_first_conflict(solution.paths) is not None:
+            raise RuntimeError(
+                f"pymapf {solver} returned a plan its own check rejects: {solution.first_conflict()}"
+            )
     else:
         cells = _pibt_window(grid, starts, goals, window, seed)
         name = "pibt-window"
     plan = GridPlan(cells, name, bool((cells[-1] == goals).all()), time.perf_counter() - started)
-    if name == "pibt-window" and find_first_conflict(plan.as_paths()) is not None:
-        raise RuntimeError(f"pymapf pibt_step made a plan its own check rejects: {find_first_conflict(plan.as_paths())}")
+    if solver_check and name == "pibt-window" and find_first_conflict(plan.as_paths()) is not None:
+        raise RuntimeError(
+            f"pymapf pibt_step made a plan its own check rejects: {find_first_conflict(plan.as_paths())}"
+        )
     problems = plan_conflicts(cells, grid_map.blocked)
     if problems or not (cells[0] == starts).all():
         raise RuntimeError(f"{name} plan is invalid: {problems or 'it does not start at the starts'}")

@@ -41,7 +41,10 @@ diagonal actions, by ``max_speed / sqrt 2`` per axis. :class:`RecentreTable` lis
 most ``max_moves`` actions; the fewest actions that bring a robot within ``tol`` of a centre is a
 table look-up, and each step a robot off its centre takes the action after which that number is
 smallest (one-step look-ahead on the exact count; a move a wall would shorten is never taken).
-With ``tol = 0.05`` at 0.5 cells/step every offset is at most 11 actions from a centre. Which cell
+With ``tol = 0.05`` at 0.5 cells/step every offset is at most 11 actions from a centre. The count
+ignores walls, so beside a wall the look-ahead can find no better move; such a robot searches
+(:func:`recentre_search`, breadth-first over its own wall-free moves) for the fewest actions to any
+free unclaimed cell centre, re-homes there and follows that sequence. Which cell
 each robot re-centres on is an assignment (:func:`assign_homes`): its own cell, or when two robots
 share a cell (possible: discs of radius 0.3 fit two to a cell) the nearest free unclaimed cell.
 
@@ -70,6 +73,7 @@ __all__ = [
     "check_geometry",
     "plan_actions",
     "recentre_actions",
+    "recentre_search",
     "safe_actions",
     "steps_per_cell",
 ]
@@ -132,8 +136,10 @@ class RecentreTable:
         count = np.abs(combos).sum(axis=1)
         s = max_speed / math.sqrt(2.0)
         disp = np.stack(
-            [max_speed * combos[:, 0] + s * (combos[:, 2] + combos[:, 3]),
-             max_speed * combos[:, 1] + s * (combos[:, 2] - combos[:, 3])],
+            [
+                max_speed * combos[:, 0] + s * (combos[:, 2] + combos[:, 3]),
+                max_speed * combos[:, 1] + s * (combos[:, 2] - combos[:, 3]),
+            ],
             axis=1,
         )
         order = np.argsort(count, kind="stable")
@@ -216,8 +222,8 @@ def recentre_actions(world, homes: np.ndarray, table: RecentreTable, tol: float 
     """One step towards each robot's home centre (0 for robots already within ``tol`` of it).
 
     A robot takes the action after which the fewest further actions reach its centre (ties: the
-    nearer position, then the lower action), among the actions no wall shortens; it waits when none
-    gets it closer in that count.
+    nearer position, then the lower action), among the actions no wall shortens; ``-1`` marks a
+    robot for which none gets closer in that count (the caller searches, :func:`recentre_search`).
 
     :param world: the env's :class:`~sb3_mapf.envs.world.World`
     :param homes: ``(N, 2)`` cells from :func:`assign_homes`
@@ -245,13 +251,64 @@ def recentre_actions(world, homes: np.ndarray, table: RecentreTable, tol: float 
     key = cost + 1e-3 * near  # fewest actions first, then the nearer point (near < 2 cells here)
     best = np.argmin(key, axis=1)
     go = cost[np.arange(k), best] < here
-    # A robot further out than the table reaches heads straight for its centre.
-    far = ~np.isfinite(here) & ~go
-    if far.any():
-        best[far] = np.argmin(np.where(hit.reshape(k, N_ACTIONS), np.inf, near)[far], axis=1)
-        go |= far
     out[idx[go]] = best[go]
+    out[idx[~go]] = -1
     return out
+
+
+def recentre_search(
+    world, i: int, allowed: np.ndarray, tol: float = CENTRE_TOL, max_depth: int = 14
+) -> tuple[list[int], tuple[int, int]] | None:
+    """Fewest wall-free actions that bring robot ``i`` within ``tol`` of the centre of an allowed cell.
+
+    Breadth-first over positions (the same float additions as the physics, so the sequence lands
+    exactly where predicted); other robots are left to :func:`safe_actions`.
+
+    :param world: the env's world
+    :param i: the robot
+    :param allowed: ``(H, W)`` bool, cells it may re-centre on (free, not another robot's home)
+    :param tol: centring tolerance
+    :param max_depth: longest sequence searched
+    :return: the actions and the cell reached, ``None`` when no sequence of ``max_depth`` does
+    """
+    h, w = allowed.shape
+    moves = world.moves[1:]
+    frontier = world.pos[i : i + 1].copy()
+    levels: list[tuple[np.ndarray, np.ndarray]] = []  # per depth: parent index and action of each node
+    seen = _keys(frontier)
+    for _depth in range(max_depth):
+        f = len(frontier)
+        new, hit = world.resolve_walls(np.repeat(frontier, 8, axis=0), np.tile(moves, (f, 1)))
+        parent = np.repeat(np.arange(f), 8)
+        action = np.tile(np.arange(1, 9), f)
+        keys = _keys(new)
+        keep = ~hit & ~np.isin(keys, seen)
+        keys, first = np.unique(keys[keep], return_index=True)
+        new, parent, action = new[keep][first], parent[keep][first], action[keep][first]
+        if len(new) == 0:
+            return None
+        seen = np.concatenate([seen, keys])
+        levels.append((parent, action))
+        cells = np.floor(new).astype(np.int64)
+        inside = (cells[:, 0] >= 0) & (cells[:, 0] < w) & (cells[:, 1] >= 0) & (cells[:, 1] < h)
+        ok = inside & (np.hypot(*(new - cells - 0.5).T) <= tol)
+        ok[ok] = allowed[cells[ok, 1], cells[ok, 0]]
+        if ok.any():
+            k = int(np.nonzero(ok)[0][0])
+            cell = (int(cells[k, 0]), int(cells[k, 1]))
+            seq = []
+            for parents, acts in reversed(levels):
+                seq.append(int(acts[k]))
+                k = int(parents[k])
+            return seq[::-1], cell
+        frontier = new
+    return None
+
+
+def _keys(p: np.ndarray) -> np.ndarray:
+    """One int64 per position, equal for positions within float noise (1e-6 cells)."""
+    q = np.round(p * 1e6).astype(np.int64)
+    return q[:, 0] * (1 << 31) + q[:, 1]
 
 
 @njit(cache=True)
@@ -260,7 +317,9 @@ def _safe_actions(pos, actions, order, moves, padded, pad, r, out):
     new = np.empty((n, 2))
     for i in range(n):
         a = actions[i]
-        x1, y1, hit = _kernels.resolve_walls_one(pos[i, 0], pos[i, 1], moves[a, 0], moves[a, 1], padded, pad, r)
+        x1, y1, hit = _kernels.resolve_walls_one(
+            pos[i, 0], pos[i, 1], moves[a, 0], moves[a, 1], padded, pad, r
+        )
         if hit:
             a = 0
             x1, y1 = pos[i, 0], pos[i, 1]
@@ -311,7 +370,7 @@ assert all(tuple(ACTION_DIRECTIONS[a].round().astype(int)) == d for d, a in _STR
 
 
 def plan_actions(cells: np.ndarray, m: int) -> np.ndarray:
-    """Env actions ``(T * m, N)`` that track the grid plan ``cells`` ``(T + 1, N, 2)``, ``m`` per grid step."""
+    """Env actions ``(T * m, N)`` tracking the grid plan ``cells`` ``(T + 1, N, 2)``, ``m`` per grid step."""
     d = np.diff(cells, axis=0)
     lut = np.zeros((3, 3), dtype=np.int64)
     for (dx, dy), a in _STRAIGHT.items():

@@ -24,6 +24,10 @@ def plan_conflicts(plan: np.ndarray, blocked: np.ndarray, limit: int = 10) -> li
     :return: one line per problem (obstacle/off-map cell, jump, vertex or swap conflict)
     """
     plan = np.asarray(plan)
+
+    def at(t: int, i: int) -> tuple[int, int]:
+        return tuple(int(v) for v in plan[t, i])
+
     if plan.ndim != 3 or plan.shape[2] != 2:
         raise ValueError(f"plan must have shape (T + 1, N, 2), got {plan.shape}")
     h, w = blocked.shape
@@ -31,27 +35,25 @@ def plan_conflicts(plan: np.ndarray, blocked: np.ndarray, limit: int = 10) -> li
     col, row = plan[..., 0], plan[..., 1]
     off = (col < 0) | (col >= w) | (row < 0) | (row >= h)
     for t, i in zip(*np.nonzero(off), strict=True):
-        problems.append(f"t={t}: agent {i} at {tuple(plan[t, i])} is off the {w}x{h} map")
+        problems.append(f"t={t}: agent {i} at {at(t, i)} is off the {w}x{h} map")
     on_map = ~off
     in_wall = np.zeros_like(off)
     in_wall[on_map] = blocked[row[on_map], col[on_map]]
     for t, i in zip(*np.nonzero(in_wall), strict=True):
-        problems.append(f"t={t}: agent {i} at {tuple(plan[t, i])} is on a blocked cell")
+        problems.append(f"t={t}: agent {i} at {at(t, i)} is on a blocked cell")
     step = np.abs(np.diff(plan, axis=0)).sum(axis=2)
     for t, i in zip(*np.nonzero(step > 1), strict=True):
-        problems.append(f"t={t}->{t + 1}: agent {i} jumps {tuple(plan[t, i])} -> {tuple(plan[t + 1, i])}")
+        problems.append(f"t={t}->{t + 1}: agent {i} jumps {at(t, i)} -> {at(t + 1, i)}")
     flat = row.astype(np.int64) * (w + 2) + col  # distinct per cell, also for off-map cells
     for t in range(len(plan)):
         uniq, counts = np.unique(flat[t], return_counts=True)
         for cell in uniq[counts > 1]:
             who = np.nonzero(flat[t] == cell)[0].tolist()
-            problems.append(f"t={t}: vertex conflict of agents {who} at {tuple(plan[t, who[0]])}")
+            problems.append(f"t={t}: vertex conflict of agents {who} at {at(t, who[0])}")
     for t in range(len(plan) - 1):
         where = {int(c): i for i, c in enumerate(flat[t])}
         for i in range(plan.shape[1]):
             j = where.get(int(flat[t + 1, i]))
             if j is not None and j > i and flat[t + 1, j] == flat[t, i]:
-                problems.append(
-                    f"t={t}->{t + 1}: agents {i} and {j} swap {tuple(plan[t, i])} <-> {tuple(plan[t, j])}"
-                )
+                problems.append(f"t={t}->{t + 1}: agents {i} and {j} swap {at(t, i)} <-> {at(t, j)}")
     return problems[:limit]
