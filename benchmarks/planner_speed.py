@@ -146,9 +146,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--episodes", type=int, default=0, help="seeded random episodes per K in part 2")
     parser.add_argument("--max-steps", type=int, default=600)
     parser.add_argument("--no-tracking", action="store_true", help="planning times only")
+    parser.add_argument("--no-planning", action="store_true", help="the tracking part only")
     args = parser.parse_args(argv)
     print(f"python {sys.version.split()[0]}, numpy {np.__version__}")
-    part_planning(args.quick)
+    if not args.no_planning:
+        part_planning(args.quick)
     if not args.no_tracking:
         part_tracking(args.quick, args.episodes, args.max_steps)
 
