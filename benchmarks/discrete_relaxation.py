@@ -18,8 +18,8 @@ import numpy as np
 import torch as th
 
 from sb3_mapf import MADDPG, make_vec_env
-from sb3_mapf.training import evaluate
-from sb3_mapf.training.baselines import RandomPolicy
+from sb3_mapf.benchmark.scripted import RandomPolicy
+from sb3_mapf.evaluation import evaluate
 
 ENV = dict(n_agents=2, map_name="env1", start_target_range=(1, 3), max_steps=30)
 

@@ -50,7 +50,7 @@ render:
 benchmark:
   methods: [astar, random, ppo, dqn, ddpg, td3, maddpg, maddpg_gumbel, matd3]
   seeds: [0, 1, 2]
-  # SB3 PPO/DQN settings on top of sb3_mapf.training.benchmark.PPO_DEFAULTS / DQN_DEFAULTS
-  # SB3 PPO/DQN settings on top of sb3_mapf.training.benchmark.PPO_DEFAULTS / DQN_DEFAULTS
-  ppo_kwargs: {learning_rate: 0.0003}
-  dqn_kwargs: {learning_rate: 0.0005, target_update_interval: 2000}
+  # per learned method, over its defaults in sb3_mapf.methods.METHODS
+  method_kwargs:
+    ppo: {learning_rate: 0.0003}
+    dqn: {learning_rate: 0.0005, target_update_interval: 2000}

@@ -13,11 +13,26 @@ Overrides use dotted paths and YAML-typed values, e.g. ``train.total_timesteps=2
 from __future__ import annotations
 
 import copy
+import dataclasses
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    create_model,
+    field_validator,
+    model_validator,
+)
+from pydantic_core import PydanticCustomError
+
+from sb3_mapf import methods
+from sb3_mapf.envs.rewards import RewardWeights
 
 __all__ = [
     "AlgoConfig",
@@ -37,19 +52,6 @@ __all__ = [
     "save_config",
 ]
 
-ALGORITHMS = ("maddpg", "matd3")
-BENCHMARK_METHODS = (
-    "astar",
-    "yield",
-    "random",
-    "ppo",
-    "dqn",
-    "ddpg",
-    "td3",
-    "maddpg",
-    "maddpg_gumbel",
-    "matd3",
-)
 
 
 class ConfigError(ValueError):
@@ -67,16 +69,48 @@ def _check_range(value: tuple[float, float] | None) -> tuple[float, float] | Non
     return value
 
 
-class RewardConfig(_Strict):
-    """The seven reward weights of Eq. 19 / Table 2 (paper defaults)."""
+def _one_of(allowed: Callable[[], tuple[str, ...]]) -> AfterValidator:
+    """Accept a value of ``allowed()``, looked up at validation time so that a method registered after
+    import counts; the error reads like pydantic's own for a ``Literal``."""
 
-    k1: float = Field(10.0, ge=0, description="goal shaping: r_goal = exp(-k1 * distance)")
-    k2: float = Field(0.2, ge=0, description="collision force: -max_j exp(-k2 * d_ij)")
-    k3: float = Field(0.2, description="penalty when the move equals the expert's")
-    k4: float = Field(0.4, description="penalty when the move differs from the expert's")
-    k5: float = Field(0.8, description="penalty for stopping")
-    s1: float = Field(5.0, description="scale of r_goal")
-    s2: float = Field(-0.2, description="scale of the cumulative collision count")
+    def check(value: str) -> str:
+        options = allowed()
+        if value not in options:
+            raise PydanticCustomError(
+                "literal_error", "Input should be {expected}", {"expected": methods.format_choices(options)}
+            )
+        return value
+
+    return AfterValidator(check)
+
+
+#: ``algo.name``, ``algo.policy``, ``benchmark.methods`` entries: what :mod:`sb3_mapf.methods` allows.
+AlgorithmName = Annotated[str, _one_of(methods.algorithm_names)]
+PolicyName = Annotated[str, _one_of(methods.policy_names)]
+MethodName = Annotated[str, _one_of(methods.method_names)]
+
+# A weight's description is its ``:param`` line in the RewardWeights docstring (the one home of the
+# weights, their defaults and their meaning).
+_WEIGHT_DOCS = dict(
+    line.strip()[len(":param ") :].split(": ", 1)
+    for line in (RewardWeights.__doc__ or "").splitlines()
+    if line.strip().startswith(":param ")
+)
+# Decay rates must not be negative (a negative k1 or k2 would reward distance or closeness).
+_NON_NEGATIVE = ("k1", "k2")
+
+RewardConfig = create_model(
+    "RewardConfig",
+    __base__=_Strict,
+    __doc__="The seven reward weights of Eq. 19 / Table 2: :class:`~sb3_mapf.envs.rewards.RewardWeights`.",
+    **{
+        f.name: (
+            float,
+            Field(f.default, ge=0 if f.name in _NON_NEGATIVE else None, description=_WEIGHT_DOCS.get(f.name)),
+        )
+        for f in dataclasses.fields(RewardWeights)
+    },
+)
 
 
 class EnvConfig(_Strict):
@@ -110,8 +144,6 @@ class EnvConfig(_Strict):
 
         :param replace: entries that take precedence (e.g. ``map_name`` or ``n_agents`` for evaluation)
         """
-        from sb3_mapf.envs import RewardWeights
-
         kwargs: dict[str, Any] = {"n_agents": self.n_agents, "map_name": self.map_name}
         for key in (
             "max_steps",
@@ -135,8 +167,8 @@ class EnvConfig(_Strict):
 class AlgoConfig(_Strict):
     """The learner. ``None`` keeps the algorithm's own default; ``kwargs`` passes anything else through."""
 
-    name: Literal["maddpg", "matd3"] = "maddpg"
-    policy: Literal["MlpPolicy", "IndependentPolicy"] = Field(
+    name: AlgorithmName = "maddpg"
+    policy: PolicyName = Field(
         "MlpPolicy",
         description="MlpPolicy: central critic; IndependentPolicy: critic sees own obs/action only",
     )
@@ -260,12 +292,22 @@ class RenderConfig(_Strict):
 class BenchmarkConfig(_Strict):
     """``sb3-mapf benchmark``: methods compared with the same budget, seeds and evaluation episodes."""
 
-    methods: list[Literal[BENCHMARK_METHODS]] = Field(  # type: ignore[valid-type]
-        default_factory=lambda: list(BENCHMARK_METHODS), min_length=1
-    )
+    methods: list[MethodName] = Field(default_factory=lambda: list(methods.method_names()), min_length=1)
     seeds: list[int] = Field(default_factory=lambda: [0, 1, 2], min_length=1)
-    ppo_kwargs: dict[str, Any] = Field(default_factory=dict)
-    dqn_kwargs: dict[str, Any] = Field(default_factory=dict)
+    method_kwargs: dict[MethodName, dict[str, Any]] = Field(
+        default_factory=dict,
+        description="per learned method, constructor arguments over its registry defaults "
+        "(sb3_mapf.methods.METHODS), e.g. {ppo: {learning_rate: 3.0e-4}}",
+    )
+
+    @field_validator("method_kwargs")
+    @classmethod
+    def _learned_only(cls, value: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
+        untrained = [name for name in value if not methods.get_method(name).needs_training]
+        if untrained:
+            learned = list(methods.method_names(["learned"]))
+            raise ValueError(f"{untrained} take no arguments; method_kwargs is for learned methods {learned}")
+        return value
 
 
 class ExperimentConfig(_Strict):

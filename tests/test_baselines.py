@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 import torch as th
 
+from sb3_mapf.benchmark.scripted import ExpertPolicy, RandomPolicy
 from sb3_mapf.envs import mapf_v0
 from sb3_mapf.maddpg.policies import CentralCritic
-from sb3_mapf.training.baselines import ExpertPolicy, IndependentCritic, RandomPolicy
+from sb3_mapf.training.baselines import IndependentCritic
 
 
 def test_independent_critic_sees_only_own_obs_and_action():

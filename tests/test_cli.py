@@ -131,7 +131,7 @@ def test_benchmark_tiny(tmp_path, capsys):
     sets = [
         "benchmark.methods=[astar, random, ppo, ddpg]",
         "benchmark.seeds=[0, 1]",
-        "benchmark.ppo_kwargs={n_steps: 32, batch_size: 64, n_epochs: 1}",
+        "benchmark.method_kwargs={ppo: {n_steps: 32, batch_size: 64, n_epochs: 1}}",
         "train.total_timesteps=256",
         "algo.learning_starts=128",
         "algo.batch_size=32",

@@ -8,7 +8,7 @@ import pytest
 import torch as th
 
 from sb3_mapf.config import load_config
-from sb3_mapf.training.evaluation import evaluate
+from sb3_mapf.evaluation.evaluation import evaluate
 from sb3_mapf.training.train import train
 
 th.set_num_threads(1)  # same thread count for both runs (and 2 shared cores)

@@ -9,8 +9,8 @@ import math
 import numpy as np
 import pytest
 
-from sb3_mapf.training.metrics import EpisodeRecord, compute_map_metrics
-from sb3_mapf.training.tables import EvalResult
+from sb3_mapf.evaluation.metrics import EpisodeRecord, compute_map_metrics
+from sb3_mapf.evaluation.tables import EvalResult
 
 NAN = float("nan")
 

@@ -9,10 +9,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from sb3_mapf.benchmark.scripted import EXPERT_SLICE, ExpertPolicy
 from sb3_mapf.envs import _kernels, mapf_v0
 from sb3_mapf.envs.actions import ACTION_DIRECTIONS
 from sb3_mapf.envs.maps import parse_map, random_map
-from sb3_mapf.training.baselines import EXPERT_SLICE, ExpertPolicy
 
 R, V = 0.3, 0.5  # the env's default disc radius and speed (cells)
 

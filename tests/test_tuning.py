@@ -21,7 +21,8 @@ from stable_baselines3 import TD3
 from sb3_mapf.cli import main as cli_main
 from sb3_mapf.config import load_config
 from sb3_mapf.envs import RewardWeights
-from sb3_mapf.training import EpisodeRecord, train
+from sb3_mapf.evaluation import EpisodeRecord
+from sb3_mapf.training import train
 from sb3_mapf.tuning import (
     PAPER_REWARD_WEIGHTS,
     SearchSpaceError,

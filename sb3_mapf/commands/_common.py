@@ -7,9 +7,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from sb3_mapf import methods
 from sb3_mapf.config import ConfigError, ExperimentConfig, load_config
-
-SCRIPTED = ("astar", "yield", "random")
 
 
 def add_config_arguments(parser: argparse.ArgumentParser, required: bool = False) -> None:
@@ -30,6 +29,18 @@ def add_config_arguments(parser: argparse.ArgumentParser, required: bool = False
     )
 
 
+def add_model_arguments(parser: argparse.ArgumentParser) -> None:
+    """The positional ``model`` and ``--algo``, with the choices the method registry allows."""
+    policies = methods.method_names(methods.POLICY_KINDS)
+    parser.add_argument("model", help=f"model .zip, run directory, or a policy method: {', '.join(policies)}")
+    parser.add_argument(
+        "--algo",
+        choices=methods.method_names(["learned"]),
+        default=None,
+        help="learned method of the model file (default: the run's config.yaml, else maddpg)",
+    )
+
+
 def config_from_args(args: argparse.Namespace) -> ExperimentConfig:
     return load_config(args.config, args.overrides)
 
@@ -39,7 +50,7 @@ def config_for_model(args: argparse.Namespace) -> ExperimentConfig:
 
     Evaluating a model with its own env settings (max_steps, reward weights, ...) is the safe default.
     """
-    if args.config is None and args.model not in SCRIPTED:
+    if args.config is None and args.model not in methods.method_names(methods.POLICY_KINDS):
         model = Path(args.model)
         resolved = (model if model.is_dir() else model.parent) / "config.yaml"
         if resolved.is_file():
@@ -52,18 +63,19 @@ def fail(message: str, code: int = 2) -> int:
     return code
 
 
-def load_policy(spec: str, seed: int = 0, algo: str | None = None) -> tuple[Any, str]:
-    """A policy from the command line: ``astar``, ``random``, or a model file (``.zip``) / run directory.
+def load_policy(spec: str, seed: int = 0, algo: str | None = None, **load_kwargs: Any) -> tuple[Any, str]:
+    """A policy from the command line: a scripted or planner method by name, or a model file
+    (``.zip``) / run directory loaded through :func:`sb3_mapf.training.model_io.load_model`.
 
-    The algorithm class of a model comes from ``algo``, else from the run's ``config.yaml``
-    beside the model, else MADDPG.
+    The algorithm class of a model comes from ``algo`` (a learned method's name), else from the run's
+    ``config.yaml`` beside the model, else MADDPG.
 
+    :param load_kwargs: passed on to the loader
     :return: the policy (or model) and a label for tables
     """
-    from sb3_mapf.training.baselines import make_scripted_policy
-
-    if spec in SCRIPTED:
-        return make_scripted_policy(spec, seed=seed), spec
+    policies = methods.method_names(methods.POLICY_KINDS)
+    if spec in policies:
+        return methods.get_method(spec).make_policy(seed), spec
     path = Path(spec)
     if path.is_dir():
         path = path / "model.zip"
@@ -71,9 +83,9 @@ def load_policy(spec: str, seed: int = 0, algo: str | None = None) -> tuple[Any,
         path = path.with_suffix(".zip")
     if not path.is_file():
         raise FileNotFoundError(
-            f"model {spec!r} not found; give a .zip, a run directory, or one of {SCRIPTED}"
+            f"model {spec!r} not found; give a .zip, a run directory, or one of {', '.join(policies)}"
         )
-    from sb3_mapf.training.baselines import load_model
+    from sb3_mapf.training.model_io import load_model
 
     if algo is None:
         config_file = path.parent / "config.yaml"
@@ -82,5 +94,6 @@ def load_policy(spec: str, seed: int = 0, algo: str | None = None) -> tuple[Any,
                 algo = load_config(config_file).algo.name
             except ConfigError:
                 algo = None
-    model = load_model(path, algo)
+    cls = methods.algorithm_class(algo) if algo is not None else None
+    model = load_model(path, algo=cls, **load_kwargs)
     return model, algo or type(model).__name__.lower()

@@ -27,7 +27,7 @@ def run(args: argparse.Namespace) -> int:
         config = config_from_args(args)
     except ConfigError as exc:
         return fail(str(exc))
-    from sb3_mapf.training.benchmark import run_benchmark
+    from sb3_mapf.benchmark.runner import run_benchmark
 
     command = "sb3-mapf benchmark " + " ".join(
         ([f"--config {args.config}"] if args.config else [])

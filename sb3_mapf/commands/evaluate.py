@@ -5,15 +5,21 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from sb3_mapf.commands._common import add_config_arguments, config_for_model, fail, load_policy
+from sb3_mapf.commands._common import (
+    add_config_arguments,
+    add_model_arguments,
+    config_for_model,
+    fail,
+    load_policy,
+)
 from sb3_mapf.config import ConfigError
 
 NAME = "evaluate"
-HELP = "Evaluate a model (or 'astar'/'random') on fixed-seed episodes; print and write Markdown, CSV, JSON."
+HELP = "Evaluate a model (or a scripted policy by name) on fixed-seed episodes; write Markdown, CSV, JSON."
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("model", help="model .zip, run directory, or 'astar' / 'random'")
+    add_model_arguments(parser)
     parser.add_argument("--maps", nargs="+", default=None, help="maps (default: the config's eval.maps)")
     parser.add_argument(
         "--agents", nargs="+", type=int, default=None, help="team sizes (default: eval.agents)"
@@ -22,7 +28,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--episodes", type=int, default=None, help="episodes per map (default: eval.episodes)"
     )
     parser.add_argument("--seed", type=int, default=None, help="episode e uses seed+e (default: eval.seed)")
-    parser.add_argument("--algo", choices=("maddpg", "matd3"), default=None, help="class of the model file")
     parser.add_argument(
         "--out", type=Path, default=None, help="directory for the tables (default: beside the model)"
     )
@@ -45,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
         policy, label = load_policy(args.model, seed=seed, algo=args.algo)
     except (FileNotFoundError, ValueError) as exc:
         return fail(str(exc))
-    from sb3_mapf.training.evaluation import evaluate
+    from sb3_mapf.evaluation.evaluation import evaluate
     from sb3_mapf.training.train import eval_env_kwargs
 
     result = evaluate(

@@ -19,7 +19,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from sb3_mapf.training.plots import plot_training
+    from sb3_mapf.evaluation.plots import plot_training
 
     try:
         written = plot_training(args.run_dir, args.out)

@@ -5,20 +5,25 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from sb3_mapf.commands._common import add_config_arguments, config_for_model, fail, load_policy
+from sb3_mapf.commands._common import (
+    add_config_arguments,
+    add_model_arguments,
+    config_for_model,
+    fail,
+    load_policy,
+)
 from sb3_mapf.config import ConfigError
 
 NAME = "render"
-HELP = "Draw one episode of a model (or 'astar'/'random'): trajectories as .png or an animation as .gif."
+HELP = "Draw one episode of a model (or a scripted policy by name): trajectories .png or animation .gif."
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("model", help="model .zip, run directory, or 'astar' / 'random'")
+    add_model_arguments(parser)
     parser.add_argument("--map", dest="map_name", default="env1", help="map name or .map file (default env1)")
     parser.add_argument("--agents", type=int, default=4, help="team size (default 4)")
     parser.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
     parser.add_argument("--out", type=Path, required=True, help="output file, .png or .gif")
-    parser.add_argument("--algo", choices=("maddpg", "matd3"), default=None, help="class of the model file")
     add_config_arguments(parser)
 
 
@@ -32,7 +37,7 @@ def run(args: argparse.Namespace) -> int:
         policy, _ = load_policy(args.model, seed=args.seed, algo=args.algo)
     except (ConfigError, FileNotFoundError, ValueError) as exc:
         return fail(str(exc))
-    from sb3_mapf.training.plots import render_trajectory
+    from sb3_mapf.evaluation.plots import render_trajectory
     from sb3_mapf.training.train import eval_env_kwargs
 
     path = render_trajectory(

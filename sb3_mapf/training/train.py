@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -29,20 +30,11 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.logger import configure
 
 from sb3_mapf.config import AlgoConfig, ExperimentConfig, save_config
+from sb3_mapf.methods import algorithm_class
 from sb3_mapf.training.checkpoints import CheckpointCallback, resume_model
 from sb3_mapf.training.curriculum import CurriculumCallback, CurriculumSchedule
 
 __all__ = ["algo_kwargs", "build_model", "make_training_env", "run_experiment", "train"]
-
-
-def algorithm_class(name: str) -> type[BaseAlgorithm]:
-    """``"maddpg"`` → :class:`sb3_mapf.MADDPG`, ``"matd3"`` → :class:`sb3_mapf.MATD3`."""
-    from sb3_mapf import MADDPG, MATD3
-
-    classes = {"maddpg": MADDPG, "matd3": MATD3}
-    if name not in classes:
-        raise ValueError(f"unknown algorithm {name!r}; allowed: {', '.join(classes)}")
-    return classes[name]
 
 
 def algo_kwargs(algo: AlgoConfig) -> dict[str, Any]:
@@ -98,15 +90,10 @@ def make_training_env(config: ExperimentConfig, seed: int | None = None) -> Any:
 
 
 def build_model(config: ExperimentConfig, venv: Any) -> BaseAlgorithm:
-    """A fresh MADDPG/MATD3 model on ``venv`` as the config describes."""
-    cls = algorithm_class(config.algo.name)
-    policy: Any = config.algo.policy
-    if policy == "IndependentPolicy":
-        from sb3_mapf.training.baselines import IndependentPolicy
-
-        policy = IndependentPolicy
-    return cls(
-        policy,
+    """A fresh MADDPG/MATD3 model on ``venv`` as the config describes (``algo.policy`` is one of the
+    algorithm's policy aliases)."""
+    return algorithm_class(config.algo.name)(
+        config.algo.policy,
         venv,
         seed=config.train.seed,
         verbose=config.train.verbose,
@@ -120,6 +107,7 @@ def train(
     run_dir: str | Path,
     callbacks: list[BaseCallback] | None = None,
     resume: bool = False,
+    build: Callable[[ExperimentConfig, Any], BaseAlgorithm] = build_model,
 ) -> BaseAlgorithm:
     """Train as the config says and write the run directory (see the module docstring).
 
@@ -128,6 +116,8 @@ def train(
     :param callbacks: extra SB3 callbacks (e.g. the tuner's pruning eval callback), run after ours
     :param resume: continue from the newest good checkpoint in ``run_dir/checkpoints`` (see
         :mod:`sb3_mapf.training.checkpoints`) instead of starting a new model
+    :param build: makes the new model from the config and the training vec env (default
+        :func:`build_model`; the benchmark passes its shared SB3 learners here)
     :return: the trained model (its env is closed)
     """
     run_dir = Path(run_dir)
@@ -139,7 +129,7 @@ def train(
     venv = make_training_env(config)
     try:
         restored = resume_model(config, run_dir, venv, algorithm_class(config.algo.name)) if resume else None
-        model = restored.model if restored is not None else build_model(config, venv)
+        model = restored.model if restored is not None else build(config, venv)
         model.set_logger(configure(str(run_dir), list(config.train.loggers)))
         if restored is not None:
             restored.continue_log(model.logger)
@@ -189,7 +179,7 @@ def eval_env_kwargs(config: ExperimentConfig) -> dict[str, Any]:
 
 def evaluate_with_config(policy: Any, config: ExperimentConfig, method: str) -> Any:
     """Evaluate a model or policy on the episodes the config's ``eval`` section names."""
-    from sb3_mapf.training.evaluation import evaluate
+    from sb3_mapf.evaluation.evaluation import evaluate
 
     return evaluate(
         policy,
@@ -210,7 +200,7 @@ def run_experiment(config: ExperimentConfig, run_dir: str | Path, resume: bool =
 
     :return: paths of what was written (``model``, the eval tables, ``picture``) and the eval result
     """
-    from sb3_mapf.training.plots import render_trajectory
+    from sb3_mapf.evaluation.plots import render_trajectory
 
     run_dir = Path(run_dir)
     model = train(config, run_dir, resume=resume)

@@ -27,7 +27,7 @@ from sb3_mapf.tuning.search_space import SearchSpace
 
 
 def task_metrics(episodes: Sequence[Any]) -> TaskMetrics:
-    """Pool evaluation episodes (:class:`sb3_mapf.training.EpisodeRecord`) of all maps and team sizes.
+    """Pool evaluation episodes (:class:`sb3_mapf.evaluation.EpisodeRecord`) of all maps and team sizes.
 
     :param episodes: the episodes (``EvalResult.episodes``)
     :return: success rate over episodes, collision rate over (episode, agent) pairs, mean
@@ -65,7 +65,7 @@ class EvaluationPlan:
 
     def run(self, model: Any, episodes: int) -> TaskMetrics:
         """:return: the pooled metrics of ``model`` on ``episodes`` episodes per map and team size."""
-        from sb3_mapf.training import evaluate
+        from sb3_mapf.evaluation import evaluate
 
         result = evaluate(
             model,

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_mapf.training.metrics import AGGREGATE_METRICS, EpisodeRecord, MapMetrics, compute_map_metrics
+from sb3_mapf.evaluation.metrics import AGGREGATE_METRICS, EpisodeRecord, MapMetrics, compute_map_metrics
 
 __all__ = ["EvalResult", "format_value", "markdown_table"]
 

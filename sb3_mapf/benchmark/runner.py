@@ -14,23 +14,22 @@ import os
 import platform
 import time
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from stable_baselines3.common.logger import configure
 
-from sb3_mapf.config import ExperimentConfig, save_config
-from sb3_mapf.envs.mapf_v0 import GUIDES
-from sb3_mapf.training.baselines import SCRIPTED_METHODS, make_scripted_policy
-from sb3_mapf.training.curriculum import CurriculumCallback
-from sb3_mapf.training.tables import EvalResult, format_value, markdown_table
-from sb3_mapf.training.train import evaluate_with_config, make_training_env, train
+from sb3_mapf.config import AlgoConfig, ExperimentConfig, save_config
+from sb3_mapf.evaluation.tables import EvalResult, finite_json, format_value, markdown_table
+from sb3_mapf.methods import get_method, method_names
+from sb3_mapf.training.train import evaluate_with_config, train
 
 __all__ = [
     "BenchmarkReport",
     "PAPER_TABLE3",
     "PAPER_TABLE4",
+    "build_shared_learner",
     "method_config",
     "run_benchmark",
     "train_method",
@@ -53,104 +52,86 @@ PAPER_TABLE4 = {
     "total": [0.34, 0.35, 0.35, 0.38],
 }
 
-# SB3 settings for short budgets on small vec envs (SB3's own defaults: PPO n_steps=2048 per slot,
-# DQN a 1M-transition buffer of ~2 GB here). benchmark.ppo_kwargs / dqn_kwargs override them.
-PPO_DEFAULTS: dict[str, Any] = {"n_steps": 256, "batch_size": 256, "n_epochs": 5, "ent_coef": 0.01}
-DQN_DEFAULTS: dict[str, Any] = {
-    "buffer_size": 200_000,
-    "learning_starts": 1000,
-    "batch_size": 256,
-    "train_freq": 4,
-    "exploration_fraction": 0.2,
-    "target_update_interval": 1000,
-}
-
-METHOD_LABELS = {
-    "astar": "A* expert (scripted)",
-    "yield": "yield guide (scripted)",
-    "random": "random",
-    "ppo": "PPO, shared (SuperSuit)",
-    "dqn": "DQN, shared (SuperSuit)",
-    "ddpg": "DDPG, independent critic",
-    "td3": "TD3, independent critics",
-    "maddpg": "MADDPG (paper scheme)",
-    "maddpg_gumbel": "MADDPG Gumbel-softmax",
-    "matd3": "MATD3",
-}
-
 
 def method_config(config: ExperimentConfig, method: str, seed: int) -> ExperimentConfig:
-    """The experiment config of one MADDPG-family method and seed (everything else unchanged)."""
+    """The experiment config of one learned method and seed: the budget, env and evaluation unchanged.
+
+    A method the config trains (the MADDPG family) gets its algorithm, policy alias and registry
+    arguments (``action_scheme``) in the ``algo`` section, and ``benchmark.method_kwargs[method]``
+    on top: arguments that are ``algo`` fields set them, the others go to ``algo.kwargs``.
+
+    :raises ValueError: for a method that is not learned (naming it and the learned ones)
+    """
+    entry = get_method(method)
+    if not entry.needs_training:
+        learned = ", ".join(method_names(["learned"]))
+        raise ValueError(f"{method!r} is a {entry.kind} method, not a learned one; learned: {learned}")
     cfg = config.model_copy(deep=True)
     cfg.train.seed = seed
     cfg.name = f"{method}_seed{seed}"
-    variants = {
-        "maddpg": ("maddpg", "MlpPolicy", "gaussian_argmax"),
-        "maddpg_gumbel": ("maddpg", "MlpPolicy", "gumbel_softmax"),
-        "matd3": ("matd3", "MlpPolicy", "gaussian_argmax"),
-        "ddpg": ("maddpg", "IndependentPolicy", "gaussian_argmax"),
-        "td3": ("matd3", "IndependentPolicy", "gaussian_argmax"),
-    }
-    if method not in variants:
-        raise ValueError(f"{method!r} is not a MADDPG-family method; allowed: {', '.join(variants)}")
-    cfg.algo.name, cfg.algo.policy, cfg.algo.action_scheme = variants[method]
+    cfg.eval.enabled = cfg.render.enabled = False
+    cfg.train.loggers = [f for f in cfg.train.loggers if f != "stdout"]  # one line per run is enough
+    if entry.trainer == "config":
+        cfg.algo.name, cfg.algo.policy = entry.algorithm_name, entry.policy
+        for key, value in {**entry.algo_kwargs, **config.benchmark.method_kwargs.get(method, {})}.items():
+            if key in AlgoConfig.model_fields:
+                setattr(cfg.algo, key, value)
+            else:
+                cfg.algo.kwargs[key] = value
+    else:
+        # The checkpoints hold an off-policy MADDPG-family run; a shared SB3 learner is not resumed.
+        cfg.train.checkpoint_freq = 0
     return cfg
 
 
-def _train_sb3(config: ExperimentConfig, method: str, seed: int, run_dir: Path) -> Any:
-    """SB3 PPO / DQN on the same parameter-shared vec env and curriculum."""
-    from stable_baselines3 import DQN, PPO
+def build_shared_learner(config: ExperimentConfig, venv: Any, method: str) -> Any:
+    """An SB3 learner with parameter sharing on the training vec env: one network for all agents.
 
-    run_dir.mkdir(parents=True, exist_ok=True)
-    cfg = config.model_copy(deep=True)
-    cfg.train.seed = seed
-    save_config(cfg, run_dir / "config.yaml")
-    venv = make_training_env(cfg, seed=seed)
-    try:
-        actor = cfg.algo.actor_net or [256, 256]
-        # same discount, networks, warm-up and replay size as the MADDPG family where they apply
-        shared: dict[str, Any] = {"gamma": cfg.algo.gamma or 0.95}
-        if method == "ppo":
-            net = {"pi": actor, "vf": cfg.algo.critic_net or actor}
-            kwargs = {
-                **PPO_DEFAULTS,
-                **shared,
-                "policy_kwargs": {"net_arch": net},
-                **config.benchmark.ppo_kwargs,
-            }
-            model = PPO("MlpPolicy", venv, seed=seed, verbose=0, device="cpu", **kwargs)
-        else:
-            if cfg.algo.learning_starts is not None:
-                shared["learning_starts"] = cfg.algo.learning_starts
-            if cfg.algo.buffer_size is not None:
-                shared["buffer_size"] = cfg.algo.buffer_size * cfg.env.n_agents  # DQN stores agent-steps
-            kwargs = {
-                **DQN_DEFAULTS,
-                **shared,
-                "policy_kwargs": {"net_arch": actor},
-                **config.benchmark.dqn_kwargs,
-            }
-            model = DQN("MlpPolicy", venv, seed=seed, verbose=0, device="cpu", **kwargs)
-        model.set_logger(configure(str(run_dir), [f for f in cfg.train.loggers if f != "stdout"]))
-        callbacks = [CurriculumCallback(cfg.curriculum)] if cfg.curriculum.enabled else []
-        model.learn(cfg.train.total_timesteps, callback=callbacks, log_interval=cfg.train.log_interval)
-        model.save(run_dir / "model.zip")
-    finally:
-        venv.close()
-    return model
+    The usual PettingZoo + SB3 recipe through SuperSuit (every vec-env slot is an agent, no central
+    critic), with the MADDPG family's discount, network widths, warm-up and replay size where they
+    apply, the registry's arguments for the method, and ``benchmark.method_kwargs[method]`` on top.
+
+    :param config: the method's config (:func:`method_config`)
+    :param venv: the training vec env
+    :param method: a learned method with ``trainer="shared"``
+    """
+    from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+
+    entry = get_method(method)
+    cls = entry.algorithm_class()
+    actor = config.algo.actor_net or [256, 256]
+    shared: dict[str, Any] = {"gamma": config.algo.gamma or 0.95}
+    if issubclass(cls, OffPolicyAlgorithm):
+        net: Any = actor
+        if config.algo.learning_starts is not None:
+            shared["learning_starts"] = config.algo.learning_starts
+        if config.algo.buffer_size is not None:
+            # the MADDPG family stores one joint transition per env step, a shared learner one per agent
+            shared["buffer_size"] = config.algo.buffer_size * config.env.n_agents
+    else:
+        net = {"pi": actor, "vf": config.algo.critic_net or actor}
+    kwargs = {
+        **entry.algo_kwargs,
+        **shared,
+        "policy_kwargs": {"net_arch": net},
+        **config.benchmark.method_kwargs.get(method, {}),
+    }
+    return cls(entry.policy, venv, seed=config.train.seed, verbose=0, device="cpu", **kwargs)
 
 
 def train_method(config: ExperimentConfig, method: str, seed: int, run_dir: str | Path) -> Any:
-    """Train one method with one seed; scripted methods return their policy without training."""
-    run_dir = Path(run_dir)
-    if method in SCRIPTED_METHODS:
-        return make_scripted_policy(method, seed=seed)
-    if method in ("ppo", "dqn"):
-        return _train_sb3(config, method, seed, run_dir)
+    """Train one method with one seed through :func:`~sb3_mapf.training.train`; a scripted or planner
+    method returns its policy without training.
+
+    :return: the trained model or the policy
+    """
+    entry = get_method(method)
+    if not entry.needs_training:
+        return entry.make_policy(seed)
     cfg = method_config(config, method, seed)
-    cfg.eval.enabled = cfg.render.enabled = False
-    cfg.train.loggers = [f for f in cfg.train.loggers if f != "stdout"]  # one line per run is enough
-    return train(cfg, run_dir)
+    if entry.trainer == "config":
+        return train(cfg, run_dir)
+    return train(cfg, run_dir, build=partial(build_shared_learner, method=method))
 
 
 @dataclass
@@ -178,8 +159,8 @@ def run_benchmark(config: ExperimentConfig, out_dir: str | Path, command: str = 
     start_all = time.perf_counter()
     for method in config.benchmark.methods:
         results[method], wall[method] = {}, []
-        # the guides are deterministic: one evaluation stands for every seed
-        seeds = config.benchmark.seeds[:1] if method in GUIDES else config.benchmark.seeds
+        # a policy that ignores its seed is evaluated once: that evaluation stands for every seed
+        seeds = config.benchmark.seeds[:1] if get_method(method).deterministic else config.benchmark.seeds
         for seed in seeds:
             t0 = time.perf_counter()
             policy = train_method(config, method, seed, out / method / f"seed{seed}")
@@ -225,7 +206,7 @@ def _metric_table(
     header = ["method", *maps] + (["total"] if total is not None else [])
     rows = []
     for method, by_seed in report.results.items():
-        row = [METHOD_LABELS.get(method, method)]
+        row = [get_method(method).label]
         for map_name in maps:
             row.append(_cell([value(r.get(map_name, n)) for r in by_seed.values()], unit))
         if total is not None:
@@ -257,28 +238,14 @@ def _paper_tables() -> str:
     )
 
 
-REGENERATE = """## Regenerate
-
-- This page: the command at the top (`--results docs/RESULTS.md` writes it here; every run also
-  writes `RESULTS.md` and `results.json` into its `--out-dir`).
-- With the yield guide in the observations (`configs/recipe.yaml`: 3 robots trained through
-  env1 → env5, 3/4/6 evaluated on env1–env5 + `unknown`, 2 seeds, 10 methods):
-  `sb3-mapf benchmark --config configs/recipe.yaml --results docs/RESULTS.md`.
-- With the paper's blind A* direction and no guidance (`configs/benchmark.yaml`, 3 seeds at 150k
-  agent-steps; `docs/RESULTS_BLIND_EXPERT.md` is its 2-seed, 90k-step run):
-  `sb3-mapf benchmark --config configs/benchmark.yaml --results docs/RESULTS_BLIND_EXPERT.md`.
-- The paper's setting, one run: `sb3-mapf train --config configs/paper.yaml --run-dir runs/paper`,
-  then `sb3-mapf evaluate runs/paper --agents 3 4 6 --maps env1 env2 env3 env4 env5 unknown`.
-"""
-
-
 def results_page(config: ExperimentConfig, report: BenchmarkReport) -> str:
     """The Markdown results page (``docs/RESULTS.md``)."""
     seeds = config.benchmark.seeds
     lines = [
         "# Results: baselines side by side",
         "",
-        "Generated by `sb3-mapf benchmark`; every number below comes from the run recorded here.",
+        "Generated by `sb3-mapf benchmark`; every number below comes from the run recorded here "
+        "(regenerating it and the other results pages: [BENCHMARK.md](BENCHMARK.md)).",
         "",
         f"- Command: `{report.meta.get('command') or 'sb3-mapf benchmark'}`",
         f"- Budget per learned method and seed: {config.train.total_timesteps:,} agent-steps "
@@ -300,7 +267,7 @@ def results_page(config: ExperimentConfig, report: BenchmarkReport) -> str:
         "",
         "Training wall time per seed (s): "
         + ", ".join(
-            f"{m} {np.mean(t):.0f}" for m, t in report.wall_time_s.items() if m not in SCRIPTED_METHODS
+            f"{m} {np.mean(t):.0f}" for m, t in report.wall_time_s.items() if get_method(m).needs_training
         ),
         "",
     ]
@@ -337,13 +304,11 @@ def results_page(config: ExperimentConfig, report: BenchmarkReport) -> str:
             _metric_table(config, report, n, lambda m: m.aggregates["on_target_share"], "%"),
             "",
         ]
-    lines += ["## The paper's numbers", "", _paper_tables(), REGENERATE]
+    lines += ["## The paper's numbers", "", _paper_tables()]
     return "\n".join(lines)
 
 
 def _results_json(report: BenchmarkReport) -> dict[str, Any]:
-    from sb3_mapf.training.tables import finite_json
-
     return finite_json(
         {
             "meta": report.meta,

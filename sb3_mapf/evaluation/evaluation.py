@@ -14,9 +14,9 @@ from typing import Any
 
 import numpy as np
 
+from sb3_mapf.evaluation.metrics import EpisodeRecord
+from sb3_mapf.evaluation.tables import EvalResult
 from sb3_mapf.maddpg.predict import predict_actions
-from sb3_mapf.training.metrics import EpisodeRecord
-from sb3_mapf.training.tables import EvalResult
 
 __all__ = ["Policy", "as_policy", "evaluate", "make_eval_env", "run_episode"]
 
@@ -115,7 +115,7 @@ def evaluate(
     """Evaluate a model or policy on fixed-seed episodes, per map and team size.
 
     :param model: an SB3 model, or a policy ``obs_dict -> action_dict`` (e.g. from
-        :mod:`sb3_mapf.training.baselines`)
+        :mod:`sb3_mapf.benchmark.scripted`)
     :param maps: map names or paths, in table order
     :param n_agents: team size(s); a shared actor trained with N agents runs with any number
     :param episodes: episodes per map and team size

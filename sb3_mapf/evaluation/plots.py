@@ -128,9 +128,9 @@ def _shade_stages(ax: Any, x: np.ndarray, stage: np.ndarray) -> None:
 def record_episode(
     policy: Any, map_name: str, n_agents: int, seed: int = 0, **env_kwargs: Any
 ) -> tuple[Any, Any]:
-    """Play one evaluation episode; return its :class:`~sb3_mapf.training.metrics.EpisodeRecord` and
+    """Play one evaluation episode; return its :class:`~sb3_mapf.evaluation.metrics.EpisodeRecord` and
     the env's :class:`~sb3_mapf.envs.rendering.Trajectory`."""
-    from sb3_mapf.training.evaluation import as_policy, make_eval_env, run_episode
+    from sb3_mapf.evaluation.evaluation import as_policy, make_eval_env, run_episode
 
     env = make_eval_env(map_name, n_agents, **env_kwargs)
     try:

@@ -1,0 +1,262 @@
+"""The registry of methods: every name that a config, the CLI or the benchmark accepts, in one place.
+
+In the spirit of SB3's ``policy_aliases``, :data:`METHODS` maps a name to a small frozen
+:class:`Method` that says what it is and how to get it:
+
+* ``kind="scripted"`` / ``"planner"``: a policy built by ``factory(seed)``, no training. The policy is
+  a callable ``obs_dict -> action_dict`` that may define ``reset(env, seed)`` (called after every
+  ``env.reset``), as :mod:`sb3_mapf.evaluation` expects.
+* ``kind="learned"``: an SB3 algorithm class, the policy alias passed to it and extra constructor
+  arguments (e.g. the action scheme). ``trainer="config"`` methods (the MADDPG family) train from the
+  config's ``algo`` section; ``trainer="shared"`` ones (SB3 PPO/DQN) are parameter-shared SB3
+  learners on the same vec env (:mod:`sb3_mapf.benchmark.runner`).
+
+Classes and factories are named by ``"module:attribute"`` strings and imported only when used, so
+``import sb3_mapf.config`` does not pay for torch, and a method may live in a package that is
+installed later; a planner is one entry, e.g.::
+
+    "pibt": Method("PIBT (planner)", "planner", factory="sb3_mapf.planners.pibt:make_policy")
+
+Everything else derives from this table: the allowed values of ``algo.name``, ``algo.policy`` and
+``benchmark.methods``, the CLI's choices, the benchmark's labels. Adding a method is adding one entry.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any
+
+__all__ = [
+    "KINDS",
+    "METHODS",
+    "POLICY_KINDS",
+    "TRAINERS",
+    "Method",
+    "algorithm_class",
+    "algorithm_names",
+    "format_choices",
+    "get_method",
+    "method_names",
+    "policy_names",
+    "resolve",
+]
+
+#: What a method is: a scripted rule, a classical planner, or a learned model.
+KINDS = ("scripted", "planner", "learned")
+#: Kinds that are a policy without a model file (built by their factory).
+POLICY_KINDS = ("scripted", "planner")
+#: How a learned method trains: from the config's ``algo`` section, or as a shared SB3 learner.
+TRAINERS = ("config", "shared")
+
+
+def resolve(target: str | Callable[..., Any]) -> Any:
+    """Import ``"package.module:attribute"`` (a callable is returned as is).
+
+    :param target: the dotted path, or the object itself
+    :raises ValueError: for a malformed path, a missing module or attribute (the message names it)
+    """
+    if not isinstance(target, str):
+        return target
+    module_name, sep, attribute = target.partition(":")
+    if not sep or not module_name or not attribute:
+        raise ValueError(f"{target!r} is not a 'package.module:attribute' path")
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise ValueError(f"cannot import {module_name!r} for {target!r}: {exc}") from exc
+    try:
+        return getattr(module, attribute)
+    except AttributeError:
+        raise ValueError(f"module {module_name!r} has no {attribute!r} (from {target!r})") from None
+
+
+@dataclass(frozen=True)
+class Method:
+    """One entry of :data:`METHODS`.
+
+    :param label: the name in tables and on the results page
+    :param kind: ``"scripted"``, ``"planner"`` or ``"learned"``
+    :param factory: scripted / planner: ``make_policy(seed) -> policy``, or its ``"module:attribute"``
+    :param algorithm: learned: the SB3 algorithm class as ``"module:Class"`` (or the class)
+    :param policy: learned: the policy alias passed to the algorithm (one of its ``policy_aliases``)
+    :param algo_kwargs: learned: constructor arguments that make this method (``action_scheme`` of the
+        MADDPG family; budget-sized defaults of the shared SB3 learners), under the config's own
+    :param trainer: learned: ``"config"`` (trained by :func:`sb3_mapf.training.train` from the
+        config's ``algo`` section) or ``"shared"`` (a parameter-shared SB3 learner)
+    :param deterministic: the policy does not depend on its seed, so the benchmark evaluates it once
+    """
+
+    label: str
+    kind: str
+    factory: str | Callable[[int], Any] | None = None
+    algorithm: str | type | None = None
+    policy: str = "MlpPolicy"
+    algo_kwargs: Mapping[str, Any] = field(default_factory=dict)
+    trainer: str = "config"
+    deterministic: bool = False
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise ValueError(f"method kind must be one of {list(KINDS)}, got {self.kind!r}")
+        if self.kind == "learned":
+            if self.algorithm is None or self.factory is not None:
+                raise ValueError(f"a learned method needs an algorithm and no factory: {self.label!r}")
+            if self.trainer not in TRAINERS:
+                raise ValueError(f"trainer must be one of {list(TRAINERS)}, got {self.trainer!r}")
+        elif self.factory is None or self.algorithm is not None:
+            raise ValueError(f"a {self.kind} method needs a factory and no algorithm: {self.label!r}")
+        # frozen all the way down: an entry's arguments cannot be edited by whoever reads them
+        object.__setattr__(self, "algo_kwargs", MappingProxyType(dict(self.algo_kwargs)))
+
+    @property
+    def needs_training(self) -> bool:
+        """Whether the method is a model to train (``kind == "learned"``), not a policy to build."""
+        return self.kind == "learned"
+
+    @property
+    def algorithm_name(self) -> str:
+        """The algorithm's name in configs: its class name in lower case (``"maddpg"``, ``"ppo"``)."""
+        if self.algorithm is None:
+            raise ValueError(f"{self.label!r} is a {self.kind} method, it has no algorithm")
+        if isinstance(self.algorithm, str):
+            return self.algorithm.rpartition(":")[2].lower()
+        return self.algorithm.__name__.lower()
+
+    def algorithm_class(self) -> type:
+        """The SB3 algorithm class (imported now)."""
+        if self.algorithm is None:
+            raise ValueError(f"{self.label!r} is a {self.kind} method, it has no algorithm")
+        return resolve(self.algorithm)
+
+    def make_policy(self, seed: int = 0) -> Any:
+        """A fresh policy of a scripted or planner method.
+
+        :param seed: seed of a stochastic policy (the random one); deterministic ones ignore it
+        """
+        if self.factory is None:
+            raise ValueError(f"{self.label!r} is a learned method: train or load a model instead")
+        return resolve(self.factory)(seed)
+
+
+_MADDPG = "sb3_mapf.maddpg:MADDPG"
+_MATD3 = "sb3_mapf.maddpg:MATD3"
+_SCRIPTED = "sb3_mapf.benchmark.scripted"
+
+#: name -> method, in the order of tables and of the default ``benchmark.methods``.
+METHODS: dict[str, Method] = {
+    "astar": Method(
+        "A* expert (scripted)", "scripted", factory=f"{_SCRIPTED}:astar_policy", deterministic=True
+    ),
+    "yield": Method(
+        "yield guide (scripted)", "scripted", factory=f"{_SCRIPTED}:yield_policy", deterministic=True
+    ),
+    "random": Method("random", "scripted", factory=f"{_SCRIPTED}:RandomPolicy"),
+    # SB3 settings for short budgets on small vec envs (SB3's own defaults: PPO n_steps=2048 per
+    # slot, DQN a 1M-transition buffer of ~2 GB here); benchmark.method_kwargs override them.
+    "ppo": Method(
+        "PPO, shared (SuperSuit)",
+        "learned",
+        algorithm="stable_baselines3:PPO",
+        trainer="shared",
+        algo_kwargs={"n_steps": 256, "batch_size": 256, "n_epochs": 5, "ent_coef": 0.01},
+    ),
+    "dqn": Method(
+        "DQN, shared (SuperSuit)",
+        "learned",
+        algorithm="stable_baselines3:DQN",
+        trainer="shared",
+        algo_kwargs={
+            "buffer_size": 200_000,
+            "learning_starts": 1000,
+            "batch_size": 256,
+            "train_freq": 4,
+            "exploration_fraction": 0.2,
+            "target_update_interval": 1000,
+        },
+    ),
+    # Independent: exactly MADDPG / MATD3 except that each agent's critic sees only its own
+    # observation and action, so the comparison is "central critic or not" and nothing else.
+    "ddpg": Method(
+        "DDPG, independent critic",
+        "learned",
+        algorithm=_MADDPG,
+        policy="IndependentPolicy",
+        algo_kwargs={"action_scheme": "gaussian_argmax"},
+    ),
+    "td3": Method(
+        "TD3, independent critics",
+        "learned",
+        algorithm=_MATD3,
+        policy="IndependentPolicy",
+        algo_kwargs={"action_scheme": "gaussian_argmax"},
+    ),
+    "maddpg": Method(
+        "MADDPG (paper scheme)",
+        "learned",
+        algorithm=_MADDPG,
+        algo_kwargs={"action_scheme": "gaussian_argmax"},
+    ),
+    "maddpg_gumbel": Method(
+        "MADDPG Gumbel-softmax", "learned", algorithm=_MADDPG, algo_kwargs={"action_scheme": "gumbel_softmax"}
+    ),
+    "matd3": Method("MATD3", "learned", algorithm=_MATD3, algo_kwargs={"action_scheme": "gaussian_argmax"}),
+}
+
+
+def format_choices(values: Iterable[str]) -> str:
+    """``'a', 'b' or 'c'``: the allowed values as pydantic words them for a ``Literal``."""
+    quoted = [repr(v) for v in values]
+    return quoted[0] if len(quoted) == 1 else ", ".join(quoted[:-1]) + " or " + quoted[-1]
+
+
+def get_method(name: str) -> Method:
+    """The registry entry of ``name``.
+
+    :raises ValueError: for an unknown name, naming it and the allowed ones
+    """
+    try:
+        return METHODS[name]
+    except (KeyError, TypeError):
+        raise ValueError(f"unknown method {name!r}; allowed: {', '.join(METHODS)}") from None
+
+
+def method_names(kinds: Iterable[str] = KINDS) -> tuple[str, ...]:
+    """The registered names of the given kinds, in registry order.
+
+    :param kinds: e.g. ``POLICY_KINDS`` for the methods that need no model file
+    """
+    kinds = tuple(kinds)
+    return tuple(name for name, method in METHODS.items() if method.kind in kinds)
+
+
+def _config_trained() -> list[Method]:
+    return [m for m in METHODS.values() if m.kind == "learned" and m.trainer == "config"]
+
+
+def algorithm_names() -> tuple[str, ...]:
+    """The values of ``algo.name``: the algorithms that train from the config (``maddpg``, ``matd3``)."""
+    return tuple(dict.fromkeys(m.algorithm_name for m in _config_trained()))
+
+
+def policy_names() -> tuple[str, ...]:
+    """The values of ``algo.policy``: the policy aliases the config-trained methods use."""
+    return tuple(dict.fromkeys(m.policy for m in _config_trained()))
+
+
+def algorithm_class(name: str) -> type:
+    """The class of an algorithm (``"maddpg"`` → :class:`sb3_mapf.MADDPG`) or of a learned method
+    (``"ddpg"`` → :class:`sb3_mapf.MADDPG`, ``"ppo"`` → SB3's ``PPO``).
+
+    :raises ValueError: for a name that is neither, naming it and the allowed ones
+    """
+    learned = {n: m for n, m in METHODS.items() if m.kind == "learned"}
+    for method in learned.values():
+        if method.algorithm_name == name:
+            return method.algorithm_class()
+    if name in learned:
+        return learned[name].algorithm_class()
+    allowed = dict.fromkeys([*(m.algorithm_name for m in learned.values()), *learned])
+    raise ValueError(f"unknown algorithm {name!r}; allowed: {', '.join(allowed)}")
