@@ -478,6 +478,10 @@ def test_evaluation_plan_ignores_the_trial_weights() -> None:
     assert plan.intermediate_episodes == max(2, base.eval.episodes // 4)
     custom = TrainingObjective(str(QUICKSTART), space, tuple(TINY), eval_episodes=9, eval_seed=5).plan()
     assert (custom.episodes, custom.seed, custom.intermediate_episodes) == (9, 5, 2)
+    other = TrainingObjective(str(QUICKSTART), space, tuple(TINY), evaluations=4, eval_seed=5)
+    settings = other.evaluation_settings()
+    # quickstart: 30 final episodes, so 30 // 4 = 7 intermediate ones
+    assert settings == {"eval_episodes": 30, "intermediate_episodes": 7, "eval_seed": 5, "evaluations": 4}
 
 
 def test_tune_command_reports_bad_input_clearly(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -493,6 +497,38 @@ def test_tune_command_reports_bad_input_clearly(tmp_path: Path, capsys: pytest.C
     assert cli_main([*argv, "--storage", "redis://x"]) == 2
     assert "unsupported URL scheme" in capsys.readouterr().err
     assert not (tmp_path / "bad").exists() or not list((tmp_path / "bad").glob("trials/*"))
+
+
+def test_resuming_with_another_evaluation_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # --trials 0 creates (or resumes) the study without training: all that is checked is its identity
+    argv = ["tune", "--config", str(QUICKSTART), "--study", "ev", "--trials", "0"]
+    argv += ["--studies-dir", str(tmp_path)]
+    evaluation = {"--eval-episodes": "8", "--eval-seed": "7", "--evaluations": "2"}
+
+    def tune(**changed: str | None) -> str:
+        flags = {**evaluation, **changed}
+        assert cli_main([*argv, *(x for f, v in flags.items() if v is not None for x in (f, v))]) == 2
+        return capsys.readouterr().err
+
+    assert "no completed trial yet" in tune()  # created; the same evaluation resumes it
+    assert "no completed trial yet" in tune()
+    study = optuna.load_study(study_name="ev", storage=resolve_storage(None, "ev", tmp_path)[0])
+    keys = ("eval_episodes", "intermediate_episodes", "eval_seed", "evaluations")
+    attrs = {k: study.user_attrs[k] for k in keys}
+    assert attrs == {"eval_episodes": 8, "intermediate_episodes": 2, "eval_seed": 7, "evaluations": 2}
+    cases = [
+        ({"--eval-episodes": "9"}, "eval_episodes (8, now 9)"),
+        ({"--eval-seed": "8"}, "eval_seed (7, now 8)"),
+        ({"--evaluations": "3"}, "evaluations (2, now 3)"),
+        # left out, the settings are the config's eval section (30 episodes, seed 1000)
+        ({"--eval-episodes": None}, "eval_episodes (8, now 30)"),
+        ({"--eval-seed": None}, "eval_seed (7, now 1000)"),
+    ]
+    for changed, needle in cases:
+        err = tune(**changed)
+        assert f"study 'ev' was created with a different {needle}; its trials would not be comparable" in err
 
 
 @pytest.mark.slow
@@ -515,6 +551,13 @@ def test_tiny_real_study_runs_resumes_and_its_tuned_config_trains(tmp_path: Path
         assert t.value == pytest.approx(scalar_score(TaskMetrics(**{k: t.user_attrs[k] for k in TASK_KEYS})))
         assert len(t.intermediate_values) == 1  # one report to the pruner at half the budget
         assert (Path(t.user_attrs["run_dir"]) / "model.zip").is_file()
+        # each trial records the evaluation it was scored on
+        assert (t.user_attrs["eval_episodes"], t.user_attrs["evaluations"]) == (2, 1)
+        assert t.user_attrs["eval_seed"] == load_config(QUICKSTART).eval.seed
+    with (tmp_path / "tiny" / "trials.csv").open() as handle:
+        rows = list(csv.DictReader(handle))
+    recorded = [(r["eval_episodes"], r["intermediate_episodes"], r["evaluations"]) for r in rows]
+    assert recorded == [("2", "2", "1")] * 4
     assert (tmp_path / "tiny" / "trials.csv").is_file() and (tmp_path / "tiny" / "history.png").is_file()
 
     changed = tmp_path / "changed.yaml"

@@ -8,10 +8,10 @@ creating it or resuming it, then writes the tuned config, the trials CSV and the
 from __future__ import annotations
 
 import argparse
-import hashlib
 import shlex
 import sys
 from collections import Counter
+from dataclasses import replace
 from pathlib import Path
 
 from sb3_mapf.commands._common import add_config_arguments, fail
@@ -84,6 +84,12 @@ def _check(args: argparse.Namespace) -> str | None:
 def run(args: argparse.Namespace) -> int:
     from sb3_mapf.config import load_config
     from sb3_mapf.tuning import SearchSpaceError, StorageError, StudySettings, TuningError, load_search_space
+    from sb3_mapf.tuning.identity import (
+        check_base_config,
+        config_digest,
+        snapshot_base_config,
+        study_identity,
+    )
     from sb3_mapf.tuning.objective import TrainingObjective
     from sb3_mapf.tuning.outputs import format_pareto_front, write_plots, write_trials_csv, write_tuned_config
     from sb3_mapf.tuning.study import run_study, study_folder
@@ -92,12 +98,9 @@ def run(args: argparse.Namespace) -> int:
     if problem:
         return fail(problem)
     try:
-        if not args.config.is_file():
-            raise ConfigError(f"config file {str(args.config)!r} does not exist")
-        base_text = args.config.read_text()
         space = load_search_space(args.space)
-        load_config(args.config, args.overrides)  # a bad base config fails here, not in every trial
-        load_config(args.config, [*args.overrides, *space.overrides(_midpoints(space))])
+        base_text = check_base_config(args.config, args.overrides, space, load=load_config)
+        digest = config_digest(base_text, args.overrides)
         settings = StudySettings(
             study_name=args.study,
             n_trials=args.trials,
@@ -114,17 +117,9 @@ def run(args: argparse.Namespace) -> int:
                 "base_config": str(args.config),
                 "overrides": list(args.overrides),
             },
-            must_match={
-                "base_config_sha256": _digest(base_text, args.overrides),
-                "search_space": space.raw,
-            },
         )
         folder = study_folder(settings)
-        # Trials read this snapshot, not the file, so editing the config while a study runs
-        # cannot change its trials; named by content, so it can never be a stale one.
-        snapshot = folder / f"base_config-{settings.must_match['base_config_sha256'][:12]}.yaml"
-        snapshot.parent.mkdir(parents=True, exist_ok=True)
-        snapshot.write_text(base_text)
+        snapshot = snapshot_base_config(folder, base_text, digest)
         objective = TrainingObjective(
             base_config=str(snapshot),
             space=space,
@@ -136,7 +131,8 @@ def run(args: argparse.Namespace) -> int:
             eval_seed=args.eval_seed,
             torch_threads=args.torch_threads,
         )
-        study = run_study(settings, objective)
+        identity = study_identity(digest, space, objective.evaluation_settings())
+        study = run_study(replace(settings, must_match=identity), objective)
     except (ConfigError, SearchSpaceError, StorageError, TuningError, ValueError) as error:
         return fail(str(error))
 
@@ -163,16 +159,3 @@ def run(args: argparse.Namespace) -> int:
     print(f"best trial {best.number}: value(s) {', '.join(f'{v:.6g}' for v in best.values)}; {params}")
     print(f"tuned config: {path}  (sb3-mapf train --config {path})")
     return 0
-
-
-def _digest(text: str, overrides: list[str]) -> str:
-    return hashlib.sha256("\n".join([text, *overrides]).encode()).hexdigest()
-
-
-def _midpoints(space) -> dict[str, float | int]:
-    # One value per parameter inside its range, to check every target path against the config schema.
-    values: dict[str, float | int] = {}
-    for p in space.params:
-        mid = (p.low * p.high) ** 0.5 if p.log else (p.low + p.high) / 2
-        values[p.name] = int(round(mid)) if p.kind == "int" else mid
-    return values

@@ -7,6 +7,7 @@ works on its own:
 - :mod:`~sb3_mapf.tuning.storage`: embedded journal file or PostgreSQL with heartbeats
 - :mod:`~sb3_mapf.tuning.scoring`: weight-independent trial scores (single / multi-objective)
 - :mod:`~sb3_mapf.tuning.pruning`: the SB3 callback that reports to the pruner
+- :mod:`~sb3_mapf.tuning.identity`: what a resumed study must share (config, space, evaluation)
 - :mod:`~sb3_mapf.tuning.study`: create/resume a study, run it in worker processes
 - :mod:`~sb3_mapf.tuning.objective`: train with a trial's values and evaluate
 - :mod:`~sb3_mapf.tuning.outputs`: tuned config, trials CSV, plots, Pareto front

@@ -22,6 +22,7 @@ import numpy as np
 import optuna
 import torch
 
+from sb3_mapf.tuning.identity import EVALUATION_KEYS
 from sb3_mapf.tuning.scoring import TaskMetrics, objective_values, scalar_score
 from sb3_mapf.tuning.search_space import SearchSpace
 
@@ -128,6 +129,18 @@ class TrainingObjective:
             env_kwargs=eval_env_kwargs(base),
         )
 
+    def evaluation_settings(self) -> dict[str, int]:
+        """:return: what every trial is scored on, by :data:`~sb3_mapf.tuning.identity.EVALUATION_KEYS`
+        (part of the study's identity, and recorded with each trial)."""
+        plan = self.plan()
+        values = {
+            "eval_episodes": plan.episodes,
+            "intermediate_episodes": plan.intermediate_episodes,
+            "eval_seed": plan.seed,
+            "evaluations": self.evaluations,
+        }
+        return {key: values[key] for key in EVALUATION_KEYS}
+
     def __call__(self, trial: optuna.Trial) -> float | tuple[float, float]:
         from sb3_mapf.config import load_config
         from sb3_mapf.training import train
@@ -157,7 +170,7 @@ class TrainingObjective:
         if not parameters_finite(model):
             raise TrialDiverged(f"policy parameters are non-finite after {model.num_timesteps} timesteps")
         metrics = plan.run(model, plan.episodes)
-        for key, value in metrics.as_dict().items():
+        for key, value in {**metrics.as_dict(), **self.evaluation_settings()}.items():
             trial.set_user_attr(key, value)
         trial.set_user_attr("run_dir", str(run_dir))
         if not metrics.is_finite():

@@ -4,7 +4,7 @@
   it (nothing else changes), headed by a comment saying which study and trial it came
   from. ``sb3-mapf train --config configs/tuned/<study>.yaml`` takes it as is.
 - ``<study folder>/trials.csv``: one row per trial (number, state, value(s), parameters,
-  task metrics, worker, error, start, duration).
+  task metrics, the evaluation it was scored on, worker, error, start, duration).
 - ``<study folder>/history.png``, ``importances.png`` and, multi-objective, ``pareto_front.png``
   via :mod:`optuna.visualization.matplotlib`.
 """
@@ -23,6 +23,7 @@ import optuna
 import yaml
 from optuna.trial import FrozenTrial, TrialState
 
+from sb3_mapf.tuning.identity import EVALUATION_KEYS
 from sb3_mapf.tuning.search_space import SearchSpace
 
 _METRIC_KEYS = ("success_rate", "collision_rate", "mean_time")
@@ -142,6 +143,7 @@ def write_trials_csv(study: optuna.Study, path: str | Path) -> Path:
     n_values = len(study.directions)
     value_names = ["value"] if n_values == 1 else [f"value_{i}" for i in range(n_values)]
     header = ["number", "state", *value_names, *(f"params_{n}" for n in param_names), *_METRIC_KEYS]
+    header += list(EVALUATION_KEYS)
     header += ["retried_from", "worker", "error", "datetime_start", "duration_s"]
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -152,7 +154,7 @@ def write_trials_csv(study: optuna.Study, path: str | Path) -> Path:
             values = list(t.values) if t.values is not None else [""] * n_values
             duration = t.duration.total_seconds() if t.duration is not None else ""
             row = [t.number, t.state.name, *values, *(t.params.get(n, "") for n in param_names)]
-            row += [t.user_attrs.get(k, "") for k in _METRIC_KEYS]
+            row += [t.user_attrs.get(k, "") for k in (*_METRIC_KEYS, *EVALUATION_KEYS)]
             row += [
                 t.system_attrs.get("failed_trial", ""),
                 t.user_attrs.get("worker", ""),

@@ -26,17 +26,11 @@ from typing import Any
 import optuna
 import yaml
 
-# The seven reward weights of Eq. 19 (Table 2 defaults) live in the env config; the
-# optional training hyperparameters in the algorithm config.
-PAPER_REWARD_WEIGHTS: dict[str, float] = {
-    "k1": 10.0,
-    "k2": 0.2,
-    "k3": 0.2,
-    "k4": 0.4,
-    "k5": 0.8,
-    "s1": 5.0,
-    "s2": -0.2,
-}
+from sb3_mapf.envs.rewards import RewardWeights
+
+# The seven reward weights of Eq. 19 (their defaults, Table 2, live in RewardWeights) are in the env
+# config; the optional training hyperparameters in the algorithm config.
+PAPER_REWARD_WEIGHTS: dict[str, float] = RewardWeights().as_dict()
 KNOWN_TARGETS: dict[str, str] = {
     **{name: f"env.reward.{name}" for name in PAPER_REWARD_WEIGHTS},
     "learning_rate": "algo.learning_rate",

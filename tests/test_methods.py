@@ -1,0 +1,235 @@
+"""The method registry: every name resolves, a new method is one entry, bad names are clear errors."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+from pathlib import Path
+
+import pytest
+import yaml
+from stable_baselines3.common.base_class import BaseAlgorithm
+
+from sb3_mapf import MADDPG, MATD3, methods
+from sb3_mapf.benchmark.runner import method_config, run_benchmark, train_method
+from sb3_mapf.benchmark.scripted import ExpertPolicy, RandomPolicy
+from sb3_mapf.cli import build_parser, main
+from sb3_mapf.config import ConfigError, RewardConfig, load_config
+from sb3_mapf.envs.rewards import RewardWeights
+from sb3_mapf.methods import METHODS, Method, algorithm_class, get_method
+from sb3_mapf.tuning import PAPER_REWARD_WEIGHTS
+
+REPO = Path(__file__).resolve().parents[1]
+CONFIGS = sorted((REPO / "configs").rglob("*.yaml"))
+QUICKSTART = REPO / "configs" / "quickstart.yaml"
+
+
+def _subparser(name: str):
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command")
+    return sub.choices[name]
+
+
+def _algo_choices(command: str) -> tuple[str, ...]:
+    return tuple(next(a for a in _subparser(command)._actions if a.dest == "algo").choices)
+
+
+@pytest.fixture
+def fake_methods(monkeypatch):
+    """Two methods that exist only in the test: a learned one and a scripted one (a callable factory)."""
+    monkeypatch.setitem(
+        METHODS,
+        "fake_td3",
+        Method("fake TD3", "learned", algorithm="sb3_mapf.maddpg:MATD3", policy="MlpPolicy"),
+    )
+    monkeypatch.setitem(
+        METHODS, "fake_random", Method("fake random (scripted)", "scripted", factory=RandomPolicy)
+    )
+
+
+def test_every_registered_method_resolves():
+    import sb3_mapf.training  # noqa: F401  (registers the IndependentPolicy alias)
+
+    assert list(METHODS) == [
+        "astar",
+        "yield",
+        "random",
+        "ppo",
+        "dqn",
+        "ddpg",
+        "td3",
+        "maddpg",
+        "maddpg_gumbel",
+        "matd3",
+    ]
+    for name, method in METHODS.items():
+        if method.needs_training:
+            cls = method.algorithm_class()
+            assert issubclass(cls, BaseAlgorithm), name
+            assert method.policy in cls.policy_aliases, (name, method.policy)
+            assert algorithm_class(name) is cls
+        else:
+            policy = method.make_policy(3)
+            assert callable(policy) and callable(policy.reset), name
+    assert (
+        isinstance(get_method("yield").make_policy(), ExpertPolicy)
+        and get_method("yield").make_policy().guide == "yield"
+    )
+    assert get_method("random").make_policy(7).seed == 7
+    assert algorithm_class("maddpg") is MADDPG and algorithm_class("ddpg") is MADDPG
+    assert algorithm_class("matd3") is MATD3 and algorithm_class("td3") is MATD3
+    assert algorithm_class("ppo").__name__ == "PPO"
+
+
+@pytest.mark.parametrize("path", CONFIGS, ids=lambda p: p.name)
+def test_every_method_named_in_the_configs_resolves(path):
+    config = load_config(path)
+    for name in config.benchmark.methods:
+        get_method(name)
+    assert config.algo.name in methods.algorithm_names()
+    assert algorithm_class(config.algo.name).__name__.lower() == config.algo.name
+    assert config.algo.policy in methods.policy_names()
+    # and what the file itself writes (not only the defaults) is a registered name
+    raw = yaml.safe_load(path.read_text()) or {}
+    for name in (raw.get("benchmark") or {}).get("methods", []):
+        assert name in METHODS, (path, name)
+
+
+def test_derived_values():
+    assert methods.algorithm_names() == ("maddpg", "matd3")
+    assert set(methods.policy_names()) == {"MlpPolicy", "IndependentPolicy"}
+    assert methods.method_names(methods.POLICY_KINDS) == ("astar", "yield", "random")
+    assert _algo_choices("evaluate") == ("ppo", "dqn", "ddpg", "td3", "maddpg", "maddpg_gumbel", "matd3")
+    assert _algo_choices("render") == _algo_choices("evaluate")
+    model_help = next(a for a in _subparser("evaluate")._actions if a.dest == "model").help
+    assert model_help.endswith("astar, yield, random")  # yield is offered too, it was not before
+    assert load_config().benchmark.methods == list(METHODS)
+
+
+def test_a_new_entry_shows_up_in_the_cli_config_and_benchmark(fake_methods, tmp_path, capsys):
+    assert "fake_td3" in _algo_choices("evaluate") and "fake_td3" in _algo_choices("render")
+    assert "fake_random" not in _algo_choices("evaluate")  # a scripted method has no model file
+    config = load_config(overrides=["benchmark.methods=[fake_random, fake_td3]"])
+    assert config.benchmark.methods == ["fake_random", "fake_td3"]
+    assert algorithm_class("fake_td3") is MATD3
+    cfg = method_config(config, "fake_td3", seed=4)
+    assert (cfg.algo.name, cfg.algo.policy, cfg.train.seed) == ("matd3", "MlpPolicy", 4)
+
+    # the scripted entry: evaluated by name from the CLI, and run by the benchmark under its label
+    args = ["--maps", "env1", "--agents", "2", "--episodes", "2", "--config", str(QUICKSTART)]
+    assert main(["evaluate", "fake_random", *args, "--out", str(tmp_path / "ev")]) == 0
+    with (tmp_path / "ev" / "eval_summary.csv").open() as fh:
+        assert [row["episodes"] for row in csv.DictReader(fh)] == ["2"]
+    small = load_config(
+        QUICKSTART,
+        ["benchmark.methods=[fake_random]", "benchmark.seeds=[0, 1]", "eval.episodes=1", "env.max_steps=10"],
+    )
+    report = run_benchmark(small, tmp_path / "bench")
+    assert set(report.results["fake_random"]) == {0, 1}  # not deterministic: one evaluation per seed
+    assert "| fake random (scripted) |" in report.markdown
+    assert isinstance(train_method(small, "fake_random", 5, tmp_path / "x"), RandomPolicy)
+
+
+def test_a_planner_entry_is_imported_only_when_used(monkeypatch):
+    monkeypatch.setitem(
+        METHODS, "later", Method("later (planner)", "planner", factory="sb3_mapf.planners_x:make")
+    )
+    monkeypatch.setitem(
+        METHODS, "now", Method("now (planner)", "planner", factory="sb3_mapf.benchmark.scripted:RandomPolicy")
+    )
+    assert load_config(overrides=["benchmark.methods=[later, now]"]).benchmark.methods == ["later", "now"]
+    assert isinstance(get_method("now").make_policy(2), RandomPolicy)
+    with pytest.raises(
+        ValueError, match="cannot import 'sb3_mapf.planners_x' for 'sb3_mapf.planners_x:make'"
+    ):
+        get_method("later").make_policy(0)
+
+
+def test_bad_names_are_clear_errors(capsys):
+    with pytest.raises(
+        ValueError, match="unknown method 'sac'; allowed: astar, yield, random, ppo, dqn, ddpg"
+    ):
+        get_method("sac")
+    with pytest.raises(
+        ValueError, match="unknown algorithm 'sac'; allowed: ppo, dqn, maddpg, matd3, ddpg, td3, maddpg_gumb"
+    ):
+        algorithm_class("sac")
+    with pytest.raises(ConfigError) as err:
+        load_config(overrides=["algo.policy=CnnPolicy", "benchmark.methods=[astar, sac]"])
+    message = str(err.value)
+    assert "algo.policy = 'CnnPolicy': Input should be 'IndependentPolicy' or 'MlpPolicy'" in message
+    assert "benchmark.methods.1 = 'sac': Input should be 'astar', 'yield', 'random', 'ppo'" in message
+    with pytest.raises(
+        ConfigError, match=r"\['astar'\] take no arguments; method_kwargs is for learned methods"
+    ):
+        load_config(overrides=["benchmark.method_kwargs={astar: {x: 1}}"])
+    with pytest.raises(ConfigError, match="method_kwargs.sac.\\[key\\] = 'sac': Input should be 'astar'"):
+        load_config(overrides=["benchmark.method_kwargs={sac: {x: 1}}"])
+    with pytest.raises(SystemExit):
+        main(["evaluate", "astar", "--algo", "sac"])
+    # argparse quotes the choices or not, depending on the Python version
+    assert (
+        "argument --algo: invalid choice: sac (choose from ppo, dqn, ddpg"
+        in capsys.readouterr().err.replace("'", "")
+    )
+    assert main(["evaluate", "sac"]) == 2
+    assert "model 'sac' not found; give a .zip, a run directory, or one of astar, yield, random" in (
+        capsys.readouterr().err
+    )
+    with pytest.raises(
+        ValueError, match="'astar' is a scripted method, not a learned one; learned: ppo, dqn"
+    ):
+        method_config(load_config(), "astar", 0)
+
+
+def test_entries_are_checked_and_frozen():
+    with pytest.raises(
+        ValueError, match="method kind must be one of \\['scripted', 'planner', 'learned'\\], got 'x'"
+    ):
+        Method("x", "x", factory=RandomPolicy)
+    with pytest.raises(ValueError, match="a learned method needs an algorithm and no factory"):
+        Method("x", "learned")
+    with pytest.raises(ValueError, match="a scripted method needs a factory and no algorithm"):
+        Method("x", "scripted", algorithm="sb3_mapf.maddpg:MADDPG")
+    with pytest.raises(ValueError, match="trainer must be one of \\['config', 'shared'\\], got 'own'"):
+        Method("x", "learned", algorithm="sb3_mapf.maddpg:MADDPG", trainer="own")
+    with pytest.raises(ValueError, match="'nope' is not a 'package.module:attribute' path"):
+        methods.resolve("nope")
+    with pytest.raises(ValueError, match="module 'sb3_mapf.maddpg' has no 'MADPG'"):
+        methods.resolve("sb3_mapf.maddpg:MADPG")
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        METHODS["maddpg"].policy = "IndependentPolicy"  # type: ignore[misc]
+    with pytest.raises(TypeError):
+        METHODS["maddpg"].algo_kwargs["action_scheme"] = "gumbel_softmax"  # type: ignore[index]
+    with pytest.raises(ValueError, match="'random' is a scripted method, it has no algorithm"):
+        get_method("random").algorithm_class()
+    with pytest.raises(ValueError, match="is a learned method: train or load a model instead"):
+        get_method("ppo").make_policy(0)
+
+
+def test_method_config_applies_the_entry_and_method_kwargs():
+    config = load_config(QUICKSTART, ["benchmark.method_kwargs={ddpg: {exploration_std: 0.3, bc_coef: 0.5}}"])
+    ddpg = method_config(config, "ddpg", 2)
+    assert (ddpg.algo.name, ddpg.algo.policy, ddpg.algo.action_scheme) == (
+        "maddpg",
+        "IndependentPolicy",
+        "gaussian_argmax",
+    )
+    assert ddpg.algo.exploration_std == 0.3 and ddpg.algo.kwargs["bc_coef"] == 0.5  # field / pass-through
+    assert ddpg.name == "ddpg_seed2" and not ddpg.eval.enabled and "stdout" not in ddpg.train.loggers
+    gumbel = method_config(config, "maddpg_gumbel", 0)
+    assert (gumbel.algo.name, gumbel.algo.action_scheme) == ("maddpg", "gumbel_softmax")
+    assert config.algo.action_scheme is None  # the base config is untouched
+    ppo = method_config(load_config(QUICKSTART, ["train.checkpoint_freq=100"]), "ppo", 0)
+    assert ppo.train.checkpoint_freq == 0 and ppo.algo.name == config.algo.name
+
+
+def test_reward_defaults_and_texts_come_from_reward_weights():
+    assert RewardConfig().model_dump() == RewardWeights().as_dict() == PAPER_REWARD_WEIGHTS
+    assert list(RewardConfig.model_fields) == [f.name for f in dataclasses.fields(RewardWeights)]
+    for name, field in RewardConfig.model_fields.items():
+        assert field.description and f":param {name}: {field.description}" in RewardWeights.__doc__
+    # k2 is the decay of the min-gap force -exp(-k2 * g_min), g_min in centimetres
+    assert RewardConfig.model_fields["k2"].description == "clearance decay of the collision force, 1/cm"
+    with pytest.raises(ConfigError, match="env.reward.k2 = -0.1: Input should be greater than or equal to 0"):
+        load_config(overrides=["env.reward.k2=-0.1"])
