@@ -145,6 +145,16 @@ _MADDPG = "sb3_mapf.maddpg:MADDPG"
 _MATD3 = "sb3_mapf.maddpg:MATD3"
 _SCRIPTED = "sb3_mapf.benchmark.scripted"
 
+
+def _maddpg_family(
+    label: str, algorithm: str, policy: str = "MlpPolicy", action_scheme: str = "gaussian_argmax"
+) -> Method:
+    # The paper's Gaussian-noise + argmax relaxation unless the method is about another one.
+    return Method(
+        label, "learned", algorithm=algorithm, policy=policy, algo_kwargs={"action_scheme": action_scheme}
+    )
+
+
 #: name -> method, in the order of tables and of the default ``benchmark.methods``.
 METHODS: dict[str, Method] = {
     "astar": Method(
@@ -179,30 +189,11 @@ METHODS: dict[str, Method] = {
     ),
     # Independent: exactly MADDPG / MATD3 except that each agent's critic sees only its own
     # observation and action, so the comparison is "central critic or not" and nothing else.
-    "ddpg": Method(
-        "DDPG, independent critic",
-        "learned",
-        algorithm=_MADDPG,
-        policy="IndependentPolicy",
-        algo_kwargs={"action_scheme": "gaussian_argmax"},
-    ),
-    "td3": Method(
-        "TD3, independent critics",
-        "learned",
-        algorithm=_MATD3,
-        policy="IndependentPolicy",
-        algo_kwargs={"action_scheme": "gaussian_argmax"},
-    ),
-    "maddpg": Method(
-        "MADDPG (paper scheme)",
-        "learned",
-        algorithm=_MADDPG,
-        algo_kwargs={"action_scheme": "gaussian_argmax"},
-    ),
-    "maddpg_gumbel": Method(
-        "MADDPG Gumbel-softmax", "learned", algorithm=_MADDPG, algo_kwargs={"action_scheme": "gumbel_softmax"}
-    ),
-    "matd3": Method("MATD3", "learned", algorithm=_MATD3, algo_kwargs={"action_scheme": "gaussian_argmax"}),
+    "ddpg": _maddpg_family("DDPG, independent critic", _MADDPG, policy="IndependentPolicy"),
+    "td3": _maddpg_family("TD3, independent critics", _MATD3, policy="IndependentPolicy"),
+    "maddpg": _maddpg_family("MADDPG (paper scheme)", _MADDPG),
+    "maddpg_gumbel": _maddpg_family("MADDPG Gumbel-softmax", _MADDPG, action_scheme="gumbel_softmax"),
+    "matd3": _maddpg_family("MATD3", _MATD3),
 }
 
 

@@ -27,30 +27,24 @@ from sb3_mapf.training.train import evaluate_with_config, train
 
 __all__ = [
     "BenchmarkReport",
-    "PAPER_TABLE3",
-    "PAPER_TABLE4",
+    "PAPER_RESULTS",
+    "PAPER_TOTAL_COLLISION_RATE",
     "build_shared_learner",
     "method_config",
     "run_benchmark",
     "train_method",
 ]
 
-# Chen et al. 2024, Tables 3-4 (4 agents; time in simulated s, collision rate).
-PAPER_TABLE3 = {
-    "env1": [0.203, 0.233, 0.217, 0.205],
-    "env2": [0.305, 0.316, 0.351, 0.323],
-    "env3": [0.410, 0.414, 0.428, 0.435],
-    "env4": [0.512, 0.586, 0.579, 0.538],
-    "env5": [0.615, 0.622, 0.628, 0.639],
+# Chen et al. 2024, Tables 3-4 (4 agents): per map, the average time to reach the target of each
+# agent (simulated s) and its collision rate; the paper's total collision rate is the sum over maps.
+PAPER_RESULTS = {
+    "env1": ([0.203, 0.233, 0.217, 0.205], [0.00, 0.00, 0.00, 0.00]),
+    "env2": ([0.305, 0.316, 0.351, 0.323], [0.00, 0.00, 0.00, 0.00]),
+    "env3": ([0.410, 0.414, 0.428, 0.435], [0.07, 0.06, 0.05, 0.05]),
+    "env4": ([0.512, 0.586, 0.579, 0.538], [0.09, 0.12, 0.11, 0.13]),
+    "env5": ([0.615, 0.622, 0.628, 0.639], [0.18, 0.18, 0.19, 0.20]),
 }
-PAPER_TABLE4 = {
-    "env1": [0.00, 0.00, 0.00, 0.00],
-    "env2": [0.00, 0.00, 0.00, 0.00],
-    "env3": [0.07, 0.06, 0.05, 0.05],
-    "env4": [0.09, 0.12, 0.11, 0.13],
-    "env5": [0.18, 0.18, 0.19, 0.20],
-    "total": [0.34, 0.35, 0.35, 0.38],
-}
+PAPER_TOTAL_COLLISION_RATE = [0.34, 0.35, 0.35, 0.38]
 
 
 def method_config(config: ExperimentConfig, method: str, seed: int) -> ExperimentConfig:
@@ -217,15 +211,17 @@ def _metric_table(
 
 def _paper_tables() -> str:
     agents = [f"agent {i + 1}" for i in range(4)]
+    times = {m: time for m, (time, _) in PAPER_RESULTS.items()}
+    collisions = {**{m: rate for m, (_, rate) in PAPER_RESULTS.items()}, "total": PAPER_TOTAL_COLLISION_RATE}
     t3 = markdown_table(
         ["map", *agents, "mean"],
-        ([m, *(f"{v:.3f}" for v in vals), f"{np.mean(vals):.3f}"] for m, vals in PAPER_TABLE3.items()),
+        ([m, *(f"{v:.3f}" for v in vals), f"{np.mean(vals):.3f}"] for m, vals in times.items()),
     )
     t4 = markdown_table(
         ["map", *agents, "mean"],
         (
             [m, *(f"{100 * v:.0f} %" for v in vals), f"{100 * np.mean(vals):.1f} %"]
-            for m, vals in PAPER_TABLE4.items()
+            for m, vals in collisions.items()
         ),
     )
     return (

@@ -30,7 +30,8 @@ def add_config_arguments(parser: argparse.ArgumentParser, required: bool = False
 
 
 def add_model_arguments(parser: argparse.ArgumentParser) -> None:
-    """The positional ``model`` and ``--algo``, with the choices the method registry allows."""
+    """The positional ``model``, ``--algo`` with the choices the method registry allows, and the config
+    options (a model is evaluated with its run's config unless ``--config`` says otherwise)."""
     policies = methods.method_names(methods.POLICY_KINDS)
     parser.add_argument("model", help=f"model .zip, run directory, or a policy method: {', '.join(policies)}")
     parser.add_argument(
@@ -39,6 +40,7 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="learned method of the model file (default: the run's config.yaml, else maddpg)",
     )
+    add_config_arguments(parser)
 
 
 def config_from_args(args: argparse.Namespace) -> ExperimentConfig:

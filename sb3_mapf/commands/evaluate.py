@@ -5,13 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from sb3_mapf.commands._common import (
-    add_config_arguments,
-    add_model_arguments,
-    config_for_model,
-    fail,
-    load_policy,
-)
+from sb3_mapf.commands._common import add_model_arguments, config_for_model, fail, load_policy
 from sb3_mapf.config import ConfigError
 
 NAME = "evaluate"
@@ -19,7 +13,6 @@ HELP = "Evaluate a model (or a scripted policy by name) on fixed-seed episodes; 
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    add_model_arguments(parser)
     parser.add_argument("--maps", nargs="+", default=None, help="maps (default: the config's eval.maps)")
     parser.add_argument(
         "--agents", nargs="+", type=int, default=None, help="team sizes (default: eval.agents)"
@@ -31,7 +24,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--out", type=Path, default=None, help="directory for the tables (default: beside the model)"
     )
-    add_config_arguments(parser)
+    add_model_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -5,13 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from sb3_mapf.commands._common import (
-    add_config_arguments,
-    add_model_arguments,
-    config_for_model,
-    fail,
-    load_policy,
-)
+from sb3_mapf.commands._common import add_model_arguments, config_for_model, fail, load_policy
 from sb3_mapf.config import ConfigError
 
 NAME = "render"
@@ -19,12 +13,11 @@ HELP = "Draw one episode of a model (or a scripted policy by name): trajectories
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    add_model_arguments(parser)
     parser.add_argument("--map", dest="map_name", default="env1", help="map name or .map file (default env1)")
     parser.add_argument("--agents", type=int, default=4, help="team size (default 4)")
     parser.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
     parser.add_argument("--out", type=Path, required=True, help="output file, .png or .gif")
-    add_config_arguments(parser)
+    add_model_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
