@@ -6,7 +6,7 @@ grid; printed per K: seconds, sum of costs, makespan, and whether pymapf's own c
 independent one (:func:`sb3_mapf.planners.plan_conflicts`) pass, PIBT and LaCAM side by side.
 
 Part 2 (tracking, ``--episodes N``): the same scenario instances played in the continuous env by
-``pibt``, ``lacam`` and ``orca`` through :func:`sb3_mapf.training.evaluation.run_episode`, and N
+``pibt``, ``lacam`` and ``orca`` through :func:`sb3_mapf.evaluation.evaluation.run_episode`, and N
 seeded random episodes per K; printed: success rate, collisions, steps.
 
     python benchmarks/planner_speed.py            # full
@@ -30,7 +30,7 @@ from pymapf.core import find_first_conflict  # noqa: E402
 from sb3_mapf.envs import mapf_v0  # noqa: E402
 from sb3_mapf.envs.maps import load_map  # noqa: E402
 from sb3_mapf.planners import make_planner_policy, plan_conflicts, solve  # noqa: E402
-from sb3_mapf.training.evaluation import run_episode  # noqa: E402
+from sb3_mapf.evaluation.evaluation import run_episode  # noqa: E402
 
 MOVINGAI = Path(
     os.environ.get("SB3_MAPF_MOVINGAI", Path(__file__).resolve().parents[1] / "../shared/movingai")

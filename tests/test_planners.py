@@ -13,9 +13,9 @@ from pymapf.core import find_first_conflict
 
 from sb3_mapf.envs import mapf_v0
 from sb3_mapf.envs.maps import GridMap, load_map, random_map
-from sb3_mapf.planners import PLANNER_METHODS, make_planner_policy, plan_conflicts, solve
+from sb3_mapf.planners import make_planner_policy, planner_methods, plan_conflicts, solve
 from sb3_mapf.planners.tracking import CENTRE_TOL, RecentreTable, check_geometry, plan_actions
-from sb3_mapf.training.evaluation import run_episode
+from sb3_mapf.evaluation.evaluation import run_episode
 from tests.bench_scripts import load
 
 MOVINGAI = Path("/work/shared/movingai")
@@ -119,7 +119,7 @@ def test_geometry_limits_are_clear_errors():
 def test_unknown_method_names_the_allowed_ones():
     with pytest.raises(ValueError, match=r"'astra'.*pibt, lacam, orca"):
         make_planner_policy("astra")
-    assert PLANNER_METHODS == ("pibt", "lacam", "orca")
+    assert planner_methods() == ("pibt", "lacam", "orca")
 
 
 # ---------------------------------------------------------------- plans

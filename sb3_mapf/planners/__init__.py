@@ -5,7 +5,7 @@
 * ``orca``: each robot follows its own shortest path with ORCA velocities (:class:`ORCAPolicy`).
 
 All of them are policies ``obs_dict -> action_dict`` with ``reset(env, seed)``, evaluated by
-:func:`sb3_mapf.training.evaluation.evaluate` like every other method, and expose
+:func:`sb3_mapf.evaluation.evaluate` like every other method, and expose
 ``act(world) -> actions`` for any world state.
 """
 
@@ -19,30 +19,52 @@ from sb3_mapf.planners.solvers import GridPlan, solve
 from sb3_mapf.planners.validity import plan_conflicts
 
 __all__ = [
-    "PLANNER_METHODS",
     "GridPlan",
     "ORCAPolicy",
     "PlannerPolicy",
+    "lacam_policy",
     "make_planner_policy",
+    "orca_policy",
+    "pibt_policy",
+    "planner_methods",
     "plan_conflicts",
     "solve",
 ]
 
-#: Names accepted by :func:`make_planner_policy`.
-PLANNER_METHODS = ("pibt", "lacam", "orca")
+def pibt_policy(seed: int = 0, **kwargs: Any) -> PlannerPolicy:
+    """The ``pibt`` method: PIBT plans, the robots track them (:class:`PlannerPolicy`)."""
+    return PlannerPolicy("pibt", seed=seed, **kwargs)
+
+
+def lacam_policy(seed: int = 0, **kwargs: Any) -> PlannerPolicy:
+    """The ``lacam`` method: LaCAM plans, the robots track them (:class:`PlannerPolicy`)."""
+    return PlannerPolicy("lacam", seed=seed, **kwargs)
+
+
+def orca_policy(seed: int = 0, **kwargs: Any) -> ORCAPolicy:
+    """The ``orca`` method: shortest-path waypoints with ORCA velocities (:class:`ORCAPolicy`)."""
+    return ORCAPolicy(seed=seed, **kwargs)
+
+
+def planner_methods() -> tuple[str, ...]:
+    """The names of the planner methods of the registry (:data:`sb3_mapf.methods.METHODS`)."""
+    from sb3_mapf.methods import method_names
+
+    return method_names(kinds=("planner",))
 
 
 def make_planner_policy(name: str, seed: int = 0, **kwargs: Any) -> PlannerPolicy | ORCAPolicy:
-    """The policy of a planner method.
+    """The policy of a planner method of the registry, with extra arguments.
 
-    :param name: ``"pibt"``, ``"lacam"`` or ``"orca"``
+    :param name: a planner method (``"pibt"``, ``"lacam"``, ``"orca"``)
     :param seed: tie-breaking seed of the grid solvers, the jitter seed of ORCA
     :param kwargs: further arguments of :class:`PlannerPolicy` (``time_limit``, ``replan_every``,
         ``window``) or :class:`ORCAPolicy` (``time_horizon``, ``margin``, ...)
-    :raises ValueError: for an unknown name, naming the allowed ones
+    :raises ValueError: for a name that is not a planner method, naming the allowed ones
     """
-    if name in ("pibt", "lacam"):
-        return PlannerPolicy(name, seed=seed, **kwargs)
-    if name == "orca":
-        return ORCAPolicy(seed=seed, **kwargs)
-    raise ValueError(f"unknown planner method {name!r}; allowed: {', '.join(PLANNER_METHODS)}")
+    from sb3_mapf.methods import METHODS, resolve
+
+    allowed = planner_methods()
+    if name not in allowed:
+        raise ValueError(f"unknown planner method {name!r}; allowed: {', '.join(allowed)}")
+    return resolve(METHODS[name].factory)(seed, **kwargs)
