@@ -20,18 +20,31 @@ from pettingzoo.utils.conversions import parallel_to_aec, parallel_to_aec_wrappe
 
 from sb3_mapf.envs import _kernels as kernels
 from sb3_mapf.envs.actions import N_ACTIONS
-from sb3_mapf.envs.expert import target_field
 from sb3_mapf.envs.maps import GridMap, get_map
 from sb3_mapf.envs.observation import OBS_LAYOUT, OBS_SIZE, PERSONAL_SIZE, build_observations
 from sb3_mapf.envs.rendering import HumanViewer, Trajectory, render_rgb, save_trajectory_png
 from sb3_mapf.envs.rewards import EQ19_TERMS, REWARD_TERMS, RewardWeights, terminal_completion
+from sb3_mapf.envs.scenario import Scenario, check_capacity, place_random, resolve_scenario
 from sb3_mapf.envs.world import World
 
 #: Values of the ``guide`` argument (what the observation's expert one-hot shows).
 GUIDES = ("astar", "yield")
 #: Reset options understood by ``reset(options=...)``.
-RESET_OPTIONS = ("map_name", "start_target_range", "scenario")
-_PLACEMENT_TRIES = 200
+RESET_OPTIONS = ("map_name", "start_target_range", "scenario", "scenario_offset")
+#: ``max_steps="auto"``: the step limit is ``max(AUTO_MIN_STEPS, ceil(AUTO_STEPS_PER_PATH * L / max_speed))``
+#: for the longest start-target shortest path ``L`` (cells) of the episode. ``L / max_speed`` steps is
+#: the straight run at full speed; 2.5 times that leaves room to wait and detour. The floor is the
+#: paper's 200 steps, and on the built-in maps (longest shortest path 37.8 cells, env5) with the
+#: default ``max_speed=0.5`` the limit is exactly 200 for every episode.
+AUTO_MIN_STEPS = 200
+AUTO_STEPS_PER_PATH = 2.5
+Scenarios = Mapping[str, Sequence] | str | os.PathLike | Scenario
+
+
+def auto_max_steps(path_lengths: Sequence[float] | np.ndarray, max_speed: float) -> int:
+    """The ``max_steps="auto"`` limit of an episode whose shortest paths are ``path_lengths`` cells."""
+    longest = float(np.max(path_lengths)) if len(path_lengths) else 0.0
+    return max(AUTO_MIN_STEPS, math.ceil(AUTO_STEPS_PER_PATH * longest / max_speed))
 
 
 def _observation_bounds() -> tuple[np.ndarray, np.ndarray]:
@@ -65,9 +78,16 @@ class MAPFParallelEnv(ParallelEnv):
     """Discs that must each reach their own target on an occupancy grid.
 
     :param n_agents: number of agents (>= 1)
-    :param map_name: built-in map name (``env1`` ... ``env5``, ``unknown``), path to a MovingAI
-        ``.map`` file, or a :class:`~sb3_mapf.envs.maps.GridMap`
-    :param max_steps: steps before truncation
+    :param map_name: built-in map name (``env1`` ... ``env5``, ``unknown``), a shipped MovingAI map
+        (``random-32-32-10``, ...), a generated map name (``room-32-32-4-s0``, see
+        :func:`~sb3_mapf.envs.maps.get_map`), a path to a MovingAI ``.map`` file, or a
+        :class:`~sb3_mapf.envs.maps.GridMap`
+    :param max_steps: steps before truncation: an integer >= 1, or ``"auto"`` (``None`` means the same)
+        for a limit that follows each episode:
+        ``max(200, ceil(2.5 * longest start-target shortest path / max_speed))``
+        (:data:`AUTO_MIN_STEPS`, :data:`AUTO_STEPS_PER_PATH`), so big maps are not cut off by a limit
+        made for 16x16 maps; on the built-in maps at the default speed it is the paper's 200.
+        The attribute ``max_steps`` is the current episode's limit (set by ``reset``).
     :param reward_weights: the Eq. 19 weights (default: the paper's)
     :param dt: simulated seconds per step (only scales reported times)
     :param max_speed: cells per step, in (0, 1)
@@ -76,8 +96,12 @@ class MAPFParallelEnv(ParallelEnv):
     :param cell_size: metres per cell (reward units and reporting)
     :param start_target_range: ``(lo, hi)`` shortest-path length in cells between each agent's
         start and target for random episodes, ``None`` for any
-    :param scenario: fixed episode ``{"starts": [(col, row), ...], "targets": [(col, row), ...]}``
-        (agents start at the cell centres); ``None`` for random episodes
+    :param scenario: fixed episode: ``{"starts": [(col, row), ...], "targets": [(col, row), ...]}`` in
+        the env's frame (row 0 at the bottom), or a MovingAI ``.scen`` file (a path, a shipped name
+        such as ``"random-32-32-10-random-1"``, or a :class:`~sb3_mapf.envs.scenario.Scenario`) whose
+        agents ``scenario_offset`` ... ``scenario_offset + n_agents - 1`` are used (agents start at
+        the cell centres); ``None`` for random episodes
+    :param scenario_offset: first agent line used of a scenario file (0: the field's first ``K``)
     :param success_discount: discount gamma of the learner, in [0, 1): when all agents reach their
         targets (termination) each also gets ``r * gamma / (1 - gamma)``, the value of waiting on
         target for ever, so that arriving is never worse than hovering (see
@@ -101,7 +125,7 @@ class MAPFParallelEnv(ParallelEnv):
         self,
         n_agents: int = 3,
         map_name: str | os.PathLike | GridMap = "env1",
-        max_steps: int = 200,
+        max_steps: int | str | None = "auto",
         reward_weights: RewardWeights | None = None,
         dt: float = 0.01,
         max_speed: float = 0.5,
@@ -109,7 +133,8 @@ class MAPFParallelEnv(ParallelEnv):
         goal_tolerance: float = 0.3,
         cell_size: float = 0.1,
         start_target_range: tuple[float, float] | None = None,
-        scenario: Mapping[str, Sequence] | None = None,
+        scenario: Scenarios | None = None,
+        scenario_offset: int = 0,
         success_discount: float | None = 0.95,
         guide: str = "astar",
         render_mode: str | None = None,
@@ -118,8 +143,12 @@ class MAPFParallelEnv(ParallelEnv):
             raise TypeError(f"n_agents must be an integer >= 1, got {n_agents!r}")
         if n_agents < 1:
             raise ValueError(f"n_agents must be >= 1, got {n_agents}")
-        if isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
-            raise ValueError(f"max_steps must be an integer >= 1, got {max_steps!r}")
+        if max_steps is None:
+            max_steps = "auto"
+        if max_steps != "auto" and (
+            isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer)) or max_steps < 1
+        ):
+            raise ValueError(f"max_steps must be an integer >= 1, 'auto' or None, got {max_steps!r}")
         for name, value, lo, hi, hi_ok in (
             ("max_speed", max_speed, 0.0, 1.0, False),
             ("agent_radius", agent_radius, 0.0, 0.5, False),
@@ -148,7 +177,9 @@ class MAPFParallelEnv(ParallelEnv):
             raise ValueError(f"guide must be one of {list(GUIDES)}, got {guide!r}")
         self.guide = guide
         self.n_agents = int(n_agents)
-        self.max_steps = int(max_steps)
+        #: the argument (``"auto"`` or an int); ``max_steps`` is the current episode's limit
+        self.max_steps_setting: int | str = max_steps if max_steps == "auto" else int(max_steps)
+        self.max_steps = AUTO_MIN_STEPS if max_steps == "auto" else int(max_steps)
         self.reward_weights = reward_weights
         self.dt = float(dt)
         self.max_speed = float(max_speed)
@@ -168,13 +199,12 @@ class MAPFParallelEnv(ParallelEnv):
 
         grid_map = get_map(map_name)
         self._start_target_range = _check_range(start_target_range)
-        self._check_capacity(grid_map)
+        check_capacity(grid_map, self.n_agents)
         self.world = World(grid_map, self.n_agents, self.max_speed, self.agent_radius, self.goal_tolerance)
-        self._scenario = None if scenario is None else self._check_scenario(scenario, grid_map)
+        self._set_scenario(scenario, scenario_offset, grid_map)
         if self._scenario is None:
-            self._place(
-                grid_map, self._start_target_range, np.random.default_rng(0)
-            )  # fail now, not at reset
+            # fail now, not at reset: placement finds a team whenever one exists, so one seed tells
+            place_random(grid_map, self.n_agents, self._start_target_range, np.random.default_rng(0))
         self._rng = np.random.default_rng()
         self._pending: dict[str, Any] = {}
         self._viewer: HumanViewer | None = HumanViewer() if render_mode == "human" else None
@@ -216,48 +246,15 @@ class MAPFParallelEnv(ParallelEnv):
         return self._start_target_range
 
     # ------------------------------------------------------------------ configuration
-    def _check_capacity(self, grid_map: GridMap) -> None:
-        labels = grid_map.components()
-        sizes = np.bincount(labels[labels >= 0])
-        capacity = int(sizes[sizes >= 2].sum())
-        if self.n_agents > capacity:
-            raise ValueError(
-                f"map {grid_map.name!r} can place at most {capacity} agents (distinct start and target cells "
-                f"in connected regions), got n_agents={self.n_agents}"
-            )
-
-    def _check_scenario(
-        self, scenario: Mapping[str, Sequence], grid_map: GridMap
-    ) -> tuple[np.ndarray, np.ndarray]:
-        if not isinstance(scenario, Mapping) or set(scenario) != {"starts", "targets"}:
-            raise ValueError(
-                f"scenario must be a dict with exactly the keys 'starts' and 'targets', got {scenario!r}"
-            )
-        arrays = []
-        for key in ("starts", "targets"):
-            try:
-                arr = np.asarray(scenario[key])
-            except (TypeError, ValueError):
-                raise ValueError(f"scenario[{key!r}] must be a list of (col, row) integer pairs") from None
-            if arr.shape != (self.n_agents, 2) or arr.dtype.kind not in "iu":
-                raise ValueError(
-                    f"scenario[{key!r}] must be {self.n_agents} (col, row) integer pairs (one per agent), "
-                    f"got {scenario[key]!r}"
-                )
-            for i, (c, r) in enumerate(arr.tolist()):
-                if not grid_map.is_free(c, r):
-                    raise ValueError(
-                        f"scenario[{key!r}] for agent_{i}: cell {(c, r)} is blocked or outside the "
-                        f"{grid_map.width}x{grid_map.height} map {grid_map.name!r}"
-                    )
-            if len({tuple(p) for p in arr.tolist()}) != self.n_agents:
-                raise ValueError(f"scenario[{key!r}] cells must be distinct, got {arr.tolist()}")
-            arrays.append(arr.astype(np.int64))
-        labels = grid_map.components()
-        for i, (s, t) in enumerate(zip(*arrays, strict=True)):
-            if labels[s[1], s[0]] != labels[t[1], t[0]]:
-                raise ValueError(f"scenario: agent_{i} cannot reach its target {tuple(t)} from {tuple(s)}")
-        return arrays[0], arrays[1]
+    def _set_scenario(self, scenario: Scenarios | None, offset: int, grid_map: GridMap) -> None:
+        """Keep the scenario as given (to re-check on a new map) and its checked env-frame cells."""
+        if scenario is None:
+            if isinstance(offset, bool) or not isinstance(offset, (int, np.integer)) or offset != 0:
+                raise ValueError(f"scenario_offset={offset!r} needs a scenario file (scenario=...)")
+            self._scenario_spec, self._scenario_offset, self._scenario = None, 0, None
+            return
+        cells = resolve_scenario(scenario, grid_map, self.n_agents, offset)
+        self._scenario_spec, self._scenario_offset, self._scenario = scenario, int(offset), cells
 
     def configure(
         self,
@@ -273,52 +270,28 @@ class MAPFParallelEnv(ParallelEnv):
         rng_range = (
             _check_range(start_target_range) if start_target_range is not None else self._start_target_range
         )
-        self._check_capacity(grid_map)
+        check_capacity(grid_map, self.n_agents)
         if self._scenario is not None and map_name is not None:
-            self._check_scenario({"starts": self._scenario[0], "targets": self._scenario[1]}, grid_map)
+            resolve_scenario(self._scenario_spec, grid_map, self.n_agents, self._scenario_offset)
         if self._scenario is None:
-            self._place(grid_map, rng_range, np.random.default_rng(0))
+            place_random(grid_map, self.n_agents, rng_range, np.random.default_rng(0))
         if map_name is not None:
             self._pending["map"] = grid_map
         if start_target_range is not None:
             self._pending["range"] = rng_range
 
     # ------------------------------------------------------------------ episodes
-    def _place(
-        self, grid_map: GridMap, rng_range: tuple[float, float] | None, rng: np.random.Generator
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Random start and target cells: distinct starts, distinct targets, start != own target,
-        start reachable from target with path length in ``rng_range``."""
-        lo, hi = rng_range if rng_range is not None else (0.0, math.inf)
-        free = ~grid_map.blocked
-        start_used = np.zeros_like(free)
-        target_used = np.zeros_like(free)
-        starts, targets = [], []
-        for i in range(self.n_agents):
-            for _ in range(_PLACEMENT_TRIES):
-                tr, tc = np.nonzero(free & ~target_used)
-                k = int(rng.integers(len(tr)))
-                target = (int(tc[k]), int(tr[k]))
-                dist = target_field(grid_map, target).distance
-                ok = free & ~start_used & (dist >= max(lo, 1.0)) & (dist <= hi)
-                sr, sc = np.nonzero(ok)
-                if len(sr):
-                    j = int(rng.integers(len(sr)))
-                    starts.append((int(sc[j]), int(sr[j])))
-                    targets.append(target)
-                    start_used[sr[j], sc[j]] = True
-                    target_used[target[1], target[0]] = True
-                    break
-            else:
-                raise ValueError(
-                    f"cannot place agent_{i} on map {grid_map.name!r} with start_target_range={rng_range}: "
-                    f"no free start cell at path length in [{max(lo, 1.0)}, {hi}] from a free target after "
-                    f"{_PLACEMENT_TRIES} tries; widen the range or use fewer agents"
-                )
-        return np.array(starts, dtype=np.int64), np.array(targets, dtype=np.int64)
-
     def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
+        """Start an episode.
+
+        :param seed: ``None`` (continue the env's random stream) or an integer >= 0
+        :param options: any of :data:`RESET_OPTIONS`: ``map_name`` and ``start_target_range`` as in
+            :meth:`configure`; ``scenario`` (``None`` for random episodes) and ``scenario_offset`` as in
+            the constructor
+        """
         if seed is not None:
+            if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or seed < 0:
+                raise ValueError(f"reset seed must be None or an integer >= 0, got {seed!r}")
             self._rng = np.random.default_rng(seed)
         if options:
             unknown = sorted(set(options) - set(RESET_OPTIONS))
@@ -329,10 +302,11 @@ class MAPFParallelEnv(ParallelEnv):
                 )
             if "map_name" in options or "start_target_range" in options:
                 self.configure(options.get("map_name"), options.get("start_target_range"))
-            if "scenario" in options:
-                scenario = options["scenario"]
+            if "scenario" in options or "scenario_offset" in options:
+                scenario = options.get("scenario", self._scenario_spec)
+                offset = options.get("scenario_offset", 0 if scenario is None else self._scenario_offset)
                 grid_map = self._pending.get("map", self.world.grid_map)
-                self._scenario = None if scenario is None else self._check_scenario(scenario, grid_map)
+                self._set_scenario(scenario, offset, grid_map)
         if "map" in self._pending:
             self.world.set_map(self._pending.pop("map"))
         if "range" in self._pending:
@@ -340,7 +314,9 @@ class MAPFParallelEnv(ParallelEnv):
         if self._scenario is not None:
             start_cells, target_cells = self._scenario
         else:
-            start_cells, target_cells = self._place(self.world.grid_map, self._start_target_range, self._rng)
+            start_cells, target_cells = place_random(
+                self.world.grid_map, self.n_agents, self._start_target_range, self._rng
+            )
         world = self.world
         world.reset(start_cells + 0.5, target_cells)
         n = self.n_agents
@@ -351,6 +327,8 @@ class MAPFParallelEnv(ParallelEnv):
         self._path_length = np.zeros(n)
         self._time_to_target = np.full(n, np.inf)
         self._shortest = world.path_to_go().tolist()
+        if self.max_steps_setting == "auto":
+            self.max_steps = auto_max_steps(self._shortest, self.max_speed)
         self._expert = self._guide_actions()
         self._history = [world.pos.copy()]
         obs, _ = build_observations(world, self._expert)
@@ -400,7 +378,7 @@ class MAPFParallelEnv(ParallelEnv):
         except KeyError:
             missing = [a for a in agents if a not in actions]
             raise ValueError(f"missing actions for agents {missing}; every live agent needs one") from None
-        except ValueError:  # ragged input
+        except (ValueError, OverflowError):  # ragged input, or an integer beyond int64
             acts = np.empty(0)
         if len(actions) != len(agents):
             unknown = sorted(str(a) for a in actions if a not in self._agent_index)
@@ -412,7 +390,9 @@ class MAPFParallelEnv(ParallelEnv):
         i = kernels.first_bad_action(acts, N_ACTIONS)
         if i >= 0:
             raise ValueError(
-                f"action for {agents[i]} must be an integer in [0, {N_ACTIONS - 1}], got {acts[i]}"
+                # the value as given: a uint64 beyond int64 shows wrapped in acts
+                f"action for {agents[i]} must be an integer in [0, {N_ACTIONS - 1}], "
+                f"got {actions[agents[i]]!r}"
             )
         return acts
 
@@ -421,7 +401,8 @@ class MAPFParallelEnv(ParallelEnv):
         v = value
         if isinstance(v, np.ndarray) and v.size == 1:
             v = v.reshape(()).item() if v.dtype.kind in "iu" else v
-        if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)):
+        if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) or not 0 <= v < N_ACTIONS:
+            # the range check here, not after the int64 cast: 2**70 would overflow the cast
             raise ValueError(
                 f"action for {agent} must be an integer in [0, {N_ACTIONS - 1}], "
                 f"got {value!r} ({type(value).__name__})"
@@ -540,4 +521,15 @@ def env(**kwargs: Any):
     return parallel_to_aec(parallel_env(**kwargs))
 
 
-__all__ = ["GUIDES", "MAPFParallelEnv", "parallel_env", "raw_env", "env", "OBS_LAYOUT", "PERSONAL_SIZE"]
+__all__ = [
+    "AUTO_MIN_STEPS",
+    "AUTO_STEPS_PER_PATH",
+    "GUIDES",
+    "MAPFParallelEnv",
+    "auto_max_steps",
+    "parallel_env",
+    "raw_env",
+    "env",
+    "OBS_LAYOUT",
+    "PERSONAL_SIZE",
+]
