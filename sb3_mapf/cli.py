@@ -24,6 +24,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "sb3_mapf.commands.plot",
     "sb3_mapf.commands.benchmark",
     "sb3_mapf.commands.tune",
+    "sb3_mapf.commands.scen",
 )
 
 

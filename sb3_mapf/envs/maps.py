@@ -295,8 +295,8 @@ def get_map(map_name: str | os.PathLike | GridMap) -> GridMap:
     raise ValueError(
         f"unknown map {str(map_name)!r}: not a built-in map (built-ins: {', '.join(BUILTIN_MAPS)}), "
         f"not a shipped MovingAI map ({', '.join(MOVINGAI_MAPS)}), not a generated map name "
-        f"'<family>-<width>-<height>-<param>-s<seed>' (families: {', '.join(MAP_FAMILIES)}, "
-        "e.g. 'room-32-32-4-s0') and not an existing .map file"
+        f"'<family>-<width>-<height>-<param>-s<seed>' such as 'room-32-32-4-s0' (families: "
+        f"{', '.join(MAP_FAMILIES)}) and not an existing .map file"
     )
 
 

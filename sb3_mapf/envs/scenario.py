@@ -135,6 +135,8 @@ class Scenario:
 def _field(value: str, column: int, where: str) -> int | float | str:
     name = _COLUMNS[column]
     if name == "map":
+        if not value:
+            raise ScenarioError(f"{where}: column {column + 1} (map) is empty")
         return value
     try:
         number = float(value) if name == "optimal_length" else int(value)
@@ -159,7 +161,8 @@ def parse_scenario(text: str, source: str = "<string>") -> Scenario:
     """
     if not isinstance(text, str):
         raise TypeError(f"scenario text must be a str, got {type(text).__name__}")
-    lines = text.removeprefix("\ufeff").splitlines()
+    # split on "\n" only (and strip "\r"): line numbers are the ones an editor shows
+    lines = text.removeprefix("\ufeff").split("\n")
     numbered = [(no, line.strip()) for no, line in enumerate(lines, start=1) if line.strip()]
     if not numbered:
         raise ScenarioError(f"{source}: the scenario file is empty")
@@ -283,6 +286,8 @@ def generate_scenario(
     starts = rng.choice(size, n_agents, replace=False)
     goals = rng.choice(size, n_agents, replace=False)
     for i in np.flatnonzero(starts == goals):
+        if goals[i] != starts[i]:  # fixed by an earlier swap
+            continue
         if n_agents == 1:  # the only goal: draw another cell of the region
             goals[0] = (starts[0] + 1 + rng.integers(size - 1)) % size
         else:
