@@ -28,6 +28,10 @@ from numba import njit
 #: are blocked (``W`` water is only passable from water, which a 2-D robot cannot use).
 FREE_CHARS = frozenset(".GS")
 BLOCKED_CHARS = frozenset("@OTW")
+# byte -> 0 free, 1 blocked, -1 not a cell character (for the vectorized parse)
+_CELL_KIND = np.full(256, -1, dtype=np.int8)
+_CELL_KIND[[ord(c) for c in FREE_CHARS]] = 0
+_CELL_KIND[[ord(c) for c in BLOCKED_CHARS]] = 1
 
 #: Directory of the shipped maps: package data (``sb3_mapf/envs/maps``, also reachable as
 #: ``configs/maps`` in a checkout), so a plain ``pip install`` finds them; override with the
@@ -77,13 +81,23 @@ def _label_components(blocked: np.ndarray, labels: np.ndarray, queue: np.ndarray
             head += 1
             r = flat // w
             c = flat - r * w
-            for k in range(4):
-                rr = r + (1 if k == 0 else -1 if k == 1 else 0)
-                cc = c + (1 if k == 2 else -1 if k == 3 else 0)
-                if 0 <= rr < h and 0 <= cc < w and not blocked[rr, cc] and labels[rr, cc] < 0:
-                    labels[rr, cc] = current
-                    queue[tail] = rr * w + cc
-                    tail += 1
+            # the four neighbours (4-connected: see GridMap.components)
+            if r + 1 < h and not blocked[r + 1, c] and labels[r + 1, c] < 0:
+                labels[r + 1, c] = current
+                queue[tail] = flat + w
+                tail += 1
+            if r > 0 and not blocked[r - 1, c] and labels[r - 1, c] < 0:
+                labels[r - 1, c] = current
+                queue[tail] = flat - w
+                tail += 1
+            if c + 1 < w and not blocked[r, c + 1] and labels[r, c + 1] < 0:
+                labels[r, c + 1] = current
+                queue[tail] = flat + 1
+                tail += 1
+            if c > 0 and not blocked[r, c - 1] and labels[r, c - 1] < 0:
+                labels[r, c - 1] = current
+                queue[tail] = flat - 1
+                tail += 1
         current += 1
     return current
 
@@ -164,8 +178,10 @@ class GridMap:
 
     def to_movingai(self) -> str:
         """The map as MovingAI ``.map`` text (``.`` free, ``@`` blocked)."""
-        lines = ["".join("@" if b else "." for b in row) for row in self.blocked[::-1]]
-        return f"type octile\nheight {self.height}\nwidth {self.width}\nmap\n" + "\n".join(lines) + "\n"
+        grid = np.full((self.height, self.width + 1), ord("\n"), dtype=np.uint8)
+        grid[:, :-1] = np.where(self.blocked[::-1], ord("@"), ord("."))  # the file's first line is the top
+        header = f"type octile\nheight {self.height}\nwidth {self.width}\nmap\n"
+        return header + grid.tobytes().decode("ascii")
 
     def __repr__(self) -> str:
         return f"GridMap(name={self.name!r}, width={self.width}, height={self.height})"
@@ -224,22 +240,26 @@ def parse_map(text: str, source: str = "<string>", name: str | None = None) -> G
     for extra_no, extra in enumerate(lines[line_no + height :], start=line_no + height + 1):
         if extra.strip():
             raise MapFormatError(f"{source}, line {extra_no}: text after the {height} grid rows: {extra!r}")
-    blocked = np.zeros((height, width), dtype=bool)
-    for i, row_text in enumerate(grid_lines):
-        row_text = row_text.rstrip("\r\n")
-        file_line = line_no + i + 1
+    rows = [row_text.rstrip("\r\n") for row_text in grid_lines]
+    for i, row_text in enumerate(rows):
         if len(row_text) != width:
             raise MapFormatError(
-                f"{source}, line {file_line}: grid row has {len(row_text)} characters, width is {width}"
+                f"{source}, line {line_no + i + 1}: grid row has {len(row_text)} characters, width is {width}"
             )
-        for j, ch in enumerate(row_text):
-            if ch in BLOCKED_CHARS:
-                blocked[height - 1 - i, j] = True
-            elif ch not in FREE_CHARS:
-                raise MapFormatError(
-                    f"{source}, line {file_line}, column {j + 1}: unknown cell character {ch!r} "
-                    f"(free: {''.join(sorted(FREE_CHARS))}, blocked: {''.join(sorted(BLOCKED_CHARS))})"
-                )
+    # One table lookup for the whole grid (a 5000x5000 file is 25 M characters); non-ASCII text
+    # changes the byte count and falls through to the character-by-character error below.
+    raw = "".join(rows).encode("utf-8", errors="replace")
+    codes = np.frombuffer(raw, dtype=np.uint8)
+    kind = _CELL_KIND[codes] if len(codes) == height * width else np.full(1, -1, dtype=np.int8)
+    if (kind < 0).any():
+        for i, row_text in enumerate(rows):
+            for j, ch in enumerate(row_text):
+                if ch not in FREE_CHARS and ch not in BLOCKED_CHARS:
+                    raise MapFormatError(
+                        f"{source}, line {line_no + i + 1}, column {j + 1}: unknown cell character {ch!r} "
+                        f"(free: {''.join(sorted(FREE_CHARS))}, blocked: {''.join(sorted(BLOCKED_CHARS))})"
+                    )
+    blocked = kind.reshape(height, width)[::-1] == 1  # the file's last line is row 0
     if not (~blocked).any():
         raise MapFormatError(f"{source}: the map has no free cell")
     return GridMap(blocked, name=name if name is not None else Path(source).stem)
