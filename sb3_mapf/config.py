@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import copy
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
@@ -84,7 +84,8 @@ class EnvConfig(_Strict):
 
     n_agents: int = Field(3, ge=1, le=64)
     map_name: str = "env1"
-    max_steps: int | None = Field(None, ge=1)
+    # "auto": the step limit follows the map (mapf_v0.auto_max_steps); None: the env's default, "auto"
+    max_steps: Annotated[int, Field(ge=1)] | Literal["auto"] | None = None
     dt: float | None = Field(None, gt=0)
     max_speed: float | None = Field(None, gt=0)
     agent_radius: float | None = Field(None, gt=0)
