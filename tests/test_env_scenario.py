@@ -87,6 +87,13 @@ def test_reset_option_switches_to_a_file_scenario_and_back():
     env = mapf_v0.parallel_env(map_name="random-32-32-10", n_agents=3)
     env.reset(seed=0, options={"scenario": "random-32-32-10-random-1.scen", "scenario_offset": 1})
     assert env.world.target_cells.tolist() == [[1, 15], [13, 10], [18, 13]]
+    env.reset(seed=0, options={"scenario_offset": 2})  # an offset alone moves along the same file
+    assert env.world.target_cells.tolist() == [[13, 10], [18, 13], [7, 16]]
+    env.reset(
+        seed=0,
+        options={"scenario": {"starts": [(0, 0), (1, 0), (2, 0)], "targets": [(0, 2), (1, 2), (2, 2)]}},
+    )
+    assert env.world.target_cells.tolist() == [[0, 2], [1, 2], [2, 2]]
     env.reset(seed=0, options={"scenario": None})
     assert env._scenario is None
 

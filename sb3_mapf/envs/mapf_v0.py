@@ -303,8 +303,10 @@ class MAPFParallelEnv(ParallelEnv):
             if "map_name" in options or "start_target_range" in options:
                 self.configure(options.get("map_name"), options.get("start_target_range"))
             if "scenario" in options or "scenario_offset" in options:
+                # a new scenario starts at its first agent unless told otherwise; an offset alone
+                # moves along the current file
                 scenario = options.get("scenario", self._scenario_spec)
-                offset = options.get("scenario_offset", 0 if scenario is None else self._scenario_offset)
+                offset = options.get("scenario_offset", 0 if "scenario" in options else self._scenario_offset)
                 grid_map = self._pending.get("map", self.world.grid_map)
                 self._set_scenario(scenario, offset, grid_map)
         if "map" in self._pending:
