@@ -41,7 +41,8 @@ MAPS_DIR = Path(os.environ.get("SB3_MAPF_MAPS_DIR", Path(__file__).resolve().par
 #: Built-in map names, in curriculum order; ``unknown`` is for generalisation tests only.
 BUILTIN_MAPS: tuple[str, ...] = ("env1", "env2", "env3", "env4", "env5", "unknown")
 
-#: Directory of the shipped MovingAI benchmark files (``.map`` and ``.scen``, see docs/MAPS.md).
+#: Directory of the shipped MovingAI benchmark files (``.map`` and ``.scen``, see docs/MAPS.md);
+#: under :data:`MAPS_DIR`, so ``SB3_MAPF_MAPS_DIR`` moves it too.
 MOVINGAI_DIR = MAPS_DIR / "movingai"
 
 #: The shipped MovingAI benchmark maps (file stems in :data:`MOVINGAI_DIR`), for evaluation.
