@@ -28,33 +28,21 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 from pymapf.core import find_first_conflict  # noqa: E402
 
 from sb3_mapf.envs import mapf_v0  # noqa: E402
-from sb3_mapf.envs.maps import load_map  # noqa: E402
-from sb3_mapf.planners import make_planner_policy, plan_conflicts, solve  # noqa: E402
+from sb3_mapf.envs.maps import MOVINGAI_DIR, load_map  # noqa: E402
+from sb3_mapf.envs.scenario import load_scenario  # noqa: E402
 from sb3_mapf.evaluation.evaluation import run_episode  # noqa: E402
+from sb3_mapf.planners import make_planner_policy, plan_conflicts, solve  # noqa: E402
 
-MOVINGAI = Path(
-    os.environ.get("SB3_MAPF_MOVINGAI", Path(__file__).resolve().parents[1] / "../shared/movingai")
-)
-if not MOVINGAI.is_dir():
-    MOVINGAI = Path("/work/shared/movingai")
+MOVINGAI = MOVINGAI_DIR  # the benchmark files shipped in the package
 
 
 def first_k_agents(scen: str | Path, k: int, height: int) -> dict[str, list[tuple[int, int]]]:
-    """The first ``k`` agents of a MovingAI ``.scen`` as an env scenario (row 0 at the bottom).
-
-    A ``.scen`` counts y from the top line of the map; the env's row 0 is the bottom line, so
-    ``row = height - 1 - y``.
-    """
-    lines = [ln for ln in Path(scen).read_text().splitlines()[1:] if ln.strip()]
-    if k > len(lines):
-        raise ValueError(f"{scen} has {len(lines)} agents, asked for {k}")
-    starts, targets = [], []
-    for ln in lines[:k]:
-        f = ln.split("\t")
-        sx, sy, gx, gy = (int(v) for v in f[4:8])
-        starts.append((sx, height - 1 - sy))
-        targets.append((gx, height - 1 - gy))
-    return {"starts": starts, "targets": targets}
+    """The first ``k`` agents of a MovingAI ``.scen`` as an explicit env scenario (the env's reader)."""
+    scenario = load_scenario(scen)
+    grid_map = load_map(MOVINGAI / scenario.agents[0].map_file)
+    assert grid_map.height == height, (grid_map.height, height)
+    starts, targets = scenario.cells(grid_map, k)
+    return {"starts": [tuple(map(int, c)) for c in starts], "targets": [tuple(map(int, c)) for c in targets]}
 
 
 def random_instance(grid_map, k: int, seed: int) -> dict[str, list[tuple[int, int]]]:

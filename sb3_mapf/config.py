@@ -63,6 +63,18 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", validate_assignment=True)
 
 
+#: Largest team a config may ask for (the benchmark's big-map runs go to 1 024).
+MAX_AGENTS = 4096
+
+
+def _check_map(name: str) -> str:
+    """A map name must resolve when the config loads, not at stage 2 of a training run."""
+    from sb3_mapf.envs.maps import get_map
+
+    get_map(name)  # raises ValueError naming the map and the kinds of names allowed
+    return name
+
+
 def _check_range(value: tuple[float, float] | None) -> tuple[float, float] | None:
     if value is not None and not 0 <= value[0] <= value[1]:
         raise ValueError(f"must be [lo, hi] with 0 <= lo <= hi, got {list(value)}")
@@ -116,8 +128,14 @@ RewardConfig = create_model(
 class EnvConfig(_Strict):
     """Keyword arguments of ``mapf_v0.parallel_env``; ``None`` keeps the env's own default."""
 
-    n_agents: int = Field(3, ge=1, le=64)
+    n_agents: int = Field(3, ge=1, le=MAX_AGENTS)
     map_name: str = "env1"
+
+    @field_validator("map_name")
+    @classmethod
+    def _known_map(cls, value: str) -> str:
+        return _check_map(value)
+
     # "auto": the step limit follows the map (mapf_v0.auto_max_steps); None: the env's default, "auto"
     max_steps: Annotated[int, Field(ge=1)] | Literal["auto"] | None = None
     dt: float | None = Field(None, gt=0)
@@ -202,6 +220,11 @@ class CurriculumStage(_Strict):
     """One stage: a map for a number of episodes, the start–target range growing from begin to end."""
 
     map_name: str
+
+    @field_validator("map_name")
+    @classmethod
+    def _known_map(cls, value: str) -> str:
+        return _check_map(value)
     episodes: int = Field(ge=1, description="episodes (per env copy, summed over copies) spent on this stage")
     range_begin: tuple[float, float] | None = Field(None, description="start–target range at stage start")
     range_end: tuple[float, float] | None = Field(None, description="range at stage end (default: begin)")
@@ -259,6 +282,26 @@ class EvalConfig(_Strict):
     seed: int = 12345
     start_target_range: tuple[float, float] | None = None
     deterministic: bool = True
+    scenarios: dict[str, str] = Field(
+        default_factory=dict,
+        description="map -> MovingAI .scen (path or shipped name): that map's first episodes are the "
+        "file's blocks of K agents, the rest seeded random instances",
+    )
+
+    @field_validator("maps")
+    @classmethod
+    def _known_maps(cls, value: list[str]) -> list[str]:
+        return [_check_map(name) for name in value]
+
+    @model_validator(mode="after")
+    def _scenarios_fit(self) -> EvalConfig:
+        from sb3_mapf.envs.scenario import load_scenario
+
+        for map_name, scen in self.scenarios.items():
+            if map_name not in self.maps:
+                raise ValueError(f"scenarios names map {map_name!r}, which is not in maps {self.maps}")
+            load_scenario(scen)  # a missing or malformed file fails here, naming file and line
+        return self
 
     @field_validator("start_target_range")
     @classmethod
@@ -278,9 +321,14 @@ class RenderConfig(_Strict):
 
     enabled: bool = True
     map_name: str = "env1"
-    n_agents: int = Field(3, ge=1, le=64)
+    n_agents: int = Field(3, ge=1, le=MAX_AGENTS)
     seed: int = 0
     out: str = "trajectory.png"
+
+    @field_validator("map_name")
+    @classmethod
+    def _known_map(cls, value: str) -> str:
+        return _check_map(value)
 
     @field_validator("out")
     @classmethod
@@ -295,6 +343,11 @@ class BenchmarkConfig(_Strict):
 
     methods: list[MethodName] = Field(default_factory=lambda: list(methods.method_names()), min_length=1)
     seeds: list[int] = Field(default_factory=lambda: [0, 1, 2], min_length=1)
+    report: Literal["paper", "field"] = Field(
+        "paper",
+        description="paper: Tables 3-4 per team size beside the paper's; field: per map, success rate and "
+        "costs against K with a success-against-K plot (the MovingAI benchmark's form)",
+    )
     method_kwargs: dict[MethodName, dict[str, Any]] = Field(
         default_factory=dict,
         description="per learned method, constructor arguments over its registry defaults "

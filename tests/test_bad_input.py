@@ -88,8 +88,18 @@ def test_map_file_that_is_not_text(tmp_path):
 # --------------------------------------------------------------------------- configs
 
 SECTIONS = {name: field.annotation for name, field in ExperimentConfig.model_fields.items()}
+def _numeric_text(text: str) -> bool:
+    # PyYAML reads `1e-3` as the string "1e-3" (YAML 1.1 wants a dot), so numeric strings are numbers
+    # to the config on purpose; only non-numeric text is a wrong value.
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
 WRONG_VALUES = st.one_of(
-    st.text(min_size=1, max_size=5).filter(lambda s: not s.strip().lstrip("-").isdigit()),
+    st.text(min_size=1, max_size=5).filter(lambda s: not _numeric_text(s)),
     st.lists(st.integers(), max_size=2),
     st.dictionaries(st.text(min_size=1, max_size=3), st.integers(), min_size=1, max_size=2),
 )

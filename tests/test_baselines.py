@@ -7,8 +7,7 @@ import torch as th
 
 from sb3_mapf.benchmark.scripted import ExpertPolicy, RandomPolicy
 from sb3_mapf.envs import mapf_v0
-from sb3_mapf.maddpg.policies import CentralCritic
-from sb3_mapf.maddpg.policies import IndependentCritic
+from sb3_mapf.maddpg.policies import CentralCritic, IndependentCritic
 
 
 def test_independent_critic_sees_only_own_obs_and_action():

@@ -104,7 +104,8 @@ def test_derived_values():
     assert _algo_choices("evaluate") == ("ppo", "dqn", "ddpg", "td3", "maddpg", "maddpg_gumbel", "matd3")
     assert _algo_choices("render") == _algo_choices("evaluate")
     model_help = next(a for a in _subparser("evaluate")._actions if a.dest == "model").help
-    assert model_help.endswith("astar, yield, random, pibt, lacam, orca")  # yield is offered too, it was not before
+    # yield is offered too (it was not before)
+    assert model_help.endswith("astar, yield, random, pibt, lacam, orca")
     assert load_config().benchmark.methods == list(METHODS)
 
 

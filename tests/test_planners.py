@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,13 +11,13 @@ from hypothesis import strategies as st
 from pymapf.core import find_first_conflict
 
 from sb3_mapf.envs import mapf_v0
-from sb3_mapf.envs.maps import GridMap, load_map, random_map
-from sb3_mapf.planners import make_planner_policy, planner_methods, plan_conflicts, solve
-from sb3_mapf.planners.tracking import CENTRE_TOL, RecentreTable, check_geometry, plan_actions
+from sb3_mapf.envs.maps import MOVINGAI_DIR, GridMap, load_map, random_map
 from sb3_mapf.evaluation.evaluation import run_episode
+from sb3_mapf.planners import make_planner_policy, plan_conflicts, planner_methods, solve
+from sb3_mapf.planners.tracking import CENTRE_TOL, RecentreTable, check_geometry, plan_actions
 from tests.bench_scripts import load
 
-MOVINGAI = Path("/work/shared/movingai")
+MOVINGAI = MOVINGAI_DIR
 needs_movingai = pytest.mark.skipif(
     not (MOVINGAI / "random-32-32-10-random-1.scen").is_file(), reason=f"MovingAI files not in {MOVINGAI}"
 )

@@ -43,6 +43,43 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
     add_config_arguments(parser)
 
 
+def add_scenario_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--scen",
+        nargs="+",
+        default=None,
+        metavar="SCEN",
+        help="MovingAI .scen file (or shipped name) per map of --maps, in the same order ('-': none for "
+        "that map): episode e of K agents is the file's agents e*K ... e*K+K-1, further episodes seeded "
+        "random instances",
+    )
+
+
+def scenarios_from_args(
+    args: argparse.Namespace, maps: list[str], default: dict[str, str] | None = None
+) -> dict[str, str]:
+    """The map → scenario mapping of ``--scen`` (paired with the maps by position), else ``default``.
+
+    :raises ValueError: when the counts differ or a file does not load (naming it)
+    """
+    scen = getattr(args, "scen", None)
+    if scen is None:
+        return {m: s for m, s in (default or {}).items() if m in maps}
+    if len(scen) != len(maps):
+        raise ValueError(
+            f"--scen gives {len(scen)} scenario file(s) for {len(maps)} map(s) {list(maps)}: give one per map"
+        )
+    from sb3_mapf.envs.scenario import load_scenario
+
+    pairs = {m: s for m, s in zip(maps, scen, strict=True) if s != "-"}
+    for s in pairs.values():
+        try:
+            load_scenario(s)
+        except FileNotFoundError as exc:
+            raise ValueError(f"--scen: {exc}") from None
+    return pairs
+
+
 def config_from_args(args: argparse.Namespace) -> ExperimentConfig:
     return load_config(args.config, args.overrides)
 

@@ -3,9 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import shutil
 from pathlib import Path
 
-from sb3_mapf.commands._common import add_config_arguments, config_from_args, fail
+from sb3_mapf.commands._common import (
+    add_config_arguments,
+    add_scenario_argument,
+    config_from_args,
+    fail,
+    scenarios_from_args,
+)
 from sb3_mapf.config import ConfigError
 
 NAME = "benchmark"
@@ -20,18 +27,31 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--results", type=Path, default=None, help="also write the results page here (docs/RESULTS.md)"
     )
+    parser.add_argument("--maps", nargs="+", default=None, help="evaluation maps (default: eval.maps)")
+    parser.add_argument(
+        "--agents", nargs="+", type=int, default=None, help="team sizes (default: eval.agents)"
+    )
+    add_scenario_argument(parser)
 
 
 def run(args: argparse.Namespace) -> int:
     try:
         config = config_from_args(args)
-    except ConfigError as exc:
+        if args.maps is not None:
+            config.eval.maps = args.maps
+        if args.agents is not None:
+            config.eval.agents = args.agents
+        config.eval.scenarios = scenarios_from_args(args, config.eval.maps, config.eval.scenarios)
+    except (ConfigError, ValueError) as exc:
         return fail(str(exc))
     from sb3_mapf.benchmark.runner import run_benchmark
 
     command = "sb3-mapf benchmark " + " ".join(
         ([f"--config {args.config}"] if args.config else [])
         + [f"--set {o}" for o in args.overrides]
+        + ([f"--maps {' '.join(args.maps)}"] if args.maps else [])
+        + ([f"--agents {' '.join(map(str, args.agents))}"] if args.agents else [])
+        + ([f"--scen {' '.join(args.scen)}"] if args.scen else [])
         + [f"--out-dir {args.out_dir}"]
         + ([f"--results {args.results}"] if args.results else [])
     )
@@ -44,4 +64,8 @@ def run(args: argparse.Namespace) -> int:
         args.results.parent.mkdir(parents=True, exist_ok=True)
         args.results.write_text(report.markdown)
         print(f"results: {args.results}")
+        for name, figure in report.figures.items():  # the page links its pictures relative to itself
+            target = args.results.parent / name
+            shutil.copyfile(figure, target)
+            print(f"figure: {target}")
     return 0

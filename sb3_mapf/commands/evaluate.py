@@ -5,7 +5,14 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from sb3_mapf.commands._common import add_model_arguments, config_for_model, fail, load_policy
+from sb3_mapf.commands._common import (
+    add_model_arguments,
+    add_scenario_argument,
+    config_for_model,
+    fail,
+    load_policy,
+    scenarios_from_args,
+)
 from sb3_mapf.config import ConfigError
 
 NAME = "evaluate"
@@ -21,6 +28,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--episodes", type=int, default=None, help="episodes per map (default: eval.episodes)"
     )
     parser.add_argument("--seed", type=int, default=None, help="episode e uses seed+e (default: eval.seed)")
+    add_scenario_argument(parser)
     parser.add_argument(
         "--out", type=Path, default=None, help="directory for the tables (default: beside the model)"
     )
@@ -39,6 +47,11 @@ def run(args: argparse.Namespace) -> int:
     if any(n < 1 for n in agents):
         return fail(f"--agents must be positive team sizes, got {agents}")
     seed = args.seed if args.seed is not None else config.eval.seed
+    maps = args.maps or config.eval.maps
+    try:
+        scenarios = scenarios_from_args(args, maps, config.eval.scenarios)
+    except ValueError as exc:
+        return fail(str(exc))
     try:
         policy, label = load_policy(args.model, seed=seed, algo=args.algo)
     except (FileNotFoundError, ValueError) as exc:
@@ -48,7 +61,8 @@ def run(args: argparse.Namespace) -> int:
 
     result = evaluate(
         policy,
-        maps=args.maps or config.eval.maps,
+        maps=maps,
+        scenarios=scenarios,
         n_agents=agents,
         episodes=episodes,
         seed=seed,

@@ -16,6 +16,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--map", dest="map_name", default="env1", help="map name or .map file (default env1)")
     parser.add_argument("--agents", type=int, default=4, help="team size (default 4)")
     parser.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
+    parser.add_argument(
+        "--scen",
+        default=None,
+        help="MovingAI .scen file (or shipped name): the episode is its first K agents",
+    )
     parser.add_argument("--out", type=Path, required=True, help="output file, .png or .gif")
     add_model_arguments(parser)
 
@@ -33,13 +38,14 @@ def run(args: argparse.Namespace) -> int:
     from sb3_mapf.evaluation.plots import render_trajectory
     from sb3_mapf.training.train import eval_env_kwargs
 
-    path = render_trajectory(
-        policy,
-        args.out,
-        map_name=args.map_name,
-        n_agents=args.agents,
-        seed=args.seed,
-        **eval_env_kwargs(config),
-    )
+    kwargs = eval_env_kwargs(config)
+    if args.scen is not None:
+        kwargs["scenario"] = args.scen
+    try:
+        path = render_trajectory(
+            policy, args.out, map_name=args.map_name, n_agents=args.agents, seed=args.seed, **kwargs
+        )
+    except ValueError as exc:  # a map, team size or scenario that does not fit: the env says which
+        return fail(str(exc))
     print(f"picture: {path}")
     return 0

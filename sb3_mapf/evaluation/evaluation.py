@@ -5,11 +5,17 @@ models (MADDPG/MATD3, or PPO/DQN trained through SuperSuit) are wrapped by
 :func:`as_policy`; scripted policies (the A* expert, random) may also define
 ``reset(env, seed)``, called after every ``env.reset``. Episode ``e`` of every map is reset
 with seed ``seed + e``, so every method meets exactly the same starts and targets.
+
+With a MovingAI scenario file for a map (``scenarios={map: scen}``), the episodes of team size
+``K`` are the field's instances first: episode ``e`` uses the file's agents ``e·K … e·K + K − 1``
+(episode 0 is "the first K agents"), as long as the file has that many lines; the remaining
+episodes are seeded random instances on the same map (:func:`episode_options`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+import os
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -18,7 +24,7 @@ from sb3_mapf.evaluation.metrics import EpisodeRecord
 from sb3_mapf.evaluation.tables import EvalResult
 from sb3_mapf.maddpg.predict import predict_actions
 
-__all__ = ["Policy", "as_policy", "evaluate", "make_eval_env", "run_episode"]
+__all__ = ["Policy", "as_policy", "episode_options", "evaluate", "make_eval_env", "run_episode"]
 
 Policy = Callable[[dict[str, np.ndarray]], dict[str, Any]]
 
@@ -58,15 +64,37 @@ def make_eval_env(map_name: str, n_agents: int, **env_kwargs: Any) -> Any:
     return mapf_v0.parallel_env(n_agents=n_agents, map_name=map_name, **env_kwargs)
 
 
-def run_episode(env: Any, policy: Policy, seed: int) -> EpisodeRecord:
+def episode_options(scenario: Any, n_agents: int, episode: int) -> dict[str, Any] | None:
+    """The reset options of evaluation episode ``episode`` with a scenario file (``None``: no file).
+
+    Episode ``e`` is the file's block of agents ``e·K … e·K + K − 1`` while the file has it, else a
+    seeded random instance (``{"scenario": None}``: starts and targets drawn by the env from the
+    reset seed).
+
+    :param scenario: a :class:`~sb3_mapf.envs.scenario.Scenario`, a ``.scen`` path or a shipped name
+    :param n_agents: the team size ``K``
+    :param episode: the episode index ``e``
+    """
+    if scenario is None:
+        return None
+    from sb3_mapf.envs.scenario import load_scenario
+
+    blocks = len(load_scenario(scenario)) // n_agents
+    if episode < blocks:
+        return {"scenario": scenario, "scenario_offset": episode * n_agents}
+    return {"scenario": None}
+
+
+def run_episode(env: Any, policy: Policy, seed: int, options: dict[str, Any] | None = None) -> EpisodeRecord:
     """Play one episode to its end (``env.trajectory()`` then holds its positions, for pictures).
 
     :param env: a ``mapf_v0`` ParallelEnv
     :param policy: ``obs_dict -> action_dict``
     :param seed: the reset seed
+    :param options: reset options (e.g. a scenario block, :func:`episode_options`)
     :return: the episode record
     """
-    obs, infos = env.reset(seed=seed)
+    obs, infos = env.reset(seed=seed, options=options)
     reset_hook = getattr(policy, "reset", None)
     if reset_hook is not None:
         reset_hook(env, seed)
@@ -110,6 +138,7 @@ def evaluate(
     seed: int = 0,
     deterministic: bool = True,
     method: str | None = None,
+    scenarios: Mapping[str, str | os.PathLike] | None = None,
     **env_kwargs: Any,
 ) -> EvalResult:
     """Evaluate a model or policy on fixed-seed episodes, per map and team size.
@@ -122,6 +151,8 @@ def evaluate(
     :param seed: episode ``e`` is reset with ``seed + e`` on every map
     :param deterministic: greedy actions for models
     :param method: label for the tables (default: the model's class name)
+    :param scenarios: map → MovingAI scenario file (path or shipped name) whose blocks of agents are
+        that map's first episodes (:func:`episode_options`); maps without one use seeded random episodes
     :param env_kwargs: further ``mapf_v0.parallel_env`` arguments (reward weights, max_steps, ...)
     :return: the metrics and the episodes
     """
@@ -132,14 +163,25 @@ def evaluate(
     sizes = [n_agents] if isinstance(n_agents, int) else list(n_agents)
     if not sizes or any(int(n) < 1 for n in sizes):
         raise ValueError(f"n_agents must be positive team sizes, got {n_agents!r}")
+    from sb3_mapf.envs.scenario import load_scenario
+
+    scenarios = dict(scenarios or {})
+    unknown = sorted(set(map(str, scenarios)) - set(map(str, maps)))
+    if unknown:
+        raise ValueError(f"scenarios name maps {unknown} that are not evaluated; maps: {list(maps)}")
     policy = as_policy(model, deterministic)
     label = method or getattr(policy, "name", None) or type(model).__name__.lower()
     groups: dict[tuple[int, str], list[EpisodeRecord]] = {}
     for n in sizes:
         for map_name in maps:
+            scen = scenarios.get(str(map_name))
+            scen = None if scen is None else load_scenario(scen)  # read once, not per episode
             env = make_eval_env(map_name, int(n), **env_kwargs)
             try:
-                records = [run_episode(env, policy, seed + e) for e in range(episodes)]
+                records = [
+                    run_episode(env, policy, seed + e, episode_options(scen, int(n), e))
+                    for e in range(episodes)
+                ]
             finally:
                 env.close()
             for r in records:

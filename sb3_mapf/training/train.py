@@ -189,6 +189,7 @@ def evaluate_with_config(policy: Any, config: ExperimentConfig, method: str) -> 
         seed=config.eval.seed,
         deterministic=config.eval.deterministic,
         method=method,
+        scenarios=config.eval.scenarios,
         **eval_env_kwargs(config),
     )
 
