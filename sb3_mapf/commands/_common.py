@@ -47,16 +47,27 @@ def config_for_model(args: argparse.Namespace) -> ExperimentConfig:
     return config_from_args(args)
 
 
+def add_trust_pickle_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--trust-pickle",
+        action="store_true",
+        help="also load files that need unpickling (model files of older versions or other code); "
+        "unpickling runs whatever code the file holds: only for files you trust",
+    )
+
+
 def fail(message: str, code: int = 2) -> int:
     print(f"sb3-mapf: error: {message}", file=sys.stderr)
     return code
 
 
-def load_policy(spec: str, seed: int = 0, algo: str | None = None) -> tuple[Any, str]:
+def load_policy(
+    spec: str, seed: int = 0, algo: str | None = None, trust_pickle: bool = False
+) -> tuple[Any, str]:
     """A policy from the command line: ``astar``, ``random``, or a model file (``.zip``) / run directory.
 
     The algorithm class of a model comes from ``algo``, else from the run's ``config.yaml``
-    beside the model, else MADDPG.
+    beside the model, else from the file. ``trust_pickle``: see :func:`sb3_mapf.training.model_io.load_model`.
 
     :return: the policy (or model) and a label for tables
     """
@@ -73,7 +84,7 @@ def load_policy(spec: str, seed: int = 0, algo: str | None = None) -> tuple[Any,
         raise FileNotFoundError(
             f"model {spec!r} not found; give a .zip, a run directory, or one of {SCRIPTED}"
         )
-    from sb3_mapf.training.baselines import load_model
+    from sb3_mapf.training.model_io import load_model
 
     if algo is None:
         config_file = path.parent / "config.yaml"
@@ -82,5 +93,5 @@ def load_policy(spec: str, seed: int = 0, algo: str | None = None) -> tuple[Any,
                 algo = load_config(config_file).algo.name
             except ConfigError:
                 algo = None
-    model = load_model(path, algo)
+    model = load_model(path, algo=algo, trust_pickle=trust_pickle)
     return model, algo or type(model).__name__.lower()

@@ -5,7 +5,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from sb3_mapf.commands._common import add_config_arguments, config_for_model, fail, load_policy
+from sb3_mapf.commands._common import (
+    add_config_arguments,
+    add_trust_pickle_argument,
+    config_for_model,
+    fail,
+    load_policy,
+)
 from sb3_mapf.config import ConfigError
 
 NAME = "evaluate"
@@ -26,6 +32,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--out", type=Path, default=None, help="directory for the tables (default: beside the model)"
     )
+    add_trust_pickle_argument(parser)
     add_config_arguments(parser)
 
 
@@ -42,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
         return fail(f"--agents must be positive team sizes, got {agents}")
     seed = args.seed if args.seed is not None else config.eval.seed
     try:
-        policy, label = load_policy(args.model, seed=seed, algo=args.algo)
+        policy, label = load_policy(args.model, seed=seed, algo=args.algo, trust_pickle=args.trust_pickle)
     except (FileNotFoundError, ValueError) as exc:
         return fail(str(exc))
     from sb3_mapf.training.evaluation import evaluate

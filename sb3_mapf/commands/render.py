@@ -5,7 +5,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from sb3_mapf.commands._common import add_config_arguments, config_for_model, fail, load_policy
+from sb3_mapf.commands._common import (
+    add_config_arguments,
+    add_trust_pickle_argument,
+    config_for_model,
+    fail,
+    load_policy,
+)
 from sb3_mapf.config import ConfigError
 
 NAME = "render"
@@ -19,6 +25,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
     parser.add_argument("--out", type=Path, required=True, help="output file, .png or .gif")
     parser.add_argument("--algo", choices=("maddpg", "matd3"), default=None, help="class of the model file")
+    add_trust_pickle_argument(parser)
     add_config_arguments(parser)
 
 
@@ -29,7 +36,7 @@ def run(args: argparse.Namespace) -> int:
         return fail(f"--agents must be >= 1, got {args.agents}")
     try:
         config = config_for_model(args)
-        policy, _ = load_policy(args.model, seed=args.seed, algo=args.algo)
+        policy, _ = load_policy(args.model, seed=args.seed, algo=args.algo, trust_pickle=args.trust_pickle)
     except (ConfigError, FileNotFoundError, ValueError) as exc:
         return fail(str(exc))
     from sb3_mapf.training.plots import render_trajectory

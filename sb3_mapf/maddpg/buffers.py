@@ -21,6 +21,8 @@ Memory:
 from __future__ import annotations
 
 # ruff: noqa: NPY002 - SB3 seeds the global numpy RNG (set_random_seed); we draw from it so `seed=` reproduces runs
+import io
+import pathlib
 import warnings
 from collections.abc import Sequence
 from typing import Any, NamedTuple
@@ -29,9 +31,16 @@ import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.buffers import BaseBuffer, ReplayBuffer
+from stable_baselines3.common.save_util import open_path
+from stable_baselines3.common.utils import get_device
 from stable_baselines3.common.vec_env import VecNormalize
 
+from sb3_mapf.plain_data import PlainDataError, decode, encode, read_npz, write_npz
+
 __all__ = ["JointReplayBuffer", "JointReplaySamples", "ObsSegment", "action_vector_dim"]
+
+#: Version of the ``.npz`` layout written by :meth:`JointReplayBuffer.save`.
+BUFFER_FORMAT = 1
 
 
 class ObsSegment(NamedTuple):
@@ -86,8 +95,10 @@ def _validate_segments(segments: Sequence[ObsSegment], obs_dim: int) -> list[Obs
 class JointReplayBuffer(ReplayBuffer):
     """Replay buffer of joint transitions (all N agents of one env copy at one time step).
 
-    It subclasses SB3's ``ReplayBuffer`` so that ``save_replay_buffer``/``load_replay_buffer`` work, but
-    allocates its own arrays (SB3's per-slot arrays are not built).
+    It subclasses SB3's ``ReplayBuffer`` (so SB3's off-policy loop accepts it) but allocates its own arrays
+    (SB3's per-slot arrays are not built). It is saved as an ``.npz`` of its arrays and settings
+    (:meth:`save`, :meth:`load`; no pickle, so loading a file runs no code), which is what
+    ``MATD3.save_replay_buffer`` / ``load_replay_buffer`` use.
 
     :param buffer_size: capacity in **joint transitions** (one env copy, one time step)
     :param observation_space: one agent's observation space (flat Box)
@@ -157,7 +168,6 @@ class JointReplayBuffer(ReplayBuffer):
                 info = np.iinfo(dtype)
                 if not (np.array_equal(q * seg.scale, x) and q.min() >= info.min and q.max() <= info.max):
                     self._promote(k, x)
-                    seg = self.obs_segments[k]
                     parts.append(x.astype(np.float32))
                     continue
                 parts.append(q.astype(dtype))
@@ -289,3 +299,81 @@ class JointReplayBuffer(ReplayBuffer):
             self.rewards[batch_inds, copy_inds],
         )
         return JointReplaySamples(*(self.to_torch(d) for d in data))
+
+    # -- episodes cut short ------------------------------------------------------------------------
+    def truncate_last_trajectory(self) -> None:
+        """End the episodes still open at the newest row as time-outs (as SB3's HER buffer does on load).
+
+        For when the envs start new episodes instead of continuing the stored ones (a resumed run
+        whose env state could not be saved): each open episode ends there and is bootstrapped from
+        its last next observation. With ``optimize_memory_usage`` that observation sits in the
+        following row, which the first new step overwrites, so it is kept aside in
+        ``final_observations`` as for a real episode end.
+        """
+        if not (self.full or self.pos > 0):
+            return
+        last = (self.pos - 1) % self.buffer_size
+        if self.optimize_memory_usage:
+            for copy in range(self.n_copies):
+                if not self.dones[last, copy].any():
+                    stored = [p[self.pos, copy].copy() for p in self.observations]
+                    self.final_observations[(last, copy)] = stored
+        open_rows = self.dones[last] == 0
+        self.timeouts[last][open_rows] = 1.0
+        self.dones[last][open_rows] = 1.0
+
+    # -- files -------------------------------------------------------------------------------------
+    def save(self, path: str | pathlib.Path | io.BufferedIOBase) -> None:
+        """Write the buffer (arrays, position, settings, spaces) as an ``.npz`` that holds no code.
+
+        :param path: a file name (``.npz`` is added when it has no suffix, as SB3 adds ``.pkl``) or an
+            open binary file
+        """
+        state = {k: v for k, v in self.__dict__.items() if k != "device"}
+        tree, arrays = encode(state, objects=True)
+        file = open_path(path, "w", verbose=0, suffix="npz")
+        try:
+            write_npz(file, {"format": BUFFER_FORMAT, "class": type(self).__name__, "state": tree}, arrays)
+        finally:
+            if isinstance(path, str | pathlib.Path):
+                file.close()
+
+    @classmethod
+    def load(
+        cls, path: str | pathlib.Path | io.BufferedIOBase, device: th.device | str = "auto"
+    ) -> JointReplayBuffer:
+        """Read a buffer written by :meth:`save` (``np.load(allow_pickle=False)``: nothing in it can run).
+
+        :raises ValueError: naming the file, for a file that is not such a buffer
+        """
+        file = open_path(path, "r", verbose=0, suffix="npz")
+        name = str(getattr(file, "name", path))
+        try:
+            tree, arrays = read_npz(file)
+            if not isinstance(tree, dict) or tree.get("format") != BUFFER_FORMAT:
+                raise PlainDataError(f"not a replay buffer of format {BUFFER_FORMAT}")
+            state = decode(tree["state"], arrays, objects=True)
+            buffer = cls.__new__(cls)
+            buffer.__dict__.update(state)
+            buffer._check_loaded()
+        except (PlainDataError, KeyError, TypeError, AttributeError) as exc:
+            raise ValueError(f"{name}: not a JointReplayBuffer file ({exc})") from None
+        finally:
+            if isinstance(path, str | pathlib.Path):
+                file.close()
+        buffer.device = get_device(device)
+        return buffer
+
+    def _check_loaded(self) -> None:
+        shape = (self.buffer_size, self.n_copies, self.n_agents)
+        stores = list(self.observations) + list(self.next_observations or [])
+        widths = [s.stop - s.start for s in self.obs_segments]
+        if [a.shape for a in self.observations] != [(*shape, w) for w in widths] or any(
+            a.shape[:3] != shape for a in stores
+        ):
+            raise PlainDataError("observation arrays do not match the buffer's size and segments")
+        for name in ("rewards", "dones", "timeouts"):
+            if getattr(self, name).shape != shape:
+                raise PlainDataError(f"{name} has shape {getattr(self, name).shape}, expected {shape}")
+        if self.actions.shape != (*shape, self.action_dim) or not 0 <= self.pos < self.buffer_size:
+            raise PlainDataError("actions or position do not match the buffer's size")

@@ -14,6 +14,9 @@ Counters (N agents per env copy, ``n_envs`` copies, so ``venv.num_envs = n_envs 
 from __future__ import annotations
 
 # ruff: noqa: NPY002 - SB3 seeds the global numpy RNG (set_random_seed); we draw from it so `seed=` reproduces runs
+import io
+import zipfile
+from pathlib import Path
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
@@ -307,8 +310,28 @@ class MATD3(OffPolicyAlgorithm):
         self._check_env_agents(env)  # type: ignore[arg-type]
         super().set_env(env, force_reset=force_reset)
 
-    def load_replay_buffer(self, path: Any, truncate_last_traj: bool = True) -> None:
-        super().load_replay_buffer(path, truncate_last_traj)
+    def save_replay_buffer(self, path: Any) -> None:
+        """Save the replay buffer as an ``.npz`` that holds no code (:meth:`JointReplayBuffer.save`)."""
+        self.replay_buffer.save(path)
+
+    def load_replay_buffer(
+        self, path: Any, truncate_last_traj: bool = True, trust_pickle: bool = False
+    ) -> None:
+        """Load a buffer written by :meth:`save_replay_buffer` (or, with ``trust_pickle``, an old pickle).
+
+        :param truncate_last_traj: SB3's option for HER buffers; a JointReplayBuffer is loaded as it was
+            saved (call ``replay_buffer.truncate_last_trajectory()`` when the env starts new episodes)
+        :param trust_pickle: also accept a pickled buffer (SB3's format, which can run code when loaded)
+        """
+        from sb3_mapf.maddpg.model_file import TRUST_HINT, PickleRequiredError
+
+        file = _buffer_file(path)
+        if isinstance(file, Path) and file.is_file() and not zipfile.is_zipfile(file):
+            if not trust_pickle:
+                raise PickleRequiredError(f"{file}: not an .npz replay buffer but a pickle; {TRUST_HINT}")
+            super().load_replay_buffer(file, truncate_last_traj)
+        else:
+            self.replay_buffer = JointReplayBuffer.load(file, device=self.device)
         if (
             not isinstance(self.replay_buffer, JointReplayBuffer)
             or self.replay_buffer.n_agents != self.n_agents
@@ -522,3 +545,53 @@ class MATD3(OffPolicyAlgorithm):
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy", "actor.optimizer", "critic.optimizer"], []
+
+    # -- files without pickle (see sb3_mapf.maddpg.model_file) ----------------------------------------
+    def save(self, path: Any, exclude: Any = None, include: Any = None) -> None:
+        """SB3's zip plus ``sb3_mapf.json``, a plain description of the entries SB3 pickles, so that
+        :meth:`load` never needs to unpickle a file this method wrote."""
+        from sb3_mapf.maddpg.model_file import write_model_zip
+
+        write_model_zip(self, path, lambda buffer: super(MATD3, self).save(buffer, exclude, include))
+
+    @classmethod
+    def load(  # type: ignore[override]
+        cls: type[SelfMATD3],
+        path: Any,
+        env: GymEnv | None = None,
+        device: th.device | str = "auto",
+        custom_objects: dict[str, Any] | None = None,
+        print_system_info: bool = False,
+        force_reset: bool = True,
+        trust_pickle: bool = False,
+        **kwargs: Any,
+    ) -> SelfMATD3:
+        """SB3's ``load`` without unpickling: the pickled ``data`` entries are rebuilt from ``sb3_mapf.json``.
+
+        :param trust_pickle: let SB3 unpickle the entries the file does not describe (files of older
+            versions or other code; unpickling can run arbitrary code: only for files you trust)
+        :raises PickleRequiredError: (a ``ValueError``) the file needs unpickling and ``trust_pickle`` is off
+        """
+        from sb3_mapf.maddpg.model_file import plain_custom_objects, read_model_bytes
+
+        raw, name = read_model_bytes(path)
+        objects = plain_custom_objects(raw, name, trust_pickle=trust_pickle, given=custom_objects)
+        return super().load(
+            io.BytesIO(raw),
+            env=env,
+            device=device,
+            custom_objects=objects,
+            print_system_info=print_system_info,
+            force_reset=force_reset,
+            **kwargs,
+        )
+
+
+def _buffer_file(path: Any) -> Any:
+    """The file a buffer ``path`` names: as given, else with ``.npz`` (ours) or ``.pkl`` (SB3's) added."""
+    if not isinstance(path, str | Path):
+        return path
+    for candidate in (Path(path), Path(f"{path}.npz"), Path(f"{path}.pkl")):
+        if candidate.exists():
+            return candidate
+    return Path(path)

@@ -1,38 +1,50 @@
-"""Loading a saved MADDPG/MATD3 model with checks that turn bad files into clear errors.
+"""Loading a saved MADDPG/MATD3 model with checks that turn bad files into clear errors, and no pickle.
 
 SB3's ``load`` on a truncated zip, a corrupted member or a model for another env fails deep inside
 ``zipfile``, ``torch.load`` or a ``state_dict`` with a message that names neither the file nor the
 cause. :func:`load_model` checks the file first (a readable zip, intact members, the members an SB3
 model has) and, given an env, that the model was trained for the env's observation and action
 spaces, and raises :class:`ModelFileError` naming the file and what is wrong.
+
+Nothing here unpickles unless the caller passes ``trust_pickle=True``: the pickled entries of the
+zip's ``data`` are rebuilt from the plain description the project's ``save`` writes beside them
+(:mod:`sb3_mapf.maddpg.model_file`); a file without one raises :class:`PickleRequiredError`.
 """
 
 from __future__ import annotations
 
 import io
+import json
 import zipfile
 from pathlib import Path
 from typing import Any
 
 from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.save_util import load_from_zip_file
+from stable_baselines3.common.save_util import json_to_data
 
-__all__ = ["ModelFileError", "check_model_file", "load_model"]
+from sb3_mapf.maddpg.model_file import (
+    ModelFileError,
+    PickleRequiredError,
+    plain_custom_objects,
+    read_plain_member,
+)
+
+__all__ = ["ModelFileError", "PickleRequiredError", "check_model_file", "load_model"]
 
 #: Members every SB3 model zip has.
 REQUIRED_MEMBERS = ("data", "policy.pth")
 
 
-class ModelFileError(ValueError):
-    """A model file is missing, damaged, not an SB3 model, or does not fit the env."""
-
-
-def check_model_file(path: str | Path) -> dict[str, Any]:
+def check_model_file(path: str | Path, trust_pickle: bool = False) -> dict[str, Any]:
     """Check that ``path`` is an intact SB3 model zip and return its ``data`` (spaces, hyperparameters).
 
+    Runs nothing from the file: the data's pickled entries come from its plain description.
+
+    :param trust_pickle: unpickle entries the file does not describe (old files; only files you trust)
     :raises FileNotFoundError: when there is no such file
     :raises ModelFileError: for a file that is not a zip (or truncated), a member whose CRC does not
-        match (corrupted), missing members, or data that cannot be read
+        match (corrupted), missing members, data that cannot be read, a model of another library
+    :raises PickleRequiredError: (a ModelFileError) the data can only be read by unpickling
     """
     path = Path(path)
     if not path.is_file():
@@ -54,8 +66,12 @@ def check_model_file(path: str | Path) -> dict[str, Any]:
         raise ModelFileError(
             f"{path}: not an SB3 model (no {', '.join(missing)} in the archive; has {names})"
         )
+    raw = path.read_bytes()
+    objects = plain_custom_objects(raw, str(path), trust_pickle=trust_pickle)
+    raw_data, _ = read_plain_member(raw, str(path))
     try:
-        data, _, _ = load_from_zip_file(path, load_data=True, device="cpu")
+        # the described entries replace the pickled ones; SB3 unpickles the rest only when trusted
+        data = json_to_data(json.dumps(raw_data), custom_objects=objects)
     except Exception as exc:  # noqa: BLE001 - any failure to decode is a damaged file for the user
         raise ModelFileError(f"{path}: cannot read the model's data ({type(exc).__name__}: {exc})") from None
     if not isinstance(data, dict) or "observation_space" not in data or "action_space" not in data:
@@ -76,25 +92,32 @@ def _check_spaces(path: Path, data: dict[str, Any], env: Any) -> None:
 
 
 def load_model(
-    path: str | Path, env: Any = None, algo: str | type[BaseAlgorithm] | None = None, device: str = "cpu"
+    path: str | Path,
+    env: Any = None,
+    algo: str | type[BaseAlgorithm] | None = None,
+    device: str = "cpu",
+    trust_pickle: bool = False,
 ) -> BaseAlgorithm:
     """Load a MADDPG/MATD3 model after checking the file (and, with ``env``, that it fits the env).
 
     :param path: the ``.zip`` written by ``model.save``
     :param env: optional vec env to attach (spaces and team size are checked)
-    :param algo: ``"maddpg"``, ``"matd3"`` or a class; default MADDPG (a MATD3 file loads with its
-        own hyperparameters either way, as MADDPG is MATD3 configured)
+    :param algo: ``"maddpg"``, ``"matd3"`` or a class; default: the class the file names, else MADDPG (a
+        MATD3 file loads with its own hyperparameters either way, as MADDPG is MATD3 configured)
     :param device: torch device
+    :param trust_pickle: allow unpickling what the file does not describe as plain data (files of older
+        versions; unpickling can run arbitrary code, so only for files you trust)
     :raises FileNotFoundError: no such file
     :raises ModelFileError: a damaged file, not a model, or a model for other spaces
+    :raises PickleRequiredError: (a ModelFileError) the file needs unpickling and ``trust_pickle`` is off
     """
     from sb3_mapf import MADDPG, MATD3
 
     path = Path(path)
-    data = check_model_file(path)
+    data = check_model_file(path, trust_pickle=trust_pickle)
     classes: dict[str, type[BaseAlgorithm]] = {"maddpg": MADDPG, "matd3": MATD3}
     if algo is None:
-        cls: type[BaseAlgorithm] = MADDPG
+        cls: type[BaseAlgorithm] = classes.get(_saved_algorithm(path).lower(), MADDPG)
     elif isinstance(algo, str):
         if algo.lower() not in classes:
             raise ValueError(f"unknown algorithm {algo!r}; allowed: {', '.join(classes)}")
@@ -104,6 +127,14 @@ def load_model(
     if env is not None:
         _check_spaces(path, data, env)
     try:
-        return cls.load(path, env=env, device=device)
+        return cls.load(path, env=env, device=device, trust_pickle=trust_pickle)
+    except PickleRequiredError:
+        raise
     except (ValueError, KeyError, RuntimeError, TypeError, io.UnsupportedOperation) as exc:
         raise ModelFileError(f"{path}: cannot load as {cls.__name__} ({exc})") from exc
+
+
+def _saved_algorithm(path: Path) -> str:
+    """The algorithm class name recorded in the file's plain member ("" when there is none)."""
+    _, plain = read_plain_member(path.read_bytes(), str(path))
+    return str((plain or {}).get("algorithm", ""))

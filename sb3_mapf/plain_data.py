@@ -1,0 +1,410 @@
+"""Python objects as plain data: a JSON tree plus numpy arrays, so that reading a file never runs code.
+
+Pickle (and SB3's cloudpickle entries) rebuild objects by calling whatever callable the file names,
+so a crafted file runs arbitrary code when loaded. This codec stores a closed set of kinds instead:
+
+* JSON scalars (``None``, ``bool``, ``int``, ``float``, ``str``), lists, tuples, dicts (any encodable
+  keys), sets, deques, slices, bytes;
+* numpy arrays and scalars (numeric and bool dtypes only: ``np.load(allow_pickle=False)`` reads them),
+  numpy dtypes, ``Generator`` / ``RandomState`` RNGs (as their bit-generator state), CPU torch tensors;
+* gymnasium spaces ``Box``, ``Discrete``, ``MultiDiscrete``, ``MultiBinary``, ``Dict``, ``Tuple``
+  (rebuilt through their public constructors, with their RNG state);
+* with ``objects=True``: instances of classes defined in the ``sb3_mapf`` package (their ``__dict__``
+  or ``__getstate__``; rebuilt with ``object.__new__`` and the saved attributes, never ``__init__`` or
+  ``__reduce__``), e.g. the MAPF env's world and map;
+* references to classes (not instances) that are ``torch.nn.Module``, ``torch.optim.Optimizer`` or
+  SB3 buffer subclasses from ``sb3_mapf``, ``torch`` or ``stable_baselines3`` (policy classes,
+  ``activation_fn``, ``optimizer_class``): naming one imports nothing outside those packages and
+  calls nothing.
+
+Anything else raises :class:`PlainDataError` (naming where in the object it sits) when encoding, so
+a caller can fall back or ask for trust. Shared references and cycles are kept (an object that
+appears twice comes back as one object). :func:`write_npz` / :func:`read_npz` put a tree and its
+arrays into one ``.npz`` file (the tree as UTF-8 JSON in member ``__tree__``).
+"""
+
+from __future__ import annotations
+
+import collections
+import importlib
+import json
+from collections.abc import Callable
+from typing import Any, BinaryIO
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+
+__all__ = ["PlainDataError", "decode", "encode", "read_npz", "write_npz"]
+
+TREE = "__tree__"
+#: packages whose classes may be named in a file (see the module docstring)
+CLASS_PACKAGES = ("sb3_mapf", "torch", "stable_baselines3")
+BIT_GENERATORS = ("PCG64", "PCG64DXSM", "MT19937", "Philox", "SFC64")
+#: Tag -> hook: extra kinds a caller knows how to rebuild (e.g. SB3 schedules in a model file)
+Hooks = dict[str, Callable[[dict[str, Any], Callable[[Any], Any]], Any]]
+
+
+class PlainDataError(ValueError):
+    """An object cannot be stored as plain data, or a file's tree is not one this codec wrote."""
+
+
+def _class_name(cls: type) -> str:
+    return f"{cls.__module__}:{cls.__qualname__}"
+
+
+def _in_packages(module: str, packages: tuple[str, ...]) -> bool:
+    return any(module == p or module.startswith(p + ".") for p in packages)
+
+
+def resolve_class(name: str, packages: tuple[str, ...] = CLASS_PACKAGES) -> type:
+    """The class ``"module:qualname"`` if its module is inside ``packages``; imports nothing outside them."""
+    module, _, qualname = str(name).partition(":")
+    if not qualname or not _in_packages(module, packages):
+        raise PlainDataError(f"class {name!r} is not allowed (only classes of {', '.join(packages)})")
+    try:
+        obj: Any = importlib.import_module(module)
+        for part in qualname.split("."):
+            obj = getattr(obj, part)
+    except (ImportError, AttributeError) as exc:
+        raise PlainDataError(f"class {name!r} does not exist ({exc})") from None
+    if not isinstance(obj, type):
+        raise PlainDataError(f"{name!r} is not a class")
+    return obj
+
+
+def _referable_class(cls: type) -> bool:
+    from stable_baselines3.common.buffers import BaseBuffer
+
+    return issubclass(cls, th.nn.Module | th.optim.Optimizer | BaseBuffer)
+
+
+def _custom_getstate(cls: type) -> Callable[[Any], Any] | None:
+    getstate = getattr(cls, "__getstate__", None)
+    return None if getstate is None or getstate is getattr(object, "__getstate__", None) else getstate
+
+
+class _Encoder:
+    def __init__(self, inline_arrays: bool, objects: bool, hook: Callable[[Any], dict | None] | None):
+        self.arrays: list[np.ndarray] = []
+        self.inline_arrays = inline_arrays
+        self.objects = objects
+        self.hook = hook
+        self.memo: dict[int, int] = {}
+        self.keep: list[Any] = []  # keeps memoized objects alive, so their ids stay unique
+
+    def array(self, value: np.ndarray, where: str) -> dict[str, Any]:
+        if value.dtype.kind not in "biuf" or value.dtype.fields is not None:
+            raise PlainDataError(f"{where}: array of dtype {value.dtype} (only numeric and bool arrays)")
+        if self.inline_arrays:
+            return {
+                "$": "array",
+                "dtype": value.dtype.str,
+                "shape": list(value.shape),
+                "data": value.ravel().tolist(),
+            }
+        self.arrays.append(np.ascontiguousarray(value))
+        return {"$": "array", "i": len(self.arrays) - 1}
+
+    def __call__(self, value: Any, where: str = "") -> Any:  # noqa: C901 - one branch per kind
+        if value is None or isinstance(value, bool | str):
+            return value
+        if isinstance(value, int | float) and type(value) in (int, float):
+            return value
+        if self.hook is not None:
+            node = self.hook(value)
+            if node is not None:
+                return node
+        if id(value) in self.memo:
+            return {"$": "ref", "n": self.memo[id(value)]}
+        node = self._new(value, where)
+        return node
+
+    def _remember(self, value: Any) -> int:
+        self.memo[id(value)] = n = len(self.memo)
+        self.keep.append(value)
+        return n
+
+    def _new(self, value: Any, where: str) -> Any:  # noqa: C901
+        enc = self
+        if isinstance(value, np.generic):
+            return {"$": "scalar", "v": enc.array(np.asarray(value), where)}
+        if isinstance(value, np.ndarray):
+            return {"#": self._remember(value), **enc.array(value, where)}
+        if isinstance(value, th.Tensor):
+            if value.device.type != "cpu":
+                value = value.cpu()
+            return {"$": "tensor", "v": enc.array(value.detach().numpy(), where)}
+        if isinstance(value, np.dtype):
+            return {"$": "dtype", "v": value.str}
+        if isinstance(value, slice):
+            return {"$": "slice", "v": [enc(value.start), enc(value.stop), enc(value.step)]}
+        if isinstance(value, bytes):
+            return {"$": "bytes", "v": value.hex()}
+        if isinstance(value, np.random.Generator):
+            name = type(value.bit_generator).__name__
+            if name not in BIT_GENERATORS:
+                raise PlainDataError(f"{where}: numpy Generator on {name}")
+            n = self._remember(value)
+            return {"#": n, "$": "generator", "bit": name, "state": enc(value.bit_generator.state, where)}
+        if isinstance(value, np.random.RandomState):
+            n = self._remember(value)
+            return {"#": n, "$": "random_state", "state": enc(value.get_state(legacy=False), where)}
+        if isinstance(value, spaces.Space):
+            return self._space(value, where)
+        if isinstance(value, type):
+            if not (_in_packages(value.__module__, CLASS_PACKAGES) and _referable_class(value)):
+                raise PlainDataError(f"{where}: class {_class_name(value)} cannot be named in plain data")
+            return {"$": "class", "v": _class_name(value)}
+        if isinstance(value, tuple) and hasattr(value, "_fields"):  # NamedTuple
+            cls = type(value)
+            if not (self.objects and _in_packages(cls.__module__, ("sb3_mapf",))):
+                raise PlainDataError(f"{where}: {_class_name(cls)} instance")
+            return {"$": "namedtuple", "class": _class_name(cls), "v": [enc(v, where) for v in value]}
+        if isinstance(value, list):
+            n = self._remember(value)
+            return {"#": n, "$": "list", "v": [enc(v, f"{where}[{i}]") for i, v in enumerate(value)]}
+        if isinstance(value, tuple):
+            return {"$": "tuple", "v": [enc(v, f"{where}[{i}]") for i, v in enumerate(value)]}
+        if isinstance(value, collections.deque):
+            n = self._remember(value)
+            return {"#": n, "$": "deque", "maxlen": value.maxlen, "v": [enc(v, where) for v in value]}
+        if isinstance(value, set | frozenset):
+            kind = "set" if isinstance(value, set) else "frozenset"
+            return {"$": kind, "v": [enc(v, where) for v in value]}
+        if type(value) is dict:
+            n = self._remember(value)
+            items = [[enc(k, where), enc(v, f"{where}.{k}")] for k, v in value.items()]
+            return {"#": n, "$": "dict", "v": items}
+        cls = type(value)
+        if self.objects and _in_packages(cls.__module__, ("sb3_mapf",)) and not isinstance(value, type):
+            n = self._remember(value)
+            getstate = _custom_getstate(cls)
+            if getstate is not None:
+                state = getstate(value)
+            elif hasattr(value, "__dict__"):
+                state = dict(vars(value))
+            else:
+                raise PlainDataError(f"{where}: {_class_name(cls)} has neither __dict__ nor __getstate__")
+            return {"#": n, "$": "object", "class": _class_name(cls), "state": enc(state, where)}
+        raise PlainDataError(
+            f"{where or 'value'}: {cls.__module__}.{cls.__qualname__} cannot be stored as plain data"
+        )
+
+    def _space(self, space: spaces.Space, where: str) -> dict[str, Any]:
+        rng = self(space._np_random, where) if space._np_random is not None else None
+        if type(space) is spaces.Box:
+            args = {"low": self.array(space.low, where), "high": self.array(space.high, where),
+                    "dtype": space.dtype.str}  # fmt: skip
+        elif type(space) is spaces.Discrete:
+            args = {"n": int(space.n), "start": int(space.start)}
+        elif type(space) is spaces.MultiDiscrete:
+            args = {"nvec": self.array(space.nvec, where), "start": self.array(space.start, where)}
+        elif type(space) is spaces.MultiBinary:
+            args = {"n": self(space.n, where)}
+        elif type(space) is spaces.Dict:
+            args = {
+                "keys": list(space.spaces),
+                "spaces": [self._space(s, where) for s in space.spaces.values()],
+            }
+        elif type(space) is spaces.Tuple:
+            args = {"spaces": [self._space(s, where) for s in space.spaces]}
+        else:
+            raise PlainDataError(f"{where}: space {type(space).__name__} cannot be stored as plain data")
+        return {"$": "space", "type": type(space).__name__, "args": args, "rng": rng}
+
+
+def encode(
+    value: Any,
+    inline_arrays: bool = False,
+    objects: bool = False,
+    hook: Callable[[Any], dict | None] | None = None,
+) -> tuple[Any, list[np.ndarray]]:
+    """``value`` as a JSON-serializable tree and the list of arrays it refers to.
+
+    :param inline_arrays: put arrays into the tree as lists (exact for numeric dtypes; for small data)
+    :param objects: allow instances of ``sb3_mapf`` classes (stored attribute by attribute)
+    :param hook: called first on every non-scalar value; a dict it returns is the value's node
+        (a ``{"$": tag, ...}`` that the decoding side's ``hooks[tag]`` rebuilds)
+    :raises PlainDataError: naming the first part that is none of the kinds of the module docstring
+    """
+    encoder = _Encoder(inline_arrays, objects, hook)
+    return encoder(value), encoder.arrays
+
+
+class _Decoder:
+    def __init__(self, arrays: Any, objects: bool, hooks: Hooks | None):
+        self.arrays = arrays
+        self.objects = objects
+        self.hooks = hooks or {}
+        self.memo: dict[int, Any] = {}
+
+    def array(self, node: dict[str, Any]) -> np.ndarray:
+        if "data" in node:
+            dtype = np.dtype(node["dtype"])
+            if dtype.kind not in "biuf":
+                raise PlainDataError(f"array of dtype {dtype}")
+            return np.asarray(node["data"], dtype=dtype).reshape(node["shape"])
+        value = self.arrays[f"a{int(node['i'])}"]
+        if value.dtype.kind not in "biuf":
+            raise PlainDataError(f"array of dtype {value.dtype}")
+        return value
+
+    def _keep(self, node: dict[str, Any], value: Any) -> Any:
+        if "#" in node:
+            self.memo[int(node["#"])] = value
+        return value
+
+    def __call__(self, node: Any) -> Any:  # noqa: C901 - one branch per kind
+        if node is None or isinstance(node, bool | int | float | str):
+            return node
+        if not isinstance(node, dict) or "$" not in node:
+            raise PlainDataError(f"not a node of this codec: {str(node)[:80]}")
+        tag = node["$"]
+        if tag in self.hooks:
+            return self.hooks[tag](node, self)
+        if tag == "ref":
+            return self.memo[int(node["n"])]
+        if tag == "array":
+            return self._keep(node, self.array(node))
+        if tag == "scalar":
+            return self.array(node["v"])[()]
+        if tag == "tensor":
+            return th.from_numpy(np.array(self.array(node["v"])))
+        if tag == "dtype":
+            dtype = np.dtype(str(node["v"]))
+            if dtype.kind not in "biuf":
+                raise PlainDataError(f"dtype {dtype}")
+            return dtype
+        if tag == "slice":
+            return slice(*(self(v) for v in node["v"]))
+        if tag == "bytes":
+            return bytes.fromhex(node["v"])
+        if tag == "generator":
+            if node["bit"] not in BIT_GENERATORS:
+                raise PlainDataError(f"bit generator {node['bit']!r}")
+            rng = self._keep(node, np.random.Generator(getattr(np.random, node["bit"])()))
+            rng.bit_generator.state = self(node["state"])
+            return rng
+        if tag == "random_state":
+            legacy = self._keep(node, np.random.RandomState())  # noqa: NPY002 - restoring a saved one
+            legacy.set_state(self(node["state"]))
+            return legacy
+        if tag == "space":
+            return self._space(node)
+        if tag == "class":
+            cls = resolve_class(node["v"])
+            if not _referable_class(cls):
+                raise PlainDataError(f"class {node['v']!r} cannot be named in plain data")
+            return cls
+        if tag == "list":
+            out: list[Any] = self._keep(node, [])
+            out.extend(self(v) for v in node["v"])
+            return out
+        if tag == "tuple":
+            return tuple(self(v) for v in node["v"])
+        if tag == "deque":
+            dq = self._keep(node, collections.deque(maxlen=node["maxlen"]))
+            dq.extend(self(v) for v in node["v"])
+            return dq
+        if tag in ("set", "frozenset"):
+            return (set if tag == "set" else frozenset)(self(v) for v in node["v"])
+        if tag == "dict":
+            mapping: dict[Any, Any] = self._keep(node, {})
+            for key, value in node["v"]:
+                mapping[self(key)] = self(value)
+            return mapping
+        if tag in ("namedtuple", "object"):
+            if not self.objects:
+                raise PlainDataError(f"an instance of {node['class']!r} where no objects are allowed")
+            cls = resolve_class(node["class"], ("sb3_mapf",))
+            if tag == "namedtuple":
+                if not (issubclass(cls, tuple) and hasattr(cls, "_fields")):
+                    raise PlainDataError(f"{node['class']!r} is not a NamedTuple")
+                return cls._make(self(v) for v in node["v"])
+            obj = self._keep(node, cls.__new__(cls))
+            state = self(node["state"])
+            if getattr(cls, "__setstate__", None) is not None:
+                obj.__setstate__(state)
+            elif isinstance(state, dict):
+                obj.__dict__.update(state)
+            else:
+                raise PlainDataError(f"state of {node['class']!r} is not a dict")
+            return obj
+        raise PlainDataError(f"unknown node kind {tag!r}")
+
+    def _space(self, node: dict[str, Any]) -> spaces.Space:
+        args, kind = node["args"], node["type"]
+        if kind == "Box":
+            space: spaces.Space = spaces.Box(self.array(args["low"]), self.array(args["high"]),
+                                             dtype=np.dtype(args["dtype"]))  # fmt: skip
+        elif kind == "Discrete":
+            space = spaces.Discrete(int(args["n"]), start=int(args["start"]))
+        elif kind == "MultiDiscrete":
+            space = spaces.MultiDiscrete(self.array(args["nvec"]), start=self.array(args["start"]))
+        elif kind == "MultiBinary":
+            space = spaces.MultiBinary(self(args["n"]))
+        elif kind == "Dict":
+            space = spaces.Dict(
+                dict(zip(args["keys"], (self._space(s) for s in args["spaces"]), strict=True))
+            )
+        elif kind == "Tuple":
+            space = spaces.Tuple([self._space(s) for s in args["spaces"]])
+        else:
+            raise PlainDataError(f"unknown space {kind!r}")
+        if node.get("rng") is not None:
+            space._np_random = self(node["rng"])
+        return space
+
+
+def decode(tree: Any, arrays: Any = None, objects: bool = False, hooks: Hooks | None = None) -> Any:
+    """Inverse of :func:`encode`: ``arrays`` maps ``"a<i>"`` to the i-th array (an open ``.npz``).
+
+    :param objects: allow instances of ``sb3_mapf`` classes (off: such a node is an error)
+    :param hooks: tag -> ``hook(node, decode)`` for the caller's own kinds
+    :raises PlainDataError: for a node this codec does not know or does not allow
+    """
+    try:
+        return _Decoder(arrays if arrays is not None else {}, objects, hooks)(tree)
+    except (KeyError, TypeError, IndexError) as exc:
+        raise PlainDataError(f"malformed plain data ({type(exc).__name__}: {exc})") from None
+
+
+def write_npz(file: BinaryIO, tree: Any, arrays: list[np.ndarray]) -> None:
+    """Write a tree and its arrays as one uncompressed ``.npz`` into an open binary file."""
+    members = {f"a{i}": a for i, a in enumerate(arrays)}
+    members[TREE] = np.frombuffer(json.dumps(tree).encode(), dtype=np.uint8)
+    np.savez(file, **members)  # type: ignore[arg-type]
+
+
+def read_npz(file: Any) -> tuple[Any, Any]:
+    """The tree and the (lazily read) arrays of a file written by :func:`write_npz`; never unpickles.
+
+    :raises PlainDataError: for a file that is not such an ``.npz`` (or holds object arrays)
+    """
+    try:
+        archive = np.load(file, allow_pickle=False)
+    except (ValueError, OSError, EOFError) as exc:
+        raise PlainDataError(f"not a plain-data .npz file ({exc})") from None
+    if not hasattr(archive, "files") or TREE not in archive.files:
+        raise PlainDataError("not a plain-data .npz file (no tree)")
+    try:
+        tree = json.loads(bytes(archive[TREE]).decode())
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise PlainDataError(f"unreadable tree ({exc})") from None
+    return tree, _Arrays(archive)
+
+
+class _Arrays:
+    """Reads ``.npz`` members on demand, turning numpy's object-array refusal into :class:`PlainDataError`."""
+
+    def __init__(self, archive: Any) -> None:
+        self.archive = archive
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        try:
+            return self.archive[key]
+        except ValueError as exc:  # "Object arrays cannot be loaded when allow_pickle=False"
+            raise PlainDataError(f"member {key}: {exc}") from None
+        except KeyError:
+            raise PlainDataError(f"member {key} is missing") from None
