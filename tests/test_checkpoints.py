@@ -21,15 +21,14 @@ from sb3_mapf.training.checkpoints import (
     MANIFEST,
     CheckpointError,
     TrainingInterrupted,
-    atomic_write,
     latest_checkpoint,
     list_checkpoints,
     load_checkpoint,
-    mark_last_transitions_truncated,
     prune_checkpoints,
     save_checkpoint,
     verify_checkpoint,
 )
+from sb3_mapf.training.atomic import atomic_write
 from sb3_mapf.training.train import train
 
 th.set_num_threads(1)  # 2 shared cores: oversubscribed threads make torch ~10x slower here
@@ -110,7 +109,7 @@ def test_latest_checkpoint_skips_incomplete_truncated_and_corrupted(tmp_path):
 
     with pytest.raises(CheckpointError, match="incomplete checkpoint"):
         verify_checkpoint(saved[400].path)
-    with pytest.raises(CheckpointError, match=r"replay_buffer.pkl: corrupted \(\d+ bytes"):
+    with pytest.raises(CheckpointError, match=r"replay_buffer.npz: corrupted \(\d+ bytes"):
         verify_checkpoint(saved[300].path)
     with pytest.raises(CheckpointError, match="model.zip: corrupted"):
         verify_checkpoint(saved[200].path)
@@ -176,7 +175,7 @@ def test_wrong_algorithm_or_team_size_is_a_clear_error(tmp_path):
 # --------------------------------------------------------------------------- the fallback
 
 
-def test_mark_last_transitions_truncated_keeps_the_true_next_observation():
+def test_truncate_last_trajectory_keeps_the_true_next_observation():
     from gymnasium import spaces
 
     buf = JointReplayBuffer(
@@ -188,7 +187,7 @@ def test_mark_last_transitions_truncated_keeps_the_true_next_observation():
     obs1 = obs0 + 100
     # copy 0's episode ends at this step (a true termination), copy 1 is mid-episode
     buf.add(obs0, obs1, np.zeros((4, 3)), np.ones(4), np.array([1, 1, 0, 0]), infos)
-    mark_last_transitions_truncated(buf)
+    buf.truncate_last_trajectory()
     np.testing.assert_array_equal(buf.dones[0], [[1, 1], [1, 1]])
     np.testing.assert_array_equal(buf.timeouts[0], [[0, 0], [1, 1]])  # only the open episode is a time-out
     # the next add overwrites row 1 (copy 1's next observation); the stashed one survives

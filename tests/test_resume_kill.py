@@ -7,7 +7,6 @@ from __future__ import annotations
 import csv
 import json
 import os
-import pickle
 import random
 import signal
 import subprocess
@@ -18,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from sb3_mapf.maddpg.buffers import JointReplayBuffer
 from sb3_mapf.training.checkpoints import PAUSE_ENV, latest_checkpoint, list_checkpoints
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -81,8 +81,7 @@ def _kill(proc: subprocess.Popen, signum: int = signal.SIGKILL) -> int:
 
 
 def _buffer(checkpoint) -> object:
-    with checkpoint.buffer_path.open("rb") as fh:
-        return pickle.load(fh)
+    return JointReplayBuffer.load(checkpoint.buffer_path, device="cpu")
 
 
 def _snapshot(ckpt_dir: Path) -> tuple[int, object]:
@@ -104,7 +103,7 @@ def test_killed_and_resumed_training_finishes_with_every_step(tmp_path):
     assert _kill(proc) == -signal.SIGKILL
     step_800 = ckpts / "step_000000000800"
     assert (step_800 / "model.zip").is_file() and not (step_800 / "manifest.json").exists()
-    assert list(step_800.glob(".replay_buffer.pkl.tmp-*")), "the kill should land inside the buffer write"
+    assert list(step_800.glob(".replay_buffer.npz.tmp-*")), "the kill should land inside the buffer write"
     assert _good_steps(ckpts) == [400]
 
     # 2. resume; SIGKILL after all files of a checkpoint are in place but before its manifest

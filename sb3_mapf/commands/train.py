@@ -23,8 +23,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=Path,
         default=None,
         metavar="RUN_DIR",
-        help="continue the run in RUN_DIR from its newest good checkpoint, with its saved config.yaml "
-        "(--set still applies, e.g. to raise train.total_timesteps); Ctrl-C/SIGTERM save a checkpoint",
+        help="continue the run in RUN_DIR from its newest good checkpoint, with its saved config.yaml; "
+        "--set may change only train.total_timesteps, train.checkpoint_freq, logging, threads/device, "
+        "algo.learning_rate and the eval/render sections (anything else is refused, naming the key); "
+        "Ctrl-C/SIGTERM save a checkpoint",
+    )
+    parser.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="train afresh into a run directory that holds a previous run, deleting that run's "
+        "checkpoints, model and logs first (without it such a directory is refused)",
+    )
+    parser.add_argument(
+        "--trust-pickle",
+        action="store_true",
+        help="with --resume: also load a checkpoint of an older version, whose state.pkl and "
+        "replay_buffer.pkl are pickles; unpickling runs whatever code the files hold, so only for "
+        "checkpoints you wrote yourself (checkpoints of this version hold no code and need no flag)",
     )
 
 
@@ -44,12 +59,21 @@ def run(args: argparse.Namespace) -> int:
         config.eval.enabled = False
         config.render.enabled = False
     run_dir = args.run_dir or Path("runs") / config.name
+    if args.overwrite and resume is not None:
+        return fail("--overwrite starts a new run, --resume continues one: choose one")
     from sb3_mapf.training.checkpoints import CheckpointError, TrainingInterrupted
+    from sb3_mapf.training.run_dir import RunDirError
     from sb3_mapf.training.train import run_experiment
 
     try:
-        out = run_experiment(config, run_dir, resume=resume is not None)
-    except CheckpointError as exc:
+        out = run_experiment(
+            config,
+            run_dir,
+            resume=resume is not None,
+            overwrite=args.overwrite,
+            trust_pickle=args.trust_pickle,
+        )
+    except (CheckpointError, RunDirError, ConfigError) as exc:
         return fail(str(exc))
     except TrainingInterrupted as exc:
         where = f"checkpoint {exc.checkpoint.path} saved" if exc.checkpoint is not None else "stopped at once"

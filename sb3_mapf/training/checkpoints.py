@@ -3,16 +3,24 @@
 A checkpoint at ``model.num_timesteps = T`` is a directory ``checkpoints/step_<T, 12 digits>/``::
 
     model.zip           the SB3 model: policy, target networks, both optimizers, counters, _last_obs
-    replay_buffer.pkl   the joint replay buffer (model.save_replay_buffer)
-    state.pkl           RNG states, the env copies' states, VecMonitor counters, callback states
+                        (with its plain description: loads without unpickling, see maddpg.model_file)
+    replay_buffer.npz   the joint replay buffer (model.save_replay_buffer: arrays and settings)
+    state.npz           RNG states, the env copies' states, VecMonitor counters, callback states
+                        (sb3_mapf.training.resume_state, plain data)
     manifest.json       written last: size and SHA-256 of the three files; marks the checkpoint complete
 
-**Atomic.** Every file is written to a temporary file in the same directory, flushed with
-``fsync`` and moved into place with ``os.replace`` (then the directory is ``fsync``-ed), and the
-manifest is the last file written. A kill at any moment therefore leaves either a complete
-checkpoint or a directory without a valid manifest, which :func:`latest_checkpoint` skips (it also
-re-hashes the files, so a checkpoint corrupted later on disk is skipped too). The ``keep_last``
-newest good checkpoints are kept; older ones lose their manifest first, then their files.
+**No code in the files.** None of the four is a pickle, so resuming from a checkpoint someone else
+wrote runs none of their code. Checkpoints of format 1 (older versions) hold ``state.pkl`` and
+``replay_buffer.pkl``; they load only with ``trust_pickle=True`` (``sb3-mapf train --resume RUN_DIR
+--trust-pickle``), because unpickling runs whatever the file says. The SHA-256 in the manifest
+detects files damaged on disk, not files replaced on purpose.
+
+**Atomic.** Every file is written with :func:`~sb3_mapf.training.atomic.atomic_write` (temporary
+file, ``fsync``, ``os.replace``, directory ``fsync``) and the manifest is the last file written. A
+kill at any moment therefore leaves either a complete checkpoint or a directory without a valid
+manifest, which :func:`latest_checkpoint` skips (it also re-hashes the files, so a checkpoint
+corrupted later on disk is skipped too). The ``keep_last`` newest good checkpoints are kept; older
+ones lose their manifest first, then their files.
 
 **When.** :class:`CheckpointCallback` saves at the *start of a rollout* (and at the end of
 training), the one point of SB3's loop where the env, ``_last_obs``, the buffer and the networks
@@ -27,20 +35,16 @@ resumed run ends with the same parameters as an uninterrupted one):
 * model parameters, target networks, Adam states, ``num_timesteps``, ``_n_updates``,
   ``_episode_num``, the episode-statistics window, ``_last_obs`` (SB3's own ``save``);
 * the replay buffer, including its write position and time-out bookkeeping;
-* the global RNGs of ``random``, ``numpy`` and ``torch`` (CPU and CUDA) and the spaces' RNGs;
-* every env copy mid-episode: the PettingZoo env's whole state (positions, targets, counters, its
-  episode RNG, a pending curriculum change) is pickled through the vec env's ``get_attr`` /
-  ``set_attr`` channel, also with ``num_cpus > 1``; VecMonitor's running returns and lengths;
+* the global RNGs and the spaces' RNGs, every env copy mid-episode, VecMonitor's running returns
+  and lengths (:mod:`sb3_mapf.training.resume_state`);
 * the state of stateful callbacks (the curriculum's episode count).
 
 **What is not:** an SB3 ``ActionNoise`` is reset by every ``learn`` call (Gaussian noise has no
 state; Ornstein-Uhlenbeck noise restarts); wall-clock values (``time/fps``, the Monitor's ``t``);
-the logger's values recorded since the last dump. If an env cannot be pickled (a ``human`` render
-window, a custom env holding a handle), the checkpoint stores no env state: on resume the envs
-start new episodes and the replay buffer's last transitions are marked as time-outs (bootstrapped
-from their stored next observation), which is correct for learning but not bit-exact.
-
-``state.pkl`` and ``replay_buffer.pkl`` are pickles: load checkpoints you wrote yourself only.
+the logger's values recorded since the last dump. If an env's state is not plain data (a ``human``
+render window, a custom env holding a handle), the checkpoint stores no env state: on resume the
+envs start new episodes and the replay buffer's open episodes end as time-outs (bootstrapped from
+their stored next observation), which is correct for learning but not bit-exact.
 
 Test hook: ``SB3_MAPF_CHECKPOINT_PAUSE=<phase>:<seconds>[:<min T>]`` makes the writer print
 ``CHECKPOINT_PAUSE <phase> <T>`` to stderr and sleep at ``phase`` (``model``, ``replay_buffer``,
@@ -51,12 +55,10 @@ the process there deterministically.
 
 from __future__ import annotations
 
-import hashlib
 import io
 import json
 import os
 import pickle
-import random
 import shutil
 import signal
 import sys
@@ -66,38 +68,50 @@ import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import Any
 
-import numpy as np
 import torch as th
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor
+from stable_baselines3.common.vec_env import VecEnv
+
+from sb3_mapf.maddpg.model_file import TRUST_HINT
+from sb3_mapf.plain_data import PlainDataError
+from sb3_mapf.training.atomic import TMP_GLOB, atomic_write, file_digest, fsync_dir
+from sb3_mapf.training.resume_state import (
+    EnvStateMismatch,
+    capture_env_state,
+    capture_rng_state,
+    read_state,
+    restore_env_state,
+    restore_rng_state,
+    write_state,
+)
 
 __all__ = [
     "Checkpoint",
     "CheckpointCallback",
     "CheckpointError",
     "TrainingInterrupted",
-    "atomic_write",
-    "capture_env_state",
-    "capture_rng_state",
     "latest_checkpoint",
     "list_checkpoints",
     "load_checkpoint",
     "prune_checkpoints",
     "resume_model",
-    "restore_env_state",
-    "restore_rng_state",
     "save_checkpoint",
     "verify_checkpoint",
 ]
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 MANIFEST = "manifest.json"
 MODEL_FILE = "model.zip"
-BUFFER_FILE = "replay_buffer.pkl"
-STATE_FILE = "state.pkl"
+BUFFER_FILE = "replay_buffer.npz"
+STATE_FILE = "state.npz"
+#: The files of each checkpoint format this version reads (1: pickles, read only when trusted).
+FORMAT_FILES = {
+    1: {"model": MODEL_FILE, "buffer": "replay_buffer.pkl", "state": "state.pkl"},
+    2: {"model": MODEL_FILE, "buffer": BUFFER_FILE, "state": STATE_FILE},
+}
 PAUSE_ENV = "SB3_MAPF_CHECKPOINT_PAUSE"
 _PREFIX = "step_"
 
@@ -134,38 +148,54 @@ class Checkpoint:
     manifest: dict[str, Any] = field(repr=False)
 
     @property
+    def format(self) -> int:
+        return int(self.manifest["format"])
+
+    @property
     def model_path(self) -> Path:
-        return self.path / MODEL_FILE
+        return self.path / FORMAT_FILES[self.format]["model"]
 
     @property
     def buffer_path(self) -> Path:
-        return self.path / BUFFER_FILE
+        return self.path / FORMAT_FILES[self.format]["buffer"]
 
     @property
     def state_path(self) -> Path:
-        return self.path / STATE_FILE
+        return self.path / FORMAT_FILES[self.format]["state"]
 
-    def load_state(self) -> dict[str, Any]:
-        """The content of ``state.pkl`` (RNGs, env states, callback states)."""
-        with self.state_path.open("rb") as fh:
-            return pickle.load(fh)
+    @property
+    def needs_pickle(self) -> bool:
+        """Written by an older version as pickles (loading them can run code)."""
+        return self.format == 1
+
+    def load_state(self, trust_pickle: bool = False) -> dict[str, Any]:
+        """The saved RNG, env and callback states.
+
+        :param trust_pickle: allow a format-1 ``state.pkl`` to be unpickled
+        :raises CheckpointError: an unreadable state file, or a pickle without ``trust_pickle``
+        """
+        if self.needs_pickle:
+            self._refuse_pickle(trust_pickle)
+            with self.state_path.open("rb") as fh:
+                state = pickle.load(fh)  # only with trust_pickle, see _refuse_pickle
+            if state.get("env") is not None:  # format 1 pickled each env copy's __dict__ on its own
+                state["env"]["copies"] = [pickle.loads(blob) for blob in state["env"]["copies"]]
+            return state
+        try:
+            return read_state(self.state_path)
+        except PlainDataError as exc:
+            raise CheckpointError(f"{self.state_path}: unreadable state ({exc})") from None
+
+    def _refuse_pickle(self, trust_pickle: bool) -> None:
+        if not trust_pickle:
+            files = FORMAT_FILES[self.format]
+            raise CheckpointError(
+                f"{self.path}: an older checkpoint whose {files['state']} and {files['buffer']} are pickles; "
+                f"{TRUST_HINT}"
+            )
 
 
-# --------------------------------------------------------------------------- atomic files
-
-
-def _fsync_dir(path: Path) -> None:
-    # makes the rename itself durable; not every platform can open a directory
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
+# --------------------------------------------------------------------------- finding checkpoints
 
 
 def _pause(phase: str, num_timesteps: int) -> None:
@@ -177,50 +207,6 @@ def _pause(phase: str, num_timesteps: int) -> None:
     if want == phase and num_timesteps >= int(min_step or 0):
         print(f"CHECKPOINT_PAUSE {phase} {num_timesteps}", file=sys.stderr, flush=True)
         time.sleep(float(seconds or 60))
-
-
-def atomic_write(
-    path: str | Path, write: Callable[[BinaryIO], None], pause: Callable[[], None] | None = None
-) -> None:
-    """Write a file so that ``path`` holds either its old content or the complete new one, never a part.
-
-    :param path: the destination
-    :param write: called with a binary file open on a temporary file in the same directory
-        (same file system, so the final ``os.replace`` is atomic); it may close the file
-    :param pause: called after the data is durable and before the rename (the test hook)
-    """
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
-        with tmp.open("wb") as fh:
-            write(fh)
-        # ``write`` may have closed the file (SB3's zip writer does): fsync through a new descriptor
-        fd = os.open(tmp, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-        if pause is not None:
-            pause()
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    _fsync_dir(path.parent)
-
-
-def file_digest(path: str | Path) -> tuple[int, str]:
-    """Size in bytes and SHA-256 hex digest of a file."""
-    digest = hashlib.sha256()
-    size = 0
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            digest.update(block)
-            size += len(block)
-    return size, digest.hexdigest()
-
-
-# --------------------------------------------------------------------------- finding checkpoints
 
 
 def checkpoint_dir(directory: str | Path, num_timesteps: int) -> Path:
@@ -257,11 +243,11 @@ def verify_checkpoint(path: str | Path) -> Checkpoint:
         num_timesteps = int(manifest["num_timesteps"])
     except (ValueError, KeyError, TypeError) as exc:
         raise CheckpointError(f"{manifest_path}: unreadable manifest ({exc})") from None
-    if manifest.get("format") != FORMAT_VERSION:
+    if manifest.get("format") not in FORMAT_FILES:
         raise CheckpointError(
-            f"{manifest_path}: format {manifest.get('format')!r}, this version reads {FORMAT_VERSION}"
+            f"{manifest_path}: format {manifest.get('format')!r}, this version reads {sorted(FORMAT_FILES)}"
         )
-    for name in (MODEL_FILE, BUFFER_FILE, STATE_FILE):
+    for name in FORMAT_FILES[manifest["format"]].values():
         if name not in files:
             raise CheckpointError(f"{manifest_path}: lists no {name}")
         file_path = path / name
@@ -311,139 +297,10 @@ def prune_checkpoints(directory: str | Path, keep_last: int) -> list[Path]:
         if oldest_kept is None or step >= oldest_kept:
             continue
         (path / MANIFEST).unlink(missing_ok=True)
-        _fsync_dir(path)
+        fsync_dir(path)
         shutil.rmtree(path, ignore_errors=True)
         removed.append(path)
     return removed
-
-
-# --------------------------------------------------------------------------- RNG and env state
-
-
-def capture_rng_state(model: BaseAlgorithm | None = None) -> dict[str, Any]:
-    """States of the global RNGs of ``random``, ``numpy``, ``torch`` (+ CUDA) and of the model's spaces."""
-    state: dict[str, Any] = {
-        "python": random.getstate(),
-        "numpy": np.random.get_state(),  # noqa: NPY002 - SB3 and our algorithms draw from the global RNG
-        "torch": th.get_rng_state(),
-    }
-    if th.cuda.is_available():
-        state["torch_cuda"] = th.cuda.get_rng_state_all()
-    if model is not None:
-        for name in ("action_space", "observation_space"):
-            space = getattr(model, name, None)
-            rng = getattr(space, "_np_random", None)
-            if rng is not None:
-                state[name] = rng.bit_generator.state
-    return state
-
-
-def restore_rng_state(state: dict[str, Any], model: BaseAlgorithm | None = None) -> None:
-    """Inverse of :func:`capture_rng_state`."""
-    random.setstate(state["python"])
-    np.random.set_state(state["numpy"])  # noqa: NPY002
-    th.set_rng_state(state["torch"])
-    if "torch_cuda" in state and th.cuda.is_available():
-        th.cuda.set_rng_state_all(state["torch_cuda"])
-    if model is not None:
-        for name in ("action_space", "observation_space"):
-            space = getattr(model, name, None)
-            if name in state and space is not None:
-                space.seed(0)  # creates the generator, whose state is then replaced
-                space._np_random.bit_generator.state = state[name]
-
-
-def _unwrap(venv: VecEnv, cls: type) -> Any:
-    env: Any = venv
-    while True:
-        if isinstance(env, cls):
-            return env
-        if not isinstance(env, VecEnvWrapper):
-            return None
-        env = env.venv
-
-
-def _copy_slots(venv: VecEnv) -> list[int] | None:
-    """The first slot of every env copy (one PettingZoo env per copy), or ``None`` for other vec envs."""
-    try:
-        n_agents = int(venv.n_agents)  # VecEnvWrapper.__getattr__ looks through the wrappers
-    except (AttributeError, TypeError):
-        return None
-    return list(range(0, venv.num_envs, n_agents))
-
-
-def capture_env_state(venv: VecEnv) -> dict[str, Any] | None:
-    """Pickled state of every env copy (the PettingZoo env's ``__dict__``) and VecMonitor's counters.
-
-    :return: ``None`` when a copy's state cannot be read or pickled (resume then starts new episodes)
-    """
-    slots = _copy_slots(venv)
-    if slots is None:
-        return None
-    try:
-        states = [
-            pickle.dumps(d, protocol=pickle.HIGHEST_PROTOCOL)
-            for d in venv.get_attr("__dict__", indices=slots)
-        ]
-    except Exception as exc:  # noqa: BLE001 - any env that cannot be pickled falls back to new episodes
-        warnings.warn(
-            f"the env state cannot be saved ({type(exc).__name__}: {exc}); a resumed run starts new episodes",
-            stacklevel=3,
-        )
-        return None
-    out: dict[str, Any] = {"slots": slots, "copies": states}
-    monitor = _unwrap(venv, VecMonitor)
-    if monitor is not None:
-        out["monitor"] = {
-            "episode_returns": monitor.episode_returns.copy(),
-            "episode_lengths": monitor.episode_lengths.copy(),
-            "episode_count": monitor.episode_count,
-        }
-    return out
-
-
-def restore_env_state(venv: VecEnv, state: dict[str, Any] | None) -> bool:
-    """Put the env copies back into the saved state. ``False`` (nothing changed) when there is none.
-
-    :raises CheckpointError: when the vec env has a different number of copies than the saved one
-    """
-    if state is None:
-        return False
-    slots = _copy_slots(venv)
-    if slots != state["slots"]:
-        raise CheckpointError(
-            f"the checkpoint holds {len(state['slots'])} env copies at slots {state['slots']}, the env has "
-            f"{len(slots or [])}; resume with the run's own config (train.n_envs, env.n_agents)"
-        )
-    for slot, blob in zip(slots, state["copies"], strict=True):
-        venv.set_attr("__dict__", pickle.loads(blob), indices=[slot])
-    monitor = _unwrap(venv, VecMonitor)
-    if monitor is not None and "monitor" in state:
-        monitor.episode_returns = state["monitor"]["episode_returns"].copy()
-        monitor.episode_lengths = state["monitor"]["episode_lengths"].copy()
-        monitor.episode_count = state["monitor"]["episode_count"]
-    return True
-
-
-def mark_last_transitions_truncated(buffer: Any) -> None:
-    """Mark the newest row of a :class:`~sb3_mapf.maddpg.buffers.JointReplayBuffer` as time-outs.
-
-    Used when the envs restart their episodes on resume: the interrupted episodes end there, and
-    their last next observation (stored in the following row with ``optimize_memory_usage``, which
-    the first new step overwrites) is kept aside as the buffer does for real episode ends.
-    """
-    if not (buffer.full or buffer.pos > 0) or not hasattr(buffer, "final_observations"):
-        return
-    last = (buffer.pos - 1) % buffer.buffer_size
-    if buffer.optimize_memory_usage:
-        for copy in range(buffer.n_copies):
-            if not buffer.dones[last, copy].any():
-                buffer.final_observations[(last, copy)] = [
-                    p[buffer.pos, copy].copy() for p in buffer.observations
-                ]
-    open_rows = buffer.dones[last] == 0
-    buffer.timeouts[last][open_rows] = 1.0
-    buffer.dones[last][open_rows] = 1.0
 
 
 # --------------------------------------------------------------------------- save / load
@@ -467,9 +324,9 @@ def save_checkpoint(
     path = checkpoint_dir(directory, num_timesteps)
     path.mkdir(parents=True, exist_ok=True)
     (path / MANIFEST).unlink(missing_ok=True)  # re-saving a step: invalid until rewritten
-    for stale in path.glob(".*.tmp-*"):  # left by a writer that was killed
+    for stale in path.glob(TMP_GLOB):  # left by a writer that was killed
         stale.unlink(missing_ok=True)
-    _fsync_dir(Path(directory))
+    fsync_dir(Path(directory))
 
     def pause(phase: str) -> Callable[[], None]:
         return lambda: _pause(phase, num_timesteps)
@@ -482,11 +339,9 @@ def save_checkpoint(
     }
     atomic_write(path / MODEL_FILE, model.save, pause("model"))
     atomic_write(path / BUFFER_FILE, model.save_replay_buffer, pause("replay_buffer"))
-    atomic_write(
-        path / STATE_FILE, lambda fh: pickle.dump(state, fh, protocol=pickle.HIGHEST_PROTOCOL), pause("state")
-    )
+    atomic_write(path / STATE_FILE, lambda fh: write_state(fh, state), pause("state"))
     files = {}
-    for name in (MODEL_FILE, BUFFER_FILE, STATE_FILE):
+    for name in FORMAT_FILES[FORMAT_VERSION].values():
         size, digest = file_digest(path / name)
         files[name] = {"size": size, "sha256": digest}
     _pause("manifest", num_timesteps)
@@ -536,7 +391,11 @@ class Restored:
 
 
 def load_checkpoint(
-    checkpoint: Checkpoint, cls: type[BaseAlgorithm], env: VecEnv, device: str | th.device = "auto"
+    checkpoint: Checkpoint,
+    cls: type[BaseAlgorithm],
+    env: VecEnv,
+    device: str | th.device = "auto",
+    trust_pickle: bool = False,
 ) -> Restored:
     """Load a checkpoint onto a freshly built training env of the same run.
 
@@ -544,33 +403,51 @@ def load_checkpoint(
     :param cls: the algorithm class (``MADDPG``, ``MATD3``)
     :param env: a vec env built as the run's config says (same copies and agents)
     :param device: torch device
-    :raises CheckpointError: when the files do not fit ``cls`` or ``env``
+    :param trust_pickle: allow a format-1 checkpoint's pickles (and a model file that needs
+        unpickling) to be loaded; unpickling runs whatever code the files hold
+    :raises CheckpointError: when the files do not fit ``cls`` or ``env``, cannot be read, or need
+        unpickling without ``trust_pickle``
     """
-    state = checkpoint.load_state()
+    state = checkpoint.load_state(trust_pickle)
     exact_env = state["env"] is not None
     try:
-        model = cls.load(checkpoint.model_path, env=env, device=device, force_reset=not exact_env)
+        model = cls.load(
+            checkpoint.model_path,
+            env=env,
+            device=device,
+            force_reset=not exact_env,
+            trust_pickle=trust_pickle,
+        )
     except (ValueError, KeyError, TypeError, RuntimeError) as exc:
         raise CheckpointError(
             f"{checkpoint.model_path}: cannot load as {cls.__name__} on this env ({exc})"
         ) from exc
-    model.load_replay_buffer(checkpoint.buffer_path)
+    try:
+        model.load_replay_buffer(checkpoint.buffer_path, trust_pickle=trust_pickle)
+    except ValueError as exc:
+        raise CheckpointError(f"{checkpoint.buffer_path}: cannot load the replay buffer ({exc})") from exc
     if exact_env:
-        restore_env_state(env, state["env"])
+        try:
+            restore_env_state(env, state["env"])
+        except EnvStateMismatch as exc:
+            raise CheckpointError(f"{checkpoint.path}: {exc}") from None
     else:
-        mark_last_transitions_truncated(model.replay_buffer)
+        model.replay_buffer.truncate_last_trajectory()
         if model.seed is not None:  # new episodes, not a replay of the run's first ones
             env.seed(int(model.seed) + checkpoint.num_timesteps)
     return Restored(model, checkpoint, state, exact_env)
 
 
-def resume_model(config: Any, run_dir: str | Path, env: VecEnv, cls: type[BaseAlgorithm]) -> Restored:
+def resume_model(
+    config: Any, run_dir: str | Path, env: VecEnv, cls: type[BaseAlgorithm], trust_pickle: bool = False
+) -> Restored:
     """The model of a run, restored from the newest good checkpoint in ``run_dir/checkpoints``.
 
     :param config: the run's :class:`~sb3_mapf.config.ExperimentConfig`
     :param run_dir: the run directory
     :param env: the training env built from ``config``
     :param cls: the config's algorithm class
+    :param trust_pickle: see :func:`load_checkpoint`
     :raises CheckpointError: when there is no good checkpoint or it was written by another algorithm
     """
     directory = Path(run_dir) / "checkpoints"
@@ -584,7 +461,7 @@ def resume_model(config: Any, run_dir: str | Path, env: VecEnv, cls: type[BaseAl
     saved_algo = checkpoint.manifest.get("algorithm")
     if saved_algo is not None and saved_algo != cls.__name__:
         raise CheckpointError(f"{checkpoint.path} holds a {saved_algo} model, the config says {cls.__name__}")
-    restored = load_checkpoint(checkpoint, cls, env, device=config.algo.device)
+    restored = load_checkpoint(checkpoint, cls, env, device=config.algo.device, trust_pickle=trust_pickle)
     progress = Path(run_dir) / "progress.csv"
     restored.old_progress = progress.read_text() if progress.is_file() else None
     if config.train.verbose:

@@ -9,6 +9,7 @@ A run directory holds::
     config.yaml            the resolved config (load_config reads it back)
     progress.csv           the SB3 logger's metrics (plots: sb3-mapf plot RUN_DIR)
     events.out.tfevents.*  the same for tensorboard
+    .lock                  held while a process trains or evaluates here (one run per directory)
     checkpoints/           crash-safe checkpoints step_<T>/ (model, buffer, RNG/env/curriculum state,
                            manifest); train(..., resume=True) continues from the newest good one
     model.zip              the final model
@@ -28,9 +29,11 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.logger import configure
 
-from sb3_mapf.config import AlgoConfig, ExperimentConfig, save_config
+from sb3_mapf.config import AlgoConfig, ExperimentConfig, load_config, save_config
 from sb3_mapf.training.checkpoints import CheckpointCallback, resume_model
 from sb3_mapf.training.curriculum import CurriculumCallback, CurriculumSchedule
+from sb3_mapf.training.resume_config import apply_resume_settings, check_resume_config
+from sb3_mapf.training.run_dir import hold_run_dir
 
 __all__ = ["algo_kwargs", "build_model", "make_training_env", "run_experiment", "train"]
 
@@ -120,60 +123,80 @@ def train(
     run_dir: str | Path,
     callbacks: list[BaseCallback] | None = None,
     resume: bool = False,
+    overwrite: bool = False,
+    trust_pickle: bool = False,
 ) -> BaseAlgorithm:
     """Train as the config says and write the run directory (see the module docstring).
+
+    The run directory is locked while training (:mod:`sb3_mapf.training.run_dir`).
 
     :param config: the validated experiment config
     :param run_dir: the run directory (created)
     :param callbacks: extra SB3 callbacks (e.g. the tuner's pruning eval callback), run after ours
     :param resume: continue from the newest good checkpoint in ``run_dir/checkpoints`` (see
-        :mod:`sb3_mapf.training.checkpoints`) instead of starting a new model
+        :mod:`sb3_mapf.training.checkpoints`) instead of starting a new model; ``config`` may differ
+        from the saved one only in :data:`~sb3_mapf.training.resume_config.RESUMABLE` settings
+    :param overwrite: a fresh run deletes a previous run's files in ``run_dir`` first (without it, a
+        directory holding a run is refused)
+    :param trust_pickle: let ``resume`` load a checkpoint of an older version, whose state and buffer
+        are pickles (unpickling runs whatever code the files hold: only for checkpoints you wrote)
     :return: the trained model (its env is closed)
+    :raises RunDirError: the directory is locked by another training, or holds a run (fresh run)
+    :raises ConfigError: ``resume`` with a setting changed that a resumed run cannot apply
     """
     run_dir = Path(run_dir)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    save_config(config, run_dir / "config.yaml")
-    threads = th.get_num_threads()
-    if config.train.torch_threads is not None:
-        th.set_num_threads(config.train.torch_threads)
-    venv = make_training_env(config)
-    try:
-        restored = resume_model(config, run_dir, venv, algorithm_class(config.algo.name)) if resume else None
-        model = restored.model if restored is not None else build_model(config, venv)
-        model.set_logger(configure(str(run_dir), list(config.train.loggers)))
-        if restored is not None:
-            restored.continue_log(model.logger)
-        ours: list[BaseCallback] = []
-        curriculum = None
-        if config.curriculum.enabled:
-            curriculum = CurriculumCallback(config.curriculum, verbose=config.train.verbose)
-            ours.append(curriculum)
-        stateful = {"curriculum": curriculum} if curriculum is not None else {}
-        if restored is not None:
-            restored.restore_callbacks(stateful)
-        # always present: with checkpoint_freq = 0 it only saves on SIGINT/SIGTERM
-        checkpoints = CheckpointCallback(
-            config.train.checkpoint_freq, run_dir / "checkpoints", stateful, resume=restored
-        )
-        ours.append(checkpoints)
-        start = time.perf_counter()
-        model.learn(
-            total_timesteps=max(config.train.total_timesteps - model.num_timesteps, 0),
-            callback=CallbackList(ours + list(callbacks or [])),
-            log_interval=config.train.log_interval,
-            progress_bar=config.train.progress_bar,
-            reset_num_timesteps=restored is None,
-        )
-        wall = time.perf_counter() - start
-        model.save(run_dir / "model.zip")
-        info = {"num_timesteps": int(model.num_timesteps), "wall_time_s": round(wall, 2)}
-        if curriculum is not None:
-            (run_dir / "curriculum.json").write_text(json.dumps(curriculum.state_dict()))
-            info["curriculum"] = curriculum.state_dict()
-        (run_dir / "train_info.json").write_text(json.dumps(info, indent=1))
-    finally:
-        venv.close()
-        th.set_num_threads(threads)
+    with hold_run_dir(run_dir, resume=resume, overwrite=overwrite, extra=(config.render.out,)):
+        saved_config = run_dir / "config.yaml"
+        if resume and saved_config.is_file():
+            check_resume_config(load_config(saved_config), config)
+        if not resume:
+            save_config(config, saved_config)
+        threads = th.get_num_threads()
+        if config.train.torch_threads is not None:
+            th.set_num_threads(config.train.torch_threads)
+        venv = make_training_env(config)
+        try:
+            restored = None
+            if resume:
+                cls = algorithm_class(config.algo.name)
+                restored = resume_model(config, run_dir, venv, cls, trust_pickle=trust_pickle)
+                apply_resume_settings(restored.model, config)
+                save_config(config, saved_config)  # now it describes the run (the applied changes)
+            model = restored.model if restored is not None else build_model(config, venv)
+            model.set_logger(configure(str(run_dir), list(config.train.loggers)))
+            if restored is not None:
+                restored.continue_log(model.logger)
+            ours: list[BaseCallback] = []
+            curriculum = None
+            if config.curriculum.enabled:
+                curriculum = CurriculumCallback(config.curriculum, verbose=config.train.verbose)
+                ours.append(curriculum)
+            stateful = {"curriculum": curriculum} if curriculum is not None else {}
+            if restored is not None:
+                restored.restore_callbacks(stateful)
+            # always present: with checkpoint_freq = 0 it only saves on SIGINT/SIGTERM
+            checkpoints = CheckpointCallback(
+                config.train.checkpoint_freq, run_dir / "checkpoints", stateful, resume=restored
+            )
+            ours.append(checkpoints)
+            start = time.perf_counter()
+            model.learn(
+                total_timesteps=max(config.train.total_timesteps - model.num_timesteps, 0),
+                callback=CallbackList(ours + list(callbacks or [])),
+                log_interval=config.train.log_interval,
+                progress_bar=config.train.progress_bar,
+                reset_num_timesteps=restored is None,
+            )
+            wall = time.perf_counter() - start
+            model.save(run_dir / "model.zip")
+            info = {"num_timesteps": int(model.num_timesteps), "wall_time_s": round(wall, 2)}
+            if curriculum is not None:
+                (run_dir / "curriculum.json").write_text(json.dumps(curriculum.state_dict()))
+                info["curriculum"] = curriculum.state_dict()
+            (run_dir / "train_info.json").write_text(json.dumps(info, indent=1))
+        finally:
+            venv.close()
+            th.set_num_threads(threads)
     return model
 
 
@@ -203,30 +226,41 @@ def evaluate_with_config(policy: Any, config: ExperimentConfig, method: str) -> 
     )
 
 
-def run_experiment(config: ExperimentConfig, run_dir: str | Path, resume: bool = False) -> dict[str, Any]:
+def run_experiment(
+    config: ExperimentConfig,
+    run_dir: str | Path,
+    resume: bool = False,
+    overwrite: bool = False,
+    trust_pickle: bool = False,
+) -> dict[str, Any]:
     """``sb3-mapf train``: :func:`train`, then the final evaluation and picture if the config enables them.
 
+    The run directory stays locked until the evaluation and picture are written.
+
     :param resume: continue the run in ``run_dir`` from its newest good checkpoint
+    :param overwrite: delete a previous run's files in ``run_dir`` first (fresh runs)
+    :param trust_pickle: see :func:`train`
 
     :return: paths of what was written (``model``, the eval tables, ``picture``) and the eval result
     """
     from sb3_mapf.training.plots import render_trajectory
 
     run_dir = Path(run_dir)
-    model = train(config, run_dir, resume=resume)
-    out: dict[str, Any] = {"model": run_dir / "model.zip"}
-    if config.eval.enabled:
-        result = evaluate_with_config(model, config, method=config.algo.name)
-        out.update(result.write(run_dir, stem="eval"))
-        out["result"] = result
-    if config.render.enabled:
-        kwargs = eval_env_kwargs(config)
-        out["picture"] = render_trajectory(
-            model,
-            run_dir / config.render.out,
-            map_name=config.render.map_name,
-            n_agents=config.render.n_agents,
-            seed=config.render.seed,
-            **kwargs,
-        )
+    with hold_run_dir(run_dir, resume=resume, overwrite=overwrite, extra=(config.render.out,)):
+        model = train(config, run_dir, resume=resume, trust_pickle=trust_pickle)
+        out: dict[str, Any] = {"model": run_dir / "model.zip"}
+        if config.eval.enabled:
+            result = evaluate_with_config(model, config, method=config.algo.name)
+            out.update(result.write(run_dir, stem="eval"))
+            out["result"] = result
+        if config.render.enabled:
+            kwargs = eval_env_kwargs(config)
+            out["picture"] = render_trajectory(
+                model,
+                run_dir / config.render.out,
+                map_name=config.render.map_name,
+                n_agents=config.render.n_agents,
+                seed=config.render.seed,
+                **kwargs,
+            )
     return out
