@@ -120,7 +120,7 @@ def _noise(node: dict[str, Any], dec: Callable[[Any], Any]) -> Any:
     kind = node["kind"]
     if kind == "vectorized":
         noise = VectorizedActionNoise(_noise(node["base"], dec), len(node["noises"]))
-        noise.noises = [_noise(n, dec) for n in node["noises"]]
+        noise._noises = [_noise(n, dec) for n in node["noises"]]  # the setter would reset them
         return noise
     dtype = np.dtype(node["dtype"])
     if dtype.kind != "f":

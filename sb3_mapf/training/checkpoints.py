@@ -178,6 +178,8 @@ class Checkpoint:
             self._refuse_pickle(trust_pickle)
             with self.state_path.open("rb") as fh:
                 state = pickle.load(fh)  # only with trust_pickle, see _refuse_pickle
+            if not isinstance(state, dict) or "rng" not in state:
+                raise CheckpointError(f"{self.state_path}: not a checkpoint state")
             if state.get("env") is not None:  # format 1 pickled each env copy's __dict__ on its own
                 state["env"]["copies"] = [pickle.loads(blob) for blob in state["env"]["copies"]]
             return state
