@@ -17,6 +17,7 @@ from sb3_mapf import MADDPG, make_vec_env
 from sb3_mapf.cli import main
 from sb3_mapf.config import load_config, save_config
 from sb3_mapf.maddpg.buffers import JointReplayBuffer
+from sb3_mapf.training.atomic import atomic_write
 from sb3_mapf.training.checkpoints import (
     MANIFEST,
     CheckpointError,
@@ -28,7 +29,6 @@ from sb3_mapf.training.checkpoints import (
     save_checkpoint,
     verify_checkpoint,
 )
-from sb3_mapf.training.atomic import atomic_write
 from sb3_mapf.training.train import train
 
 th.set_num_threads(1)  # 2 shared cores: oversubscribed threads make torch ~10x slower here

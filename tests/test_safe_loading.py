@@ -132,7 +132,14 @@ def test_no_loader_runs_a_payload_in_a_model_file(model_file, tmp_path, capsys, 
 
 
 def test_the_payload_is_live_when_trusted(model_file, tmp_path):
-    """The opt-in is the only way in: with trust_pickle the same old-style file does run the payload."""
+    """The opt-in is the only way in: SB3's own load runs the payload of the file that MADDPG.load
+    reads safely, and with trust_pickle the old-style file runs it too."""
+    from stable_baselines3.common.base_class import BaseAlgorithm
+
+    described = CRAFTED["described_entry"](model_file, tmp_path / "described.zip", tmp_path / "sb3_marker")
+    with pytest.raises(Exception):  # noqa: B017 - the payload returns None instead of a space
+        BaseAlgorithm.load.__func__(MADDPG, described, device="cpu")
+    assert (tmp_path / "sb3_marker").read_text() == "payload ran"
     marker = tmp_path / "marker"
     path = CRAFTED["old_style"](model_file, tmp_path / "old.zip", marker)
     with pytest.raises(Exception):  # noqa: B017 - the payload returns None instead of a space
