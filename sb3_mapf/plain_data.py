@@ -28,6 +28,7 @@ from __future__ import annotations
 import collections
 import importlib
 import json
+import sys
 from collections.abc import Callable
 from typing import Any, BinaryIO
 
@@ -58,10 +59,14 @@ def _in_packages(module: str, packages: tuple[str, ...]) -> bool:
 
 
 def resolve_class(name: str, packages: tuple[str, ...] = CLASS_PACKAGES) -> type:
-    """The class ``"module:qualname"`` if its module is inside ``packages``; imports nothing outside them."""
+    """The class ``"module:qualname"`` if its module is inside ``packages`` (and, outside ``sb3_mapf``,
+    already imported: a file's names import nothing new from torch or SB3)."""
     module, _, qualname = str(name).partition(":")
     if not qualname or not _in_packages(module, packages):
         raise PlainDataError(f"class {name!r} is not allowed (only classes of {', '.join(packages)})")
+    if module not in sys.modules and not _in_packages(module, ("sb3_mapf",)):
+        # importing is running code: only our own modules are imported on a file's say-so
+        raise PlainDataError(f"class {name!r}: module {module!r} is not loaded")
     try:
         obj: Any = importlib.import_module(module)
         for part in qualname.split("."):
@@ -103,7 +108,8 @@ class _Encoder:
                 "shape": list(value.shape),
                 "data": value.ravel().tolist(),
             }
-        self.arrays.append(np.ascontiguousarray(value))
+        # not np.ascontiguousarray: it turns a 0-d array (a numpy scalar) into shape (1,)
+        self.arrays.append(value if value.flags.c_contiguous else value.copy(order="C"))
         return {"$": "array", "i": len(self.arrays) - 1}
 
     def __call__(self, value: Any, where: str = "") -> Any:  # noqa: C901 - one branch per kind
