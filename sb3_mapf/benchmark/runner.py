@@ -124,9 +124,10 @@ def train_method(config: ExperimentConfig, method: str, seed: int, run_dir: str 
     if not entry.needs_training:
         return entry.make_policy(seed)
     cfg = method_config(config, method, seed)
+    # the benchmark owns its out dir: a new benchmark run replaces the runs of the previous one
     if entry.trainer == "config":
-        return train(cfg, run_dir)
-    return train(cfg, run_dir, build=partial(build_shared_learner, method=method))
+        return train(cfg, run_dir, overwrite=True)
+    return train(cfg, run_dir, build=partial(build_shared_learner, method=method), overwrite=True)
 
 
 @dataclass

@@ -97,6 +97,15 @@ def config_for_model(args: argparse.Namespace) -> ExperimentConfig:
     return config_from_args(args)
 
 
+def add_trust_pickle_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--trust-pickle",
+        action="store_true",
+        help="also load files that need unpickling (model files of older versions or other code); "
+        "unpickling runs whatever code the file holds: only for files you trust",
+    )
+
+
 def fail(message: str, code: int = 2) -> int:
     print(f"sb3-mapf: error: {message}", file=sys.stderr)
     return code

@@ -8,6 +8,7 @@ from pathlib import Path
 from sb3_mapf.commands._common import (
     add_model_arguments,
     add_scenario_argument,
+    add_trust_pickle_argument,
     config_for_model,
     fail,
     load_policy,
@@ -32,6 +33,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--out", type=Path, default=None, help="directory for the tables (default: beside the model)"
     )
+    add_trust_pickle_argument(parser)
     add_model_arguments(parser)
 
 
@@ -53,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         return fail(str(exc))
     try:
-        policy, label = load_policy(args.model, seed=seed, algo=args.algo)
+        policy, label = load_policy(args.model, seed=seed, algo=args.algo, trust_pickle=args.trust_pickle)
     except (FileNotFoundError, ValueError) as exc:
         return fail(str(exc))
     from sb3_mapf.evaluation.evaluation import evaluate

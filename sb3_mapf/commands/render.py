@@ -5,7 +5,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from sb3_mapf.commands._common import add_model_arguments, config_for_model, fail, load_policy
+from sb3_mapf.commands._common import (
+    add_model_arguments,
+    add_trust_pickle_argument,
+    config_for_model,
+    fail,
+    load_policy,
+)
 from sb3_mapf.config import ConfigError
 
 NAME = "render"
@@ -22,6 +28,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="MovingAI .scen file (or shipped name): the episode is its first K agents",
     )
     parser.add_argument("--out", type=Path, required=True, help="output file, .png or .gif")
+    add_trust_pickle_argument(parser)
     add_model_arguments(parser)
 
 
@@ -32,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
         return fail(f"--agents must be >= 1, got {args.agents}")
     try:
         config = config_for_model(args)
-        policy, _ = load_policy(args.model, seed=args.seed, algo=args.algo)
+        policy, _ = load_policy(args.model, seed=args.seed, algo=args.algo, trust_pickle=args.trust_pickle)
     except (ConfigError, FileNotFoundError, ValueError) as exc:
         return fail(str(exc))
     from sb3_mapf.evaluation.plots import render_trajectory
