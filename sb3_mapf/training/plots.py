@@ -97,9 +97,9 @@ def plot_training(run_dir: str | Path, out_dir: str | Path | None = None) -> dic
             ax.set(
                 xlabel=xlabel, ylabel="mean episode reward", title="Mean episode reward (cf. paper Fig. 9)"
             )
+            fig.tight_layout()  # the stage labels are placed against the final axes size
             if "curriculum/stage" in columns:
                 _shade_stages(ax, x, columns["curriculum/stage"])
-            fig.tight_layout()
             written["episode_reward"] = out / "episode_reward.png"
             fig.savefig(written["episode_reward"], dpi=120)
         plt.close(fig)
@@ -111,18 +111,50 @@ def plot_training(run_dir: str | Path, out_dir: str | Path | None = None) -> dic
     return written
 
 
-def _shade_stages(ax: Any, x: np.ndarray, stage: np.ndarray) -> None:
-    """Alternate background bands for the curriculum stages."""
+def _shade_stages(ax: Any, x: np.ndarray, stage: np.ndarray) -> list[Any]:
+    """Alternate background bands for the curriculum stages, each labelled inside the axes.
+
+    A label is centred on its band in a row along the top of the axes; it goes to the first row
+    where it clears the labels already there, so short stages (a few log rows wide) stack instead of
+    running into each other, and the y range grows so that the curve stays below the rows.
+
+    :param ax: the axes of the reward curve (already laid out, so that text sizes are final)
+    :param x: the x value of every log row
+    :param stage: the ``curriculum/stage`` value of every log row
+    :return: the label texts, left to right
+    """
     keep = np.isfinite(x) & np.isfinite(stage)
     x, stage = x[keep], stage[keep].astype(int)
     if len(x) == 0:
-        return
+        return []
     starts = [0] + [i for i in range(1, len(stage)) if stage[i] != stage[i - 1]]
-    for j, i in enumerate(starts):
-        end = x[starts[j + 1]] if j + 1 < len(starts) else x[-1]
+    ends = [x[i] for i in starts[1:]] + [x[-1]]
+    bands = [(x[i], end, stage[i]) for i, end in zip(starts, ends, strict=True)]
+    renderer = ax.figure.canvas.get_renderer()
+    box = ax.get_window_extent(renderer)
+    to_axes = ax.transData + ax.transAxes.inverted()
+    row_height, pad, gap = 0.075, 0.02, 0.01  # axes fractions
+    row_ends: list[float] = []  # right edge of the last label in each row
+    texts = []
+    for j, (lo, hi, value) in enumerate(bands):
         if j % 2:
-            ax.axvspan(x[i], end, color="0.9", zorder=0)
-        ax.text(x[i], 1.0, f"stage {stage[i]}", transform=ax.get_xaxis_transform(), fontsize=7, va="bottom")
+            ax.axvspan(lo, hi, color="0.9", zorder=0)
+        label = ax.text(0.0, 0.0, f"stage {value}", transform=ax.transAxes, fontsize=7, ha="center", va="top")
+        label.set_bbox(dict(boxstyle="square,pad=0.15", facecolor="white", edgecolor="none", alpha=0.8))
+        width = label.get_window_extent(renderer).width / box.width
+        centre = (to_axes.transform((lo, 0.0))[0] + to_axes.transform((hi, 0.0))[0]) / 2
+        centre = min(max(centre, width / 2), 1.0 - width / 2)  # keep the label inside the axes
+        row = next((r for r, end in enumerate(row_ends) if centre - width / 2 >= end + gap), len(row_ends))
+        if row == len(row_ends):
+            row_ends.append(0.0)
+        row_ends[row] = centre + width / 2
+        label.set_position((centre, 1.0 - pad - row * row_height))
+        texts.append(label)
+    # head room: the curve's top (the current upper limit) ends below the lowest row of labels
+    low, high = ax.get_ylim()
+    free = 1.0 - pad - len(row_ends) * row_height - gap
+    ax.set_ylim(low, low + (high - low) / free)
+    return texts
 
 
 def record_episode(
