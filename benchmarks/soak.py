@@ -1,6 +1,7 @@
 """Soak run: long training with periodic checkpoints; resident memory and open files must stay flat.
 
-Trains MADDPG on a small config (quickstart.yaml: env1, 2 agents, small networks) for
+Trains MADDPG on a small, fixed setting (quickstart.yaml pinned to env1, 2 agents, 30-step
+episodes, the blind A* guide, no guidance terms, actor 64-64, critic 128-128) for
 ``--steps`` agent-steps with a checkpoint every ``--checkpoint-freq``, and prints every
 ``--every`` agent-steps the resident set size (RSS) and the number of open file descriptors
 (psutil). At the end: the RSS curve, the least-squares slope of RSS after the replay buffer is full
@@ -74,7 +75,16 @@ def main() -> None:
         "train.verbose=0",
         "train.loggers=[csv]",
         "train.log_interval=1000",
-        "curriculum.stages.0.episodes=2000",
+        # the setting of the figures in docs/RELIABILITY.md, whatever the quickstart grows into
+        "env.n_agents=2",
+        "env.map_name=env1",
+        "env.max_steps=30",
+        "env.guide=astar",
+        "algo.kwargs={}",
+        "algo.batch_size=256",
+        "algo.actor_net=[64, 64]",
+        "algo.critic_net=[128, 128]",
+        "curriculum.stages=[{map_name: env1, episodes: 2000, range_begin: [1, 2], range_end: [1, 3]}]",
     ]
     config = load_config(ROOT / "configs" / "quickstart.yaml", overrides)
     probe = MemoryProbe(args.every)
