@@ -1,20 +1,33 @@
-# Small enough to train and evaluate on 2 CPU cores in a few minutes, big enough to beat
-# a random policy on env1: 2 robots on the open map, start-target path lengths of 1-3
-# cells (growing from 1-2 during training), 30-step episodes, small networks, one torch
-# thread (fastest on small shared CPUs).
+# The recipe in small (configs/recipe.yaml, docs/LEARNING.md): 3 robots trained through the five
+# maps env1 -> env5 with the yield guide, then evaluated with 3 and 4 robots on the maps with walls
+# and drawn with 4 robots on env4 (a corridor and a 1-wide door). About 2 minutes on 2 CPU cores.
+#   * env.guide: yield -- the observation's expert one-hot (personal[7:16]) is the A* move made safe
+#     against the agents in view, a decentralized rule under which agents never collide;
+#   * the guide used through expert_action_slice: warm-up with the guide's action in 80 % of the
+#     slots, a behaviour-cloning pretrain of the shared actor, a BC term in every actor loss.
+# A third of the recipe's budget, shorter curriculum stages, 40 evaluation episodes per map.
 name: quickstart
 env:
-  n_agents: 2
+  n_agents: 3
   map_name: env1
-  max_steps: 30
+  max_steps: 100
+  guide: yield
 algo:
   name: maddpg
+  action_scheme: gumbel_softmax
   batch_size: 256
   learning_rate: 0.001
-  learning_starts: 1000
+  learning_starts: 3000
+  train_freq: 4
+  gradient_steps: 1
   buffer_size: 100000
-  actor_net: [64, 64]
-  critic_net: [128, 128]
+  actor_net: [128, 128]
+  critic_net: [256, 256]
+  kwargs:
+    expert_action_slice: [7, 16]
+    warmup_expert_prob: 0.8
+    bc_pretrain_steps: 500
+    bc_coef: 0.5
 train:
   total_timesteps: 30000
   n_envs: 4
@@ -27,15 +40,19 @@ curriculum:
   enabled: true
   growth_steps: 4
   stages:
-    - {map_name: env1, episodes: 300, range_begin: [1, 2], range_end: [1, 3]}
+    - {map_name: env1, episodes: 40, range_begin: [2, 6], range_end: [4, 10]}
+    - {map_name: env2, episodes: 40, range_begin: [3, 8], range_end: [4, 12]}
+    - {map_name: env3, episodes: 40, range_begin: [4, 10], range_end: [4, 14]}
+    - {map_name: env4, episodes: 40, range_begin: [4, 12], range_end: [4, 14]}
+    - {map_name: env5, episodes: 40, range_begin: [4, 14], range_end: [4, 14]}
 eval:
-  maps: [env1]
-  agents: [2]
-  episodes: 30
-  seed: 1000
-  start_target_range: [1, 3]
+  maps: [env3, env4, env5]
+  agents: [3, 4]
+  episodes: 40
+  seed: 12345
+  start_target_range: [4, 14]
 render:
-  map_name: env1
-  n_agents: 2
-  seed: 1000
+  map_name: env4
+  n_agents: 4
+  seed: 12346
   out: trajectory.png

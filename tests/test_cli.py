@@ -21,6 +21,7 @@ TINY = [
     "--set", "env.max_steps=30",
     "--set", "train.log_interval=1",
     "--set", "train.checkpoint_freq=600",
+    "--set", "algo.train_freq=1",
     "--set", "train.progress_bar=false",
     "--set", "train.verbose=0",
     "--set", "eval.episodes=2",
@@ -42,7 +43,7 @@ def test_train_writes_the_run_directory(run_dir):
     for name in ("eval.md", "eval_summary.csv", "eval_per_agent.csv", "eval.json", "trajectory.png"):
         assert (run_dir / name).is_file(), name
     assert list(run_dir.glob("events.out.tfevents.*")), "tensorboard log missing"
-    # 1200 agent-steps, a checkpoint every 600: at 600 and 1200 (SB3 counts 8 slots per vec step)
+    # 1200 agent-steps, a checkpoint every 600: at 600 and 1200 (both multiples of n_envs x n_agents slots)
     from sb3_mapf.training.checkpoints import latest_checkpoint, list_checkpoints
 
     assert [step for step, _ in list_checkpoints(run_dir / "checkpoints")] == [600, 1200]
@@ -53,7 +54,10 @@ def test_train_writes_the_run_directory(run_dir):
     assert cfg.train.total_timesteps == 1200 and cfg.env.max_steps == 30
     with (run_dir / "eval_summary.csv").open() as fh:
         rows = list(csv.DictReader(fh))
-    assert [(r["map"], r["n_agents"], r["episodes"]) for r in rows] == [("env1", "2", "2")]
+    planned = load_config(QUICKSTART).eval  # every team size on every map of the config, 2 episodes each
+    assert [(r["map"], r["n_agents"], r["episodes"]) for r in rows] == [
+        (m, str(n), "2") for n in planned.agents for m in planned.maps
+    ]
     assert (run_dir / "trajectory.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
@@ -78,7 +82,8 @@ def test_evaluate_render_plot(run_dir, tmp_path, capsys):
 
 
 def test_scripted_policies_evaluate_without_training(tmp_path, capsys):
-    args = ["--maps", "env1", "--agents", "2", "--episodes", "3", "--config", QUICKSTART, "--out"]
+    args = ["--maps", "env1", "--agents", "2", "--episodes", "3", "--config", QUICKSTART]
+    args += ["--set", "env.max_steps=30", "--set", "eval.start_target_range=[1, 3]", "--out"]
     assert main(["evaluate", "astar", *args, str(tmp_path / "a")]) == 0
     assert main(["evaluate", "random", *args, str(tmp_path / "r")]) == 0
     with (tmp_path / "a" / "eval_summary.csv").open() as fh:
@@ -131,6 +136,10 @@ def test_benchmark_tiny(tmp_path, capsys):
     sets = [
         "benchmark.methods=[astar, random, ppo, ddpg]",
         "benchmark.seeds=[0, 1]",
+        "env.n_agents=2",
+        "eval.maps=[env1]",
+        "eval.agents=[2]",
+        "eval.start_target_range=[1, 3]",
         "benchmark.ppo_kwargs={n_steps: 32, batch_size: 64, n_epochs: 1}",
         "train.total_timesteps=256",
         "algo.learning_starts=128",
