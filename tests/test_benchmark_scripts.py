@@ -1,0 +1,151 @@
+"""Smoke runs of the scripts under ``benchmarks/``: each at a tiny size, in its own interpreter, must
+exit 0 and print its figures. A broken benchmark (an API that moved, a renamed import) fails here.
+
+``benchmarks/env_throughput.py`` has its own smoke test next to its peers' setup; every other
+script must appear in :data:`SMOKED`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from bench_scripts import BENCHMARKS
+
+from sb3_mapf.cli import main as cli_main
+
+ROOT = BENCHMARKS.parent
+NUMBER = r"[-+]?\d+(?:\.\d+)?"
+
+# a training budget of a few hundred agent-steps on small networks, no checkpoints
+TINY_TRAINING = [
+    "train.total_timesteps=160",
+    "train.n_envs=2",
+    "train.checkpoint_freq=0",
+    "train.progress_bar=false",
+    "train.loggers=[csv]",
+    "algo.learning_starts=40",
+    "algo.batch_size=16",
+    "algo.actor_net=[16]",
+    "algo.critic_net=[16]",
+    "curriculum.enabled=false",
+    "env.max_steps=12",
+]
+
+SMOKED = {"discrete_relaxation", "learning_table", "soak", "train_throughput", "tune_reward_weights"}
+OWN_SMOKE_TEST = {"env_throughput"}
+
+
+def run_script(name: str, *args: str, timeout: float = 120) -> str:
+    """Run ``benchmarks/<name>.py`` with ``args`` from the repository root; :return: its stdout."""
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(ROOT)}
+    done = subprocess.run(
+        [sys.executable, str(BENCHMARKS / f"{name}.py"), *args],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+    assert done.returncode == 0, f"{name}.py exited {done.returncode}:\n{done.stdout}\n{done.stderr}"
+    return done.stdout
+
+
+def test_every_benchmark_script_has_a_smoke_test():
+    scripts = {path.stem for path in BENCHMARKS.glob("*.py")}
+    assert scripts - OWN_SMOKE_TEST == SMOKED, "add a smoke run for every new script under benchmarks/"
+
+
+def test_discrete_relaxation_smoke():
+    out = run_script("discrete_relaxation", "--steps", "1200", "--seeds", "0")
+    assert re.search(r"^random policy: on-target rate (0|1)\.\d{3}$", out, re.M), out
+    for scheme in ("gaussian_argmax", "gumbel_softmax"):
+        assert re.search(rf"^{scheme} +seed 0: on-target rate (0|1)\.\d{{3}} \(\d+ s\)$", out, re.M), out
+        assert re.search(rf"^{scheme} +mean (0|1)\.\d{{3}} \+- 0\.000 over 1 seeds$", out, re.M), out
+
+
+@pytest.mark.slow  # paper-sized updates (batch 1024, critic 4 x 512): 12 s alone, over 20 s on a busy machine
+def test_train_throughput_smoke():
+    out = run_script("train_throughput", "--updates", "1", "--agents", "3", "--threads", "1")
+    for algo in ("maddpg", "matd3"):
+        row = re.search(rf"^{algo} +3((?: +{NUMBER}%?){{8}})$", out, re.M)
+        assert row, out
+        figures = [float(v.rstrip("%")) for v in row.group(1).split()]
+        assert all(v > 0 for v in figures), row.group(0)  # rates, FLOPs, shares, cost ratio
+    sizes = [
+        float(b)
+        for b in re.findall(rf"^  .+? +({NUMBER}) B  -> 1 M joint transitions: +{NUMBER} GB$", out, re.M)
+    ]
+    assert len(sizes) == 3, out
+    # SB3's layout > one stored observation > the exact uint8 lattice (the default)
+    assert sizes[0] > sizes[1] > sizes[2] > 0
+
+
+def test_soak_smoke():
+    out = run_script(
+        "soak", "--steps", "3000", "--every", "500", "--checkpoint-freq", "1000", "--buffer-size", "100"
+    )
+    samples = re.findall(
+        rf"^ +(\d+) steps  RSS +{NUMBER} MiB  open fds +\d+  buffer full (True|False) +\d+ s$", out, re.M
+    )
+    assert len(samples) >= 6 and samples[-1][1] == "True", out  # 3000 / 500 samples, the buffer filled
+    assert re.search(
+        r"^3000 agent-steps in \d+ s \(\d+ agent-steps/s\), checkpoint every 1000, 3 kept on disk$", out, re.M
+    )
+    assert re.search(
+        rf"^RSS after the buffer is full: {NUMBER} \.\. {NUMBER} MiB, slope {NUMBER} MiB", out, re.M
+    ), out
+    assert re.search(r"^open file descriptors: first sample \d+, last sample \d+$", out, re.M), out
+
+
+def test_tune_reward_weights_smoke():
+    args = ["--seeds", "0", "--eval-episodes", "2"]
+    for item in TINY_TRAINING:
+        args += ["--set", item]
+    out = run_script("tune_reward_weights", *args)
+    assert "config configs/quickstart.yaml, 160 timesteps, training seeds [0]" in out, out
+    cell = rf"{NUMBER} ± {NUMBER}"
+    for label in ("paper defaults", r"no expert term \(k3=k4=0\)"):
+        ratio = rf"(n/a \(paper 0\)|{NUMBER}×)"
+        row = rf"^\| {label} \| {cell} \| {cell} \| {cell} \| {NUMBER} \| {ratio} \| {NUMBER}× \|$"
+        assert re.search(row, out, re.M), out
+    assert "no expert term (k3=k4=0): k1=10, k2=0.2, k3=0, k4=0, k5=0.8, s1=5, s2=-0.2" in out
+
+
+def test_learning_table_smoke(tmp_path: Path):
+    runs = {}
+    for method in ("astar", "yield", "random"):
+        runs[method] = tmp_path / method
+        argv = ["evaluate", method, "--maps", "env1", "env2", "--agents", "2", "--episodes", "2"]
+        assert cli_main([*argv, "--out", str(runs[method])]) == 0
+    guides = f"{runs['astar']},{runs['yield']}"
+    out = run_script(
+        "learning_table", "--agents", "2", "--metrics", "success", "on target",
+        "--group", f"guides={guides}", "--group", f"random={runs['random']}", "--compare", "guides", "random",
+    )  # fmt: skip
+    metrics = {}
+    for method, folder in runs.items():
+        data = json.loads((folder / "eval.json").read_text())
+        metrics[method] = {m["map_name"]: m for m in data["metrics"]}
+    for name, key in (("success", "success_rate"), ("on target", "on_target_share")):
+        assert f"2 agents, {name}:" in out
+        # the cells, recomputed from the eval.json files: mean ± std (population) over the runs, in %
+        cells = []
+        for map_name in ("env1", "env2"):
+            a, y = (metrics[m][map_name][key] for m in ("astar", "yield"))
+            cells.append(f"{50 * (a + y):.0f} ± {50 * abs(a - y):.0f} %")
+        assert f"| guides | {cells[0]} | {cells[1]} |" in out, out
+        r = [f"{100 * metrics['random'][m][key]:.0f} %" for m in ("env1", "env2")]
+        assert f"| random | {r[0]} | {r[1]} |" in out, out
+    # 2 vs 1 runs: 3 splits, so p is 1/3, 2/3 or 1
+    ps = re.findall(
+        r"^guides ahead of random \(mean over maps, 2 vs 1 runs\): one-sided permutation p = (\S+)$",
+        out,
+        re.M,
+    )
+    assert len(ps) == 2 and all(min(abs(float(p) - v) for v in (1 / 3, 2 / 3, 1.0)) < 1e-4 for p in ps), out
