@@ -37,8 +37,16 @@ TINY_TRAINING = [
     "env.max_steps=12",
 ]
 
-SMOKED = {"discrete_relaxation", "learning_table", "soak", "train_throughput", "tune_reward_weights"}
-OWN_SMOKE_TEST = {"env_throughput"}
+SMOKED = {
+    "discrete_relaxation",
+    "learning_table",
+    "map_components",
+    "soak",
+    "train_throughput",
+    "tune_reward_weights",
+}
+# scripts whose smoke run sits beside the tests of what they measure (named there as "<stem>")
+OWN_SMOKE_TEST = {"env_throughput", "planner_speed", "memory", "critic_update_cost"}
 
 
 def run_script(name: str, *args: str, timeout: float = 120) -> str:
@@ -59,6 +67,16 @@ def run_script(name: str, *args: str, timeout: float = 120) -> str:
 def test_every_benchmark_script_has_a_smoke_test():
     scripts = {path.stem for path in BENCHMARKS.glob("*.py")}
     assert scripts - OWN_SMOKE_TEST == SMOKED, "add a smoke run for every new script under benchmarks/"
+    tests = "".join(
+        p.read_text() for p in Path(__file__).parent.glob("test_*.py") if p.name != Path(__file__).name
+    )
+    for stem in scripts & OWN_SMOKE_TEST:
+        assert f'"{stem}"' in tests, f"benchmarks/{stem}.py has no smoke run in tests/"
+
+
+def test_map_components_smoke():
+    out = run_script("map_components", "--sizes", "64", "--peer-max", "64")
+    assert re.search(r"^ +64x64 +\d+\.\d{3} +\d+\.\d{3} +\d+\.\d{2} +\d+x$", out, re.M), out
 
 
 def test_discrete_relaxation_smoke():

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sb3_mapf.training import plots
+from sb3_mapf.evaluation import plots
 
 # log rows per stage: two stages only a few rows wide between two long ones, as a curriculum
 # whose middle stages are short gives (the labels of the short ones used to run into each other)
