@@ -9,11 +9,12 @@ and :mod:`~sb3_mapf.envs.rewards`.
 
 from __future__ import annotations
 
-import heapq
 import math
 
 import numpy as np
 from numba import njit
+
+from sb3_mapf.envs.actions import ACTION_OFFSETS
 
 EPS = 1e-9
 SQRT2 = math.sqrt(2.0)
@@ -114,13 +115,14 @@ def physics_step(
 
 
 @njit(cache=True)
-def potential_one(i, x, y, field_nbr, offsets):
+def potential_one(i, x, y, fields, cell_index, move_mask, offsets):
     """``min_n |p - centre(n)| + distance(n)`` over the cell of ``p`` and its allowed neighbours."""
     c = int(math.floor(x))
     rw = int(math.floor(y))
     phi = np.inf
+    field = fields[i]
     for k in range(9):
-        nd = field_nbr[i, rw, c, k]
+        nd = neighbour_distance(field, cell_index, move_mask, rw, c, k)
         if nd < np.inf:
             v = math.hypot(x - (c + 0.5 + offsets[k, 0]), y - (rw + 0.5 + offsets[k, 1])) + nd
             if v < phi:
@@ -130,7 +132,7 @@ def potential_one(i, x, y, field_nbr, offsets):
 
 @njit(cache=True)
 def expert_actions(
-    pos, target_cells, on_target, field_action, field_nbr, offsets, moves, padded, pad, r, out
+    pos, target_cells, on_target, fields, cell_index, move_mask, offsets, moves, padded, pad, r, out
 ):
     """Expert action per agent (see ``World.expert_actions`` for the rule)."""
     n = pos.shape[0]
@@ -141,7 +143,7 @@ def expert_actions(
         x, y = pos[i, 0], pos[i, 1]
         c = int(math.floor(x))
         rw = int(math.floor(y))
-        a = field_action[i, rw, c]
+        a = expert_move(fields[i], cell_index, move_mask, rw, c)
         _, _, hit = resolve_walls_one(x, y, moves[a, 0], moves[a, 1], padded, pad, r)
         if hit or (c == target_cells[i, 0] and rw == target_cells[i, 1]):
             # Prefer moves no wall shortens; a wall-sliding move only if nothing else makes progress.
@@ -152,7 +154,7 @@ def expert_actions(
             phi_here = np.inf
             for b in range(9):
                 x1, y1, hit_b = resolve_walls_one(x, y, moves[b, 0], moves[b, 1], padded, pad, r)
-                phi = potential_one(i, x1, y1, field_nbr, offsets)
+                phi = potential_one(i, x1, y1, fields, cell_index, move_mask, offsets)
                 if b == 0:
                     phi_here = phi
                 if hit_b:
@@ -194,7 +196,22 @@ def yield_move_safe(i, x1, y1, pos, moving, r, speed):
 
 @njit(cache=True)
 def yield_actions(
-    pos, vel, on_target, expert, field_nbr, offsets, moves, padded, pad, r, speed, backoff, backoff_range, out
+    pos,
+    vel,
+    on_target,
+    expert,
+    fields,
+    cell_index,
+    move_mask,
+    offsets,
+    moves,
+    padded,
+    pad,
+    r,
+    speed,
+    backoff,
+    backoff_range,
+    out,
 ):
     """The yield guide per agent (see ``World.yield_actions`` for the rule)."""
     n = pos.shape[0]
@@ -216,13 +233,13 @@ def yield_actions(
         # rewards distance from the agents of higher priority near it, so that in a head-on
         # meeting the lower one backs out of the way instead of both waiting for ever.
         back = backoff > 0.0 and not on_target[i]
-        best = potential_one(i, x, y, field_nbr, offsets)
+        best = potential_one(i, x, y, fields, cell_index, move_mask, offsets)
         best_a = 0
         for b in range(1, 9):
             x1, y1, hit = resolve_walls_one(x, y, moves[b, 0], moves[b, 1], padded, pad, r)
             if hit or not yield_move_safe(i, x1, y1, pos, moving, r, speed):
                 continue
-            cost = potential_one(i, x1, y1, field_nbr, offsets)
+            cost = potential_one(i, x1, y1, fields, cell_index, move_mask, offsets)
             if back:
                 nearest = np.inf
                 for j in range(n):
@@ -243,16 +260,19 @@ def yield_actions(
 
 
 @njit(cache=True)
-def wall_gap_one(x, y, c, rw, win_dx, win_dy, r):
-    """Gap from the disc at ``(x, y)`` (cell ``c, rw``) to the nearest blocked window cell; inf if none."""
+def wall_gap_one(x, y, c, rw, windows, r):
+    """Gap from the disc at ``(x, y)`` (cell ``c, rw``) to the nearest blocked window cell; inf if none.
+
+    ``windows`` is the grid padded by the window radius: the window of the cell is
+    ``windows[rw : rw + 9, c : c + 9]``."""
     fx = x - c
     fy = y - rw
     best = np.inf
     for k in range(_CELLS):
-        ox = win_dx[rw, c, k]
-        if ox > 1e5:
+        if not windows[rw + k // _WIN, c + k % _WIN]:
             continue
-        oy = win_dy[rw, c, k]
+        ox = float(k % _WIN - _WIN_R)
+        oy = float(k // _WIN - _WIN_R)
         gx = max(ox - fx, fx - ox - 1.0, 0.0)
         gy = max(oy - fy, fy - oy - 1.0, 0.0)
         d2 = gx * gx + gy * gy
@@ -271,11 +291,10 @@ def observe(
     target_cells,
     on_target,
     expert,
-    field_dist,
-    field_path,
+    fields,
+    cell_index,
+    move_mask,
     windows,
-    win_dx,
-    win_dy,
     ray_runs,
     directions,
     size,
@@ -287,8 +306,6 @@ def observe(
 ):
     """Fill ``obs`` ``(N, 279)`` and ``min_gap`` ``(N,)`` (clearance to nearest disc or wall, cells)."""
     n = pos.shape[0]
-    width = windows.shape[1]
-    horizon = field_path.shape[2]
     obs[:, :] = 0.0
     for i in range(n):
         x, y = pos[i, 0], pos[i, 1]
@@ -305,7 +322,7 @@ def observe(
         o[5] = ty / diag
         o[6] = math.hypot(tx, ty) / diag
         o[7 + expert[i]] = 1.0
-        o[16] = field_dist[i, rw, c] / diag
+        o[16] = field_distance(fields[i], cell_index[rw, c]) / diag
         o[17] = directions[last_action[i], 0]
         o[18] = directions[last_action[i], 1]
         o[19] = 1.0 if on_target[i] else 0.0
@@ -331,7 +348,7 @@ def observe(
         best2 = np.inf
         j1 = -1
         j2 = -1
-        gap = wall_gap_one(x, y, c, rw, win_dx, win_dy, r)
+        gap = wall_gap_one(x, y, c, rw, windows, r)
         for j in range(n):
             if j == i:
                 continue
@@ -361,7 +378,7 @@ def observe(
                 o[base + 3] = (vel[j, 1] - vel[i, 1]) / max_speed
         # Lattice 0: obstacles.
         for k in range(_CELLS):
-            o[_CH_OBST + k] = windows[rw, c, k]
+            o[_CH_OBST + k] = windows[rw + k // _WIN, c + k % _WIN]
         # Lattice 1: cells of other agents' centres.
         for j in range(n):
             if j == i:
@@ -371,11 +388,14 @@ def observe(
             if abs(dc) <= _WIN_R and abs(dr) <= _WIN_R:
                 o[_CH_AGENTS + (dr + _WIN_R) * _WIN + dc + _WIN_R] = 1.0
         # Lattice 2: expert path (0.5), then own target (1.0, projected onto the border).
-        here = rw * width + c
-        for k in range(horizon):
-            cell = field_path[i, here, k]
-            dr = cell // width - rw
-            dc = cell % width - c
+        pr = rw
+        pc = c
+        for _ in range(PATH_HORIZON):
+            a = expert_move(fields[i], cell_index, move_mask, pr, pc)
+            pr += _OFFSETS[a, 1]
+            pc += _OFFSETS[a, 0]
+            dr = pr - rw
+            dc = pc - c
             if abs(dc) <= _WIN_R and abs(dr) <= _WIN_R:
                 o[_CH_TARGET + (dr + _WIN_R) * _WIN + dc + _WIN_R] = 0.5
         dc = target_cells[i, 0] - c
@@ -445,37 +465,239 @@ def account(
 
 
 @njit(cache=True)
-def dijkstra(allowed, offsets, costs, row, col, dist):
-    """Exact 8-connected shortest-path lengths to ``(row, col)`` into ``dist`` (pre-filled with inf).
-
-    ``allowed[a, r, c]``: may move ``a`` be taken from ``(r, c)``; moves are symmetric, so
-    distances *from* the target are distances *to* it.
-    """
-    h, w = dist.shape
-    done = np.zeros((h, w), dtype=np.bool_)
-    dist[row, col] = 0.0
-    heap = [(0.0, row * w + col)]
-    while len(heap) > 0:
-        d, flat = heapq.heappop(heap)
-        r = flat // w
-        c = flat % w
-        if done[r, c]:
-            continue
-        done[r, c] = True
-        for a in range(1, 9):
-            if allowed[a, r, c]:
-                rr = r + offsets[a, 1]
-                cc = c + offsets[a, 0]
-                nd = d + costs[a]
-                if nd < dist[rr, cc]:
-                    dist[rr, cc] = nd
-                    heapq.heappush(heap, (nd, rr * w + cc))
-
-
-@njit(cache=True)
 def first_bad_action(actions, n_actions):
     """Index of the first action outside ``[0, n_actions)``, or -1."""
     for i in range(actions.shape[0]):
         if actions[i] < 0 or actions[i] >= n_actions:
             return i
     return -1
+
+
+# ---------------------------------------------------------------------------------------------
+# Distance fields (sb3_mapf.envs.expert) and per-map tables (sb3_mapf.envs.world.MapTables).
+#
+# A field stores, per free cell (``cell_index[row, col]``, -1 on blocked cells), the number of
+# straight and diagonal moves of a shortest path to the target as ``(straight + 1, diagonal)``
+# (``(0, 0)`` = unreachable). sqrt 2 is irrational, so the pair is unique for each path length
+# and the length ``straight + diagonal * sqrt 2`` is exact up to one float64 rounding, whatever
+# order a search adds the moves in. Everything else the expert needs (neighbour distances, the
+# expert move, its path) is derived from it and the per-cell move mask (bit ``a`` set: move ``a``
+# allowed, bit 0: the cell is free).
+# ---------------------------------------------------------------------------------------------
+
+#: Expert path cells shown in the lattice.
+PATH_HORIZON = 16
+_OFFSETS = ACTION_OFFSETS  # a global array is a compile-time constant to numba
+_TIE_TOL = 1e-9
+
+
+@njit(cache=True)
+def field_distance(field, k):
+    """Path length stored at free-cell index ``k`` of one field (``inf``: unreachable or ``k < 0``)."""
+    if k < 0:
+        return np.inf
+    straight = field[k, 0]
+    if straight == 0:
+        return np.inf
+    return float(straight - 1) + float(field[k, 1]) * SQRT2
+
+
+@njit(cache=True)
+def neighbour_distance(field, cell_index, mask, rw, c, a):
+    """Distance of the cell action ``a`` reaches from ``(rw, c)``; ``inf`` when the move is not allowed."""
+    if not (mask[rw, c] >> a) & 1:
+        return np.inf
+    return field_distance(field, cell_index[rw + _OFFSETS[a, 1], c + _OFFSETS[a, 0]])
+
+
+@njit(cache=True)
+def expert_move(field, cell_index, mask, rw, c):
+    """The grid expert's action from ``(rw, c)``: argmin over moves of step cost + neighbour distance,
+    ties (within 1e-9) to the lowest action; 0 on the target and where the target is unreachable."""
+    here = field_distance(field, cell_index[rw, c])
+    if here == 0.0 or here == np.inf:
+        return 0
+    best = np.inf
+    for a in range(1, 9):
+        t = neighbour_distance(field, cell_index, mask, rw, c, a) + (SQRT2 if a % 2 == 0 else 1.0)
+        if t < best:
+            best = t
+    for a in range(1, 9):
+        t = neighbour_distance(field, cell_index, mask, rw, c, a) + (SQRT2 if a % 2 == 0 else 1.0)
+        if t <= best + _TIE_TOL:
+            return a
+    return 0
+
+
+@njit(cache=True)
+def field_tables(field, cell_index, mask, dist, action, path):
+    """Full ``(H, W)`` distance and action tables and ``(H * W, PATH_HORIZON)`` path table of a field."""
+    h, w = cell_index.shape
+    for rw in range(h):
+        for c in range(w):
+            dist[rw, c] = field_distance(field, cell_index[rw, c])
+            action[rw, c] = expert_move(field, cell_index, mask, rw, c)
+    for rw in range(h):
+        for c in range(w):
+            pr = rw
+            pc = c
+            for k in range(path.shape[1]):
+                a = action[pr, pc]
+                pr += _OFFSETS[a, 1]
+                pc += _OFFSETS[a, 0]
+                path[rw * w + c, k] = pr * w + pc
+
+
+@njit(cache=True)
+def field_distance_table(field, cell_index, out):
+    """``out`` ``(H, W)`` = the field's distance of every cell (``inf``: blocked or unreachable)."""
+    h, w = cell_index.shape
+    for rw in range(h):
+        for c in range(w):
+            out[rw, c] = field_distance(field, cell_index[rw, c])
+
+
+@njit(cache=True)
+def field_distances_at(fields, cell_index, cells, out):
+    """``out[i]`` = distance of agent ``i``'s field at its cell ``cells[i] = (col, row)``."""
+    for i in range(cells.shape[0]):
+        out[i] = field_distance(fields[i], cell_index[cells[i, 1], cells[i, 0]])
+
+
+@njit(cache=True)
+def octile_field(mask, cell_index, row, col, out, q1c, q1k, q2c, q2k):
+    """Shortest-path move counts to ``(row, col)`` for every free cell into ``out`` ``(F, 2)`` (zeroed).
+
+    Dijkstra with two FIFO queues, one per edge cost (1 and sqrt 2): cells leave the search in
+    non-decreasing distance, so the keys pushed into each queue are non-decreasing and the
+    smaller of the two heads is always the global minimum; no heap is needed. Moves are
+    symmetric (no corner cutting either way), so distances from the target are distances to it.
+    ``q1c``/``q1k`` and ``q2c``/``q2k`` are the queues' cells and keys (workspace, equal lengths):
+    a search pushes about one entry per cell, at most four per cell into each queue.
+
+    :return: the largest finite distance (the target's eccentricity), or -1.0 when a queue ran
+        out of room (``out`` is then incomplete: search again with longer queues)
+    """
+    h, w = mask.shape
+    n = h * w
+    cap = q1c.shape[0]
+    step = np.empty(9, dtype=np.int64)
+    for a in range(9):
+        step[a] = _OFFSETS[a, 1] * w + _OFFSETS[a, 0]
+    dist = np.full(n, np.inf)
+    straight = np.empty(n, dtype=np.int32)
+    diagonal = np.empty(n, dtype=np.int32)
+    done = np.zeros(n, dtype=np.bool_)
+    start = row * w + col
+    dist[start] = 0.0
+    straight[start] = 0
+    diagonal[start] = 0
+    q1c[0] = start
+    q1k[0] = 0.0
+    h1 = 0
+    t1 = 1
+    h2 = 0
+    t2 = 0
+    ecc = 0.0
+    while h1 < t1 or h2 < t2:
+        if h2 == t2 or (h1 < t1 and q1k[h1] <= q2k[h2]):
+            flat = q1c[h1]
+            key = q1k[h1]
+            h1 += 1
+        else:
+            flat = q2c[h2]
+            key = q2k[h2]
+            h2 += 1
+        if done[flat] or key > dist[flat]:
+            continue
+        done[flat] = True
+        r = flat // w
+        c = flat - r * w
+        sa = straight[flat]
+        sb = diagonal[flat]
+        k = cell_index[r, c]
+        out[k, 0] = sa + 1
+        out[k, 1] = sb
+        ecc = key
+        m = mask[r, c]
+        for a in range(1, 9):
+            if not (m >> a) & 1:
+                continue
+            nxt = flat + step[a]
+            if done[nxt]:
+                continue
+            if a % 2 == 1:
+                nd = float(sa + 1) + float(sb) * SQRT2
+                if nd < dist[nxt]:
+                    if t1 == cap:
+                        return -1.0
+                    dist[nxt] = nd
+                    straight[nxt] = sa + 1
+                    diagonal[nxt] = sb
+                    q1c[t1] = nxt
+                    q1k[t1] = nd
+                    t1 += 1
+            else:
+                nd = float(sa) + float(sb + 1) * SQRT2
+                if nd < dist[nxt]:
+                    if t2 == cap:
+                        return -1.0
+                    dist[nxt] = nd
+                    straight[nxt] = sa
+                    diagonal[nxt] = sb + 1
+                    q2c[t2] = nxt
+                    q2k[t2] = nd
+                    t2 += 1
+    return ecc
+
+
+@njit(cache=True)
+def label_components(blocked, labels):
+    """4-connected labels of the free cells into ``labels`` (pre-filled with -1), numbered in
+    row-major order of each component's first cell; returns the number of components."""
+    h, w = blocked.shape
+    queue = np.empty(h * w, dtype=np.int64)
+    current = 0
+    for r0 in range(h):
+        for c0 in range(w):
+            if blocked[r0, c0] or labels[r0, c0] >= 0:
+                continue
+            labels[r0, c0] = current
+            queue[0] = r0 * w + c0
+            head = 0
+            tail = 1
+            while head < tail:
+                flat = queue[head]
+                head += 1
+                r = flat // w
+                c = flat % w
+                for k in range(4):
+                    rr = r + (1 if k == 0 else -1 if k == 1 else 0)
+                    cc = c + (1 if k == 2 else -1 if k == 3 else 0)
+                    if 0 <= rr < h and 0 <= cc < w and not blocked[rr, cc] and labels[rr, cc] < 0:
+                        labels[rr, cc] = current
+                        queue[tail] = rr * w + cc
+                        tail += 1
+            current += 1
+    return current
+
+
+@njit(cache=True)
+def ray_runs(mask, cap, out):
+    """Free run (cells, at most ``cap``) from each cell along each move 1..8 into ``out`` ``(H, W, 8)``.
+
+    A run step is a move the mask allows (so diagonals follow the no-corner-cutting rule).
+    """
+    h, w = mask.shape
+    for r0 in range(h):
+        for c0 in range(w):
+            for a in range(1, 9):
+                count = 0
+                r = r0
+                c = c0
+                if mask[r0, c0] & 1:
+                    while count < cap and (mask[r, c] >> a) & 1:
+                        count += 1
+                        r += _OFFSETS[a, 1]
+                        c += _OFFSETS[a, 0]
+                out[r0, c0, a - 1] = count

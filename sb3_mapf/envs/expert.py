@@ -3,25 +3,38 @@
 For a target cell, Dijkstra on the 8-connected grid (straight move cost 1, diagonal
 sqrt 2, a diagonal only when both orthogonal neighbours are free: no corner cutting)
 gives the exact shortest-path length from every cell. That is what A* would return from
-any start, computed once per target instead of once per agent per step; the expert move
-is then a table lookup. Fields are cached by ``(map content, target cell)`` so episodes
-on the same map reuse them.
+any start, computed once per target instead of once per agent per step.
+
+A field stores only what cannot be derived: per free cell the number of straight and
+diagonal moves of a shortest path (two ``uint16``, 4 bytes; ``uint32`` on maps whose paths may
+exceed 65 534 moves). The expert move, the neighbour distances and the expert path are derived
+from it per agent and step in the kernels (:mod:`sb3_mapf.envs._kernels`), from 9 reads each.
+
+Fields are cached by ``(map content, target cell)`` in a least-recently-used cache bounded in
+bytes (:class:`FieldCache`), so episodes on the same map reuse them while big maps stay bounded.
 """
 
 from __future__ import annotations
 
+import os
+import weakref
 from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
 
 from sb3_mapf.envs import _kernels
-from sb3_mapf.envs.actions import ACTION_OFFSETS, ACTION_STEP_COST, N_ACTIONS
+from sb3_mapf.envs.actions import ACTION_OFFSETS, N_ACTIONS
 from sb3_mapf.envs.maps import GridMap
 
-#: Number of expert path cells stored per start cell (what the lattice can show).
-PATH_HORIZON = 16
-_TIE_TOL = 1e-9
+#: Number of expert path cells per start cell (what the lattice can show).
+PATH_HORIZON = _kernels.PATH_HORIZON
+#: Environment variable that sets the default byte bound of the process-wide cache, in MiB.
+CACHE_ENV_VAR = "SB3_MAPF_FIELD_CACHE_MB"
+#: Default byte bound of the process-wide cache (per process: every vec-env worker has its own).
+DEFAULT_CACHE_MB = 64.0
+#: Largest stored move count of the ``uint16`` layout (0 marks an unreachable cell).
+_U16_MAX_MOVES = np.iinfo(np.uint16).max - 1
 
 
 def allowed_moves(grid_map: GridMap) -> np.ndarray:
@@ -49,85 +62,226 @@ def allowed_moves(grid_map: GridMap) -> np.ndarray:
     return out
 
 
+def move_mask(grid_map: GridMap) -> np.ndarray:
+    """``(H, W)`` uint16: bit ``a`` set when action ``a`` is allowed (:func:`allowed_moves`) from the cell."""
+    cached = grid_map._cache.get("move_mask")
+    if cached is None:
+        allowed = allowed_moves(grid_map)
+        cached = np.zeros((grid_map.height, grid_map.width), dtype=np.uint16)
+        for a in range(N_ACTIONS):
+            cached |= allowed[a].astype(np.uint16) << a
+        cached.setflags(write=False)
+        grid_map._cache["move_mask"] = cached
+    return cached
+
+
+def cell_index(grid_map: GridMap) -> np.ndarray:
+    """``(H, W)`` int32: rank of each free cell in row-major order (the row of a field), -1 if blocked."""
+    cached = grid_map._cache.get("cell_index")
+    if cached is None:
+        free = ~grid_map.blocked
+        cached = np.full(free.shape, -1, dtype=np.int32)
+        cached[free] = np.arange(int(free.sum()), dtype=np.int32)
+        cached.setflags(write=False)
+        grid_map._cache["cell_index"] = cached
+    return cached
+
+
+def count_dtype(grid_map: GridMap) -> np.dtype:
+    """Dtype of the move counts of a field on ``grid_map``: ``uint16`` when no shortest path can
+    have more than 65 534 moves, else ``uint32``.
+
+    A path's move count is at most its length, and every length is at most twice the
+    eccentricity of any cell of its component (triangle inequality), so one search per component
+    larger than 65 535 cells bounds them all.
+    """
+    cached = grid_map._cache.get("count_dtype")
+    if cached is None:
+        labels = grid_map.components()
+        sizes = np.bincount(labels[labels >= 0])
+        cached = np.dtype(np.uint16)
+        scratch = None
+        for label in np.nonzero(sizes > _U16_MAX_MOVES + 1)[0]:
+            row, col = np.argwhere(labels == label)[0]
+            if scratch is None:
+                scratch = np.zeros((int(sizes.sum()), 2), dtype=np.uint32)
+            else:
+                scratch[:] = 0
+            ecc = search(grid_map, int(row), int(col), scratch)
+            if 2.0 * ecc > _U16_MAX_MOVES:
+                cached = np.dtype(np.uint32)
+                break
+        grid_map._cache["count_dtype"] = cached
+    return cached
+
+
+def search(grid_map: GridMap, row: int, col: int, out: np.ndarray) -> float:
+    """Fill ``out`` ``(F, 2)`` with the move counts of the shortest paths to ``(row, col)``
+    (:func:`~sb3_mapf.envs._kernels.octile_field`); returns the largest finite distance."""
+    index, mask = cell_index(grid_map), move_mask(grid_map)
+    room = out.shape[0] + 16  # a search pushes about one entry per cell; 4 per cell always suffice
+    while True:
+        queues = (np.empty(room, np.int32), np.empty(room), np.empty(room, np.int32), np.empty(room))
+        ecc = _kernels.octile_field(mask, index, row, col, out, *queues)
+        if ecc >= 0.0:
+            return ecc
+        out[:] = 0
+        room = 4 * out.shape[0] + 16
+
+
+def field_nbytes(grid_map: GridMap) -> int:
+    """Bytes of one :class:`TargetField` on ``grid_map``."""
+    return int((~grid_map.blocked).sum()) * 2 * count_dtype(grid_map).itemsize
+
+
+@dataclass(frozen=True, eq=False)
+class TargetField:
+    """The exact shortest paths to one target.
+
+    :param grid_map: the map
+    :param target: ``(col, row)``
+    :param moves: ``(F, 2)`` per free cell (row ``cell_index(grid_map)[row, col]``): straight moves
+        + 1 and diagonal moves of a shortest path to the target, ``(0, 0)`` where it is unreachable
+    """
+
+    grid_map: GridMap
+    target: tuple[int, int]
+    moves: np.ndarray
+
+    @property
+    def nbytes(self) -> int:
+        return int(self.moves.nbytes)
+
+    def _tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        h, w = self.grid_map.height, self.grid_map.width
+        dist = np.empty((h, w))
+        action = np.empty((h, w), dtype=np.int8)
+        path = np.empty((h * w, PATH_HORIZON), dtype=np.int32)
+        _kernels.field_tables(
+            self.moves, cell_index(self.grid_map), move_mask(self.grid_map), dist, action, path
+        )
+        return dist, action, path
+
+    @property
+    def distance(self) -> np.ndarray:
+        """``(H, W)`` float64 path length to the target (``inf`` if blocked or unreachable), on demand."""
+        dist = np.empty((self.grid_map.height, self.grid_map.width))
+        _kernels.field_distance_table(self.moves, cell_index(self.grid_map), dist)
+        return dist
+
+    @property
+    def action(self) -> np.ndarray:
+        """``(H, W)`` int8 expert action from each cell (0 on the target and where unreachable), on demand."""
+        return self._tables()[1]
+
+    @property
+    def path(self) -> np.ndarray:
+        """``(H * W, PATH_HORIZON)`` int32 flat indices ``row * W + col`` of the next cells of the expert
+        path from each cell (the target repeats once reached), computed on demand."""
+        return self._tables()[2]
+
+
+def build_target_field(grid_map: GridMap, target: tuple[int, int]) -> TargetField:
+    """The field of one target (uncached)."""
+    col, row = int(target[0]), int(target[1])
+    if not grid_map.is_free(col, row):
+        raise ValueError(
+            f"target cell {(col, row)} is blocked or outside the {grid_map.width}x{grid_map.height} map"
+        )
+    moves = np.zeros((int(np.count_nonzero(cell_index(grid_map) >= 0)), 2), dtype=count_dtype(grid_map))
+    search(grid_map, row, col, moves)
+    moves.setflags(write=False)
+    return TargetField(grid_map, (col, row), moves)
+
+
 def distance_field(grid_map: GridMap, target: tuple[int, int]) -> np.ndarray:
     """Exact shortest-path length (cells) from every cell to ``target = (col, row)``.
 
     Blocked and unreachable cells get ``inf``. Moves are symmetric, so the distance *to*
     the target equals the distance *from* it.
     """
-    col, row = int(target[0]), int(target[1])
-    if not grid_map.is_free(col, row):
-        raise ValueError(
-            f"target cell {(col, row)} is blocked or outside the {grid_map.width}x{grid_map.height} map"
-        )
-    allowed = allowed_moves(grid_map)
-    dist = np.full((grid_map.height, grid_map.width), np.inf)
-    _kernels.dijkstra(allowed, ACTION_OFFSETS, ACTION_STEP_COST, row, col, dist)
-    return dist
+    return build_target_field(grid_map, target).distance
 
 
-@dataclass(frozen=True)
-class TargetField:
-    """Everything the env needs about one target, computed once.
-
-    :param target: ``(col, row)``
-    :param distance: ``(H, W)`` exact path length to the target (``inf`` if unreachable)
-    :param action: ``(H, W)`` int8 expert action from each cell (0 on the target and where unreachable)
-    :param neighbour_distance: ``(H, W, 9)`` distance of the cell reached by each action, ``inf``
-        where the move is not allowed (index 0 is the cell itself)
-    :param path: ``(H * W, PATH_HORIZON)`` int32 flat indices ``row * W + col`` of the next cells
-        of the expert path (the target repeats once reached)
-    """
-
-    target: tuple[int, int]
-    distance: np.ndarray
-    action: np.ndarray
-    neighbour_distance: np.ndarray
-    path: np.ndarray
-
-
-def build_target_field(grid_map: GridMap, target: tuple[int, int]) -> TargetField:
-    """Distance field, expert actions and path table for one target (uncached)."""
-    dist = distance_field(grid_map, target)
-    allowed = allowed_moves(grid_map)
-    h, w = grid_map.height, grid_map.width
-    padded = np.full((h + 2, w + 2), np.inf)
-    padded[1:-1, 1:-1] = dist
-    nbr = np.empty((h, w, N_ACTIONS))
-    for a in range(N_ACTIONS):
-        dx, dy = ACTION_OFFSETS[a]
-        nbr[:, :, a] = np.where(allowed[a], padded[1 + dy : 1 + dy + h, 1 + dx : 1 + dx + w], np.inf)
-    # Expert move = argmin(step cost + distance of the neighbour); ties go to the lowest action index.
-    total = nbr[:, :, 1:] + ACTION_STEP_COST[1:]
-    best = total.min(axis=2)
-    action = (np.argmax(total <= best[:, :, None] + _TIE_TOL, axis=2) + 1).astype(np.int8)
-    col, row = int(target[0]), int(target[1])
-    action[~np.isfinite(dist)] = 0
-    action[row, col] = 0
-    rows, cols = np.indices((h, w))
-    successor = ((rows + ACTION_OFFSETS[action][..., 1]) * w + cols + ACTION_OFFSETS[action][..., 0]).ravel()
-    path = np.empty((h * w, PATH_HORIZON), dtype=np.int32)
-    path[:, 0] = successor
-    for k in range(1, PATH_HORIZON):
-        path[:, k] = successor[path[:, k - 1]]
-    for arr in (dist, action, nbr, path):
-        arr.setflags(write=False)
-    return TargetField((col, row), dist, action, nbr, path)
+def _default_max_bytes() -> int:
+    raw = os.environ.get(CACHE_ENV_VAR)
+    if raw is None:
+        return int(DEFAULT_CACHE_MB * 2**20)
+    try:
+        mb = float(raw)
+    except ValueError:
+        mb = -1.0
+    if not mb >= 0:
+        raise ValueError(f"{CACHE_ENV_VAR} must be a number of MiB >= 0, got {raw!r}")
+    return int(mb * 2**20)
 
 
 class FieldCache:
-    """LRU cache of :class:`TargetField` keyed by ``(map content hash, target cell)``.
+    """Least-recently-used cache of :class:`TargetField` keyed by ``(map content hash, target cell)``,
+    bounded in bytes.
 
-    :param maxsize: number of fields kept (one 24x24 field takes about 80 kB)
+    Evicting a field only drops the cache's reference: a world copies the fields of its agents
+    when it resets (:meth:`checkout`), and a caller holding a :class:`TargetField` keeps it intact.
+    A world reserves room (:meth:`reserve`) for one team: the env computes a team's fields while placing it
+    and the world loads them right after, so the cache holds at least that many until then (or a
+    team larger than the bound would evict its own fields before they are loaded, and recompute
+    them). A field larger than the bound is returned without being cached.
+
+    :param max_bytes: bound on the bytes of the cached fields; ``None``: the environment variable
+        ``SB3_MAPF_FIELD_CACHE_MB`` (MiB) or 64 MiB
     """
 
-    def __init__(self, maxsize: int = 1024) -> None:
-        self.maxsize = maxsize
+    def __init__(self, max_bytes: int | None = None) -> None:
         self._store: OrderedDict[tuple[str, int, int], TargetField] = OrderedDict()
+        self._nbytes = 0
+        self._reserved: dict[int, int] = {}
         self.hits = 0
         self.misses = 0
+        self.max_bytes = _default_max_bytes() if max_bytes is None else max_bytes
+
+    @property
+    def max_bytes(self) -> int:
+        return self._max_bytes
+
+    @max_bytes.setter
+    def max_bytes(self, value: int) -> None:
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+            raise ValueError(f"FieldCache.max_bytes must be an integer >= 0, got {value!r}")
+        self._max_bytes = int(value)
+        self._evict(0)
+
+    @property
+    def bound(self) -> int:
+        """The bound in force: ``max_bytes``, or the largest live reservation when that is larger."""
+        return max(self._max_bytes, max(self._reserved.values(), default=0))
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes of the fields the cache holds now."""
+        return self._nbytes
+
+    def __len__(self) -> int:
+        return len(self._store)
+
+    def keys(self) -> list[tuple[str, int, int]]:
+        """Cached keys, least recently used first."""
+        return list(self._store)
+
+    def reserve(self, owner: object, nbytes: int) -> None:
+        """Keep room for ``nbytes`` of fields while ``owner`` lives (replaces its previous reservation)."""
+        key = id(owner)
+        if key not in self._reserved:
+            weakref.finalize(owner, self._reserved.pop, key, None)
+        self._reserved[key] = int(nbytes)
+
+    def _evict(self, incoming: int, bound: int | None = None) -> None:
+        limit = self.bound if bound is None else bound
+        while self._store and self._nbytes + incoming > limit:
+            _, old = self._store.popitem(last=False)
+            self._nbytes -= old.nbytes
 
     def get(self, grid_map: GridMap, target: tuple[int, int]) -> TargetField:
+        """The field of ``target`` on ``grid_map``, built on a miss, now the most recently used."""
         key = (grid_map.key, int(target[0]), int(target[1]))
         field = self._store.get(key)
         if field is not None:
@@ -136,13 +290,25 @@ class FieldCache:
             return field
         self.misses += 1
         field = build_target_field(grid_map, target)
-        self._store[key] = field
-        if len(self._store) > self.maxsize:
-            self._store.popitem(last=False)
+        if field.nbytes <= self.bound:
+            self._evict(field.nbytes)
+            self._store[key] = field
+            self._nbytes += field.nbytes
+        return field
+
+    def checkout(self, grid_map: GridMap, target: tuple[int, int]) -> TargetField:
+        """:meth:`get` for a caller that copies the field: while the cache holds more than ``max_bytes``
+        (a reservation let it grow) the field leaves the cache instead of becoming the most recent."""
+        field = self.get(grid_map, target)
+        if self._nbytes > self._max_bytes:
+            key = (grid_map.key, int(target[0]), int(target[1]))
+            if self._store.pop(key, None) is not None:
+                self._nbytes -= field.nbytes
         return field
 
     def clear(self) -> None:
         self._store.clear()
+        self._nbytes = 0
 
 
 #: Process-wide cache shared by every env copy in the process.

@@ -9,11 +9,12 @@ from __future__ import annotations
 
 import hashlib
 import os
-from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from sb3_mapf.envs._kernels import label_components
 
 #: Characters of the MovingAI format. ``.``/``G``/``S`` are passable; ``@``/``O``/``T``/``W``
 #: are blocked (``W`` water is only passable from water, which a 2-D robot cannot use).
@@ -95,25 +96,7 @@ class GridMap:
         """
         if "components" not in self._cache:
             labels = np.full(self.blocked.shape, -1, dtype=np.int32)
-            current = 0
-            for row, col in zip(*np.nonzero(~self.blocked), strict=True):
-                if labels[row, col] >= 0:
-                    continue
-                labels[row, col] = current
-                queue = deque([(row, col)])
-                while queue:
-                    r, c = queue.popleft()
-                    for dr, dc in ((1, 0), (-1, 0), (0, 1), (0, -1)):
-                        rr, cc = r + dr, c + dc
-                        if (
-                            0 <= rr < self.height
-                            and 0 <= cc < self.width
-                            and not self.blocked[rr, cc]
-                            and labels[rr, cc] < 0
-                        ):
-                            labels[rr, cc] = current
-                            queue.append((rr, cc))
-                current += 1
+            label_components(self.blocked, labels)
             labels.setflags(write=False)
             self._cache["components"] = labels
         return self._cache["components"]

@@ -28,9 +28,10 @@ from __future__ import annotations
 import numpy as np
 
 from sb3_mapf.envs import _kernels
-from sb3_mapf.envs.actions import ACTION_DIRECTIONS, ACTION_OFFSETS, N_ACTIONS
-from sb3_mapf.envs.expert import TargetField, allowed_moves, target_field
+from sb3_mapf.envs.actions import ACTION_DIRECTIONS, ACTION_OFFSETS
+from sb3_mapf.envs.expert import FIELD_CACHE, allowed_moves, cell_index, field_nbytes, move_mask
 from sb3_mapf.envs.maps import GridMap
+from sb3_mapf.envs.memory_budget import check_map_fits
 
 #: Geometric tolerance (cells): touching is not overlapping.
 EPS = 1e-9
@@ -43,55 +44,46 @@ RAY_CAP = 4.0
 YIELD_BACKOFF = 0.8
 YIELD_BACKOFF_RANGE = 2.5
 
-_WIN_DX = np.tile(
-    np.arange(-WINDOW_RADIUS, WINDOW_RADIUS + 1), WINDOW_SIZE
-)  # column offset of flat window index
-_WIN_DY = np.repeat(np.arange(-WINDOW_RADIUS, WINDOW_RADIUS + 1), WINDOW_SIZE)  # row offset (row 0 = bottom)
-
-
 class MapTables:
     """Per-map lookup tables (built once per map and shared by every world on it).
 
+    About :data:`~sb3_mapf.envs.memory_budget.TABLE_BYTES_PER_CELL` bytes per cell: the window of
+    a cell is a slice of the padded grid, not a copy, and ray runs are ``uint8``.
+
     :param grid_map: the map
+    :raises ~sb3_mapf.envs.memory_budget.MapTooLargeError: before allocating anything, when the map
+        cannot fit in memory
     """
 
     def __init__(self, grid_map: GridMap) -> None:
+        check_map_memory(grid_map, n_fields=1)
         self.grid_map = grid_map
         h, w = grid_map.height, grid_map.width
         self.pad = WINDOW_RADIUS + 1
         self.padded = grid_map.padded(self.pad)
-        # Obstacle window around every cell, flattened row-major with row 0 = bottom.
-        windows = np.lib.stride_tricks.sliding_window_view(
-            grid_map.padded(WINDOW_RADIUS), (WINDOW_SIZE, WINDOW_SIZE)
-        )
-        self.windows = np.ascontiguousarray(
-            windows.reshape(h, w, WINDOW_SIZE * WINDOW_SIZE), dtype=np.float32
-        )
-        blocked_win = self.windows > 0.5
-        # Geometry of the blocked cells of each window for the wall clearance: offsets, with
-        # free cells pushed far away so they never win the minimum.
-        far = 1e6
-        self.win_dx = np.where(blocked_win, _WIN_DX, far).astype(np.float64)
-        self.win_dy = np.where(blocked_win, _WIN_DY, far).astype(np.float64)
+        # Obstacle window of cell (col, row): windows[row : row + 9, col : col + 9], row 0 = bottom.
+        self.windows = grid_map.padded(WINDOW_RADIUS)
+        # Distance-field layout: the row of each free cell in a field, and the allowed moves as bits.
+        self.cell_index = cell_index(grid_map)
+        self.move_mask = move_mask(grid_map)
         # Free run (cells, capped) from each cell along each of the 8 move directions,
         # diagonal steps following the no-corner-cutting rule.
-        allowed = allowed_moves(grid_map)
-        cap = int(np.ceil(RAY_CAP)) + 1
-        runs = np.zeros((h, w, 8), dtype=np.float64)
-        rows, cols = np.indices((h, w))
-        for a in range(1, N_ACTIONS):
-            dx, dy = ACTION_OFFSETS[a]
-            r, c = rows.copy(), cols.copy()
-            alive = allowed[0].copy()
-            for _ in range(cap):
-                ok = alive & allowed[a, np.clip(r, 0, h - 1), np.clip(c, 0, w - 1)]
-                runs[:, :, a - 1] += ok
-                alive = ok
-                r = r + dy
-                c = c + dx
-        self.ray_runs = runs
+        self.ray_runs = np.empty((h, w, 8), dtype=np.uint8)
+        _kernels.ray_runs(self.move_mask, int(np.ceil(RAY_CAP)) + 1, self.ray_runs)
         self.diag = float(np.hypot(w, h))
         self.size = np.array([w, h], dtype=np.float64)
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes of the tables (including the map's cached padded grids, masks and index)."""
+        arrays = (self.padded, self.windows, self.cell_index, self.move_mask, self.ray_runs)
+        return sum(a.nbytes for a in arrays) + allowed_moves(self.grid_map).nbytes
+
+
+def check_map_memory(grid_map: GridMap, n_fields: int) -> None:
+    """Refuse (:class:`MapTooLargeError`) a map whose tables and ``n_fields`` fields cannot fit in memory."""
+    free = grid_map.blocked.size - int(np.count_nonzero(grid_map.blocked))  # no temporary array
+    check_map_fits(grid_map.name, grid_map.height, grid_map.width, free, n_fields, FIELD_CACHE.max_bytes)
 
 
 _TABLES: dict[str, MapTables] = {}
@@ -127,8 +119,16 @@ class World:
         self.set_map(grid_map)
 
     def set_map(self, grid_map: GridMap) -> None:
+        """Use ``grid_map`` from the next reset on.
+
+        :raises ~sb3_mapf.envs.memory_budget.MapTooLargeError: when the map's tables and the team's
+            fields cannot fit in memory
+        """
+        check_map_memory(grid_map, n_fields=self.n_agents)
         self.grid_map = grid_map
         self.tables = map_tables(grid_map)
+        self.field_moves = None
+        FIELD_CACHE.reserve(self, self.n_agents * field_nbytes(grid_map))
 
     # ------------------------------------------------------------------ reset
     def reset(self, starts: np.ndarray, targets: np.ndarray) -> None:
@@ -140,16 +140,41 @@ class World:
         self.last_action = np.zeros(n, dtype=np.int64)
         self.target_cells = np.array(targets, dtype=np.int64).reshape(n, 2)
         self.target_pos = self.target_cells + 0.5
-        fields: list[TargetField] = [target_field(self.grid_map, tuple(t)) for t in self.target_cells]
-        self.fields = fields
-        self.field_dist = np.stack([f.distance for f in fields])
-        self.field_action = np.stack([f.action for f in fields])
-        self.field_nbr = np.stack([f.neighbour_distance for f in fields])
-        self.field_path = np.stack([f.path for f in fields])
+        self._load_fields()
         self.wall_hit = np.zeros(n, dtype=bool)
         self.agent_hit = np.zeros(n, dtype=bool)
         d = self.target_pos - self.pos
         self.on_target = (d * d).sum(axis=1) <= self.goal_tolerance**2
+
+    def _load_fields(self) -> None:
+        """Copy the agents' distance fields into ``field_moves`` ``(N, F, 2)`` (see
+        :class:`~sb3_mapf.envs.expert.TargetField`): the world owns its copy, so the cache may evict
+        them, and the array is reused from reset to reset on one map (no second team's worth)."""
+        n = self.n_agents
+        first = FIELD_CACHE.checkout(self.grid_map, tuple(self.target_cells[0]))
+        shape = (n, *first.moves.shape)
+        old = self.field_moves
+        if old is None or old.shape != shape or old.dtype != first.moves.dtype:
+            old = None
+            self.field_moves = None  # free the old copy before allocating the new one
+            self.field_moves = np.empty(shape, dtype=first.moves.dtype)
+        self.field_moves[0] = first.moves
+        for i in range(1, n):
+            self.field_moves[i] = FIELD_CACHE.checkout(self.grid_map, tuple(self.target_cells[i])).moves
+
+    def __getstate__(self) -> dict:
+        # Tables and fields follow from the map and the targets: pickles (env checkpoints) leave them out.
+        state = self.__dict__.copy()
+        state["field_moves"] = None
+        state.pop("tables", None)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self.tables = map_tables(self.grid_map)
+        FIELD_CACHE.reserve(self, self.n_agents * field_nbytes(self.grid_map))
+        if "target_cells" in state:
+            self._load_fields()
 
     # ------------------------------------------------------------------ physics
     def resolve_walls(self, pos: np.ndarray, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -225,8 +250,9 @@ class World:
             self.pos,
             self.target_cells,
             self.on_target,
-            self.field_action,
-            self.field_nbr,
+            self.field_moves,
+            tables.cell_index,
+            tables.move_mask,
             ACTION_OFFSETS,
             self.moves,
             tables.padded,
@@ -268,7 +294,9 @@ class World:
             self.vel,
             self.on_target,
             np.ascontiguousarray(expert, dtype=np.int64),
-            self.field_nbr,
+            self.field_moves,
+            tables.cell_index,
+            tables.move_mask,
             ACTION_OFFSETS,
             self.moves,
             tables.padded,
@@ -283,5 +311,6 @@ class World:
 
     def path_to_go(self) -> np.ndarray:
         """Expert path length (cells) from each agent's cell to its target."""
-        cells = self.cells
-        return self.field_dist[self._arange, cells[:, 1], cells[:, 0]]
+        out = np.empty(self.n_agents)
+        _kernels.field_distances_at(self.field_moves, self.tables.cell_index, self.cells, out)
+        return out
