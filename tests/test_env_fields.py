@@ -69,8 +69,8 @@ def test_distance_is_the_move_counts_length():
     gm = GridMap(np.zeros((3, 3), bool))
     field = build_target_field(gm, (0, 0))
     index = expert.cell_index(gm)
-    assert tuple(field.moves[index[2, 2]]) == (0 + 1, 2)
-    assert tuple(field.moves[index[2, 1]]) == (1 + 1, 1)
+    assert tuple(field.moves[index[2, 2]]) == (0 + 1, 2 * 16 + 6)  # SW
+    assert tuple(field.moves[index[2, 1]]) == (1 + 1, 1 * 16 + 6)  # SW (ties: lowest action: SW < S)
     assert field.distance[2, 2] == 2 * math.sqrt(2)
     assert field.distance[2, 1] == 1 + math.sqrt(2)
     assert field.action[2, 2] == 6  # SW

@@ -143,7 +143,7 @@ def expert_actions(
         x, y = pos[i, 0], pos[i, 1]
         c = int(math.floor(x))
         rw = int(math.floor(y))
-        a = expert_move(fields[i], cell_index, move_mask, rw, c)
+        a = stored_move(fields[i], cell_index, rw, c)
         _, _, hit = resolve_walls_one(x, y, moves[a, 0], moves[a, 1], padded, pad, r)
         if hit or (c == target_cells[i, 0] and rw == target_cells[i, 1]):
             # Prefer moves no wall shortens; a wall-sliding move only if nothing else makes progress.
@@ -391,7 +391,7 @@ def observe(
         pr = rw
         pc = c
         for _ in range(PATH_HORIZON):
-            a = expert_move(fields[i], cell_index, move_mask, pr, pc)
+            a = stored_move(fields[i], cell_index, pr, pc)
             pr += _OFFSETS[a, 1]
             pc += _OFFSETS[a, 0]
             dr = pr - rw
@@ -477,12 +477,12 @@ def first_bad_action(actions, n_actions):
 # Distance fields (sb3_mapf.envs.expert) and per-map tables (sb3_mapf.envs.world.MapTables).
 #
 # A field stores, per free cell (``cell_index[row, col]``, -1 on blocked cells), the number of
-# straight and diagonal moves of a shortest path to the target as ``(straight + 1, diagonal)``
-# (``(0, 0)`` = unreachable). sqrt 2 is irrational, so the pair is unique for each path length
-# and the length ``straight + diagonal * sqrt 2`` is exact up to one float64 rounding, whatever
-# order a search adds the moves in. Everything else the expert needs (neighbour distances, the
-# expert move, its path) is derived from it and the per-cell move mask (bit ``a`` set: move ``a``
-# allowed, bit 0: the cell is free).
+# straight and diagonal moves of a shortest path to the target and the expert action there, as
+# ``(straight + 1, diagonal * 16 + action)`` (``(0, 0)`` = unreachable). sqrt 2 is irrational,
+# so the pair is unique for each path length and the length ``straight + diagonal * sqrt 2`` is
+# exact up to one float64 rounding, whatever order a search adds the moves in. The neighbour
+# distances are derived from it and the per-cell move mask (bit ``a`` set: move ``a`` allowed,
+# bit 0: the cell is free); the expert path follows the stored actions.
 # ---------------------------------------------------------------------------------------------
 
 #: Expert path cells shown in the lattice.
@@ -491,7 +491,7 @@ _OFFSETS = ACTION_OFFSETS  # a global array is a compile-time constant to numba
 _TIE_TOL = 1e-9
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # a call per read would cost more than the read
 def field_distance(field, k):
     """Path length stored at free-cell index ``k`` of one field (``inf``: unreachable or ``k < 0``)."""
     if k < 0:
@@ -499,10 +499,10 @@ def field_distance(field, k):
     straight = field[k, 0]
     if straight == 0:
         return np.inf
-    return float(straight - 1) + float(field[k, 1]) * SQRT2
+    return float(straight - 1) + float(field[k, 1] >> 4) * SQRT2
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # a call per read would cost more than the read
 def neighbour_distance(field, cell_index, mask, rw, c, a):
     """Distance of the cell action ``a`` reaches from ``(rw, c)``; ``inf`` when the move is not allowed."""
     if not (mask[rw, c] >> a) & 1:
@@ -510,23 +510,60 @@ def neighbour_distance(field, cell_index, mask, rw, c, a):
     return field_distance(field, cell_index[rw + _OFFSETS[a, 1], c + _OFFSETS[a, 0]])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # a call per read would cost more than the read
 def expert_move(field, cell_index, mask, rw, c):
     """The grid expert's action from ``(rw, c)``: argmin over moves of step cost + neighbour distance,
     ties (within 1e-9) to the lowest action; 0 on the target and where the target is unreachable."""
     here = field_distance(field, cell_index[rw, c])
     if here == 0.0 or here == np.inf:
         return 0
-    best = np.inf
-    for a in range(1, 9):
-        t = neighbour_distance(field, cell_index, mask, rw, c, a) + (SQRT2 if a % 2 == 0 else 1.0)
-        if t < best:
-            best = t
-    for a in range(1, 9):
-        t = neighbour_distance(field, cell_index, mask, rw, c, a) + (SQRT2 if a % 2 == 0 else 1.0)
-        if t <= best + _TIE_TOL:
-            return a
+    # One decode per neighbour (this runs 17 times per agent and step): the eight totals as scalars.
+    t1 = neighbour_distance(field, cell_index, mask, rw, c, 1) + 1.0
+    t2 = neighbour_distance(field, cell_index, mask, rw, c, 2) + SQRT2
+    t3 = neighbour_distance(field, cell_index, mask, rw, c, 3) + 1.0
+    t4 = neighbour_distance(field, cell_index, mask, rw, c, 4) + SQRT2
+    t5 = neighbour_distance(field, cell_index, mask, rw, c, 5) + 1.0
+    t6 = neighbour_distance(field, cell_index, mask, rw, c, 6) + SQRT2
+    t7 = neighbour_distance(field, cell_index, mask, rw, c, 7) + 1.0
+    t8 = neighbour_distance(field, cell_index, mask, rw, c, 8) + SQRT2
+    limit = min(min(min(t1, t2), min(t3, t4)), min(min(t5, t6), min(t7, t8))) + _TIE_TOL
+    if t1 <= limit:
+        return 1
+    if t2 <= limit:
+        return 2
+    if t3 <= limit:
+        return 3
+    if t4 <= limit:
+        return 4
+    if t5 <= limit:
+        return 5
+    if t6 <= limit:
+        return 6
+    if t7 <= limit:
+        return 7
+    if t8 <= limit:
+        return 8
     return 0
+
+
+@njit(cache=True, inline="always")  # a call per read would cost more than the read
+def stored_move(field, cell_index, rw, c):
+    """The expert action stored for ``(rw, c)`` (0 on blocked cells)."""
+    k = cell_index[rw, c]
+    if k < 0:
+        return 0
+    return int(field[k, 1] & 15)
+
+
+@njit(cache=True)
+def store_moves(field, cell_index, mask):
+    """Write :func:`expert_move` of every free cell into the low 4 bits of its diagonal word."""
+    h, w = cell_index.shape
+    for rw in range(h):
+        for c in range(w):
+            k = cell_index[rw, c]
+            if k >= 0:
+                field[k, 1] = (field[k, 1] >> 4 << 4) | expert_move(field, cell_index, mask, rw, c)
 
 
 @njit(cache=True)
@@ -536,7 +573,7 @@ def field_tables(field, cell_index, mask, dist, action, path):
     for rw in range(h):
         for c in range(w):
             dist[rw, c] = field_distance(field, cell_index[rw, c])
-            action[rw, c] = expert_move(field, cell_index, mask, rw, c)
+            action[rw, c] = stored_move(field, cell_index, rw, c)
     for rw in range(h):
         for c in range(w):
             pr = rw
@@ -617,7 +654,7 @@ def octile_field(mask, cell_index, row, col, out, q1c, q1k, q2c, q2k):
         sb = diagonal[flat]
         k = cell_index[r, c]
         out[k, 0] = sa + 1
-        out[k, 1] = sb
+        out[k, 1] = sb << 4
         ecc = key
         m = mask[r, c]
         for a in range(1, 9):

@@ -5,10 +5,10 @@ sqrt 2, a diagonal only when both orthogonal neighbours are free: no corner cutt
 gives the exact shortest-path length from every cell. That is what A* would return from
 any start, computed once per target instead of once per agent per step.
 
-A field stores only what cannot be derived: per free cell the number of straight and
-diagonal moves of a shortest path (two ``uint16``, 4 bytes; ``uint32`` on maps whose paths may
-exceed 65 534 moves). The expert move, the neighbour distances and the expert path are derived
-from it per agent and step in the kernels (:mod:`sb3_mapf.envs._kernels`), from 9 reads each.
+A field stores per free cell the number of straight and diagonal moves of a shortest path and
+the expert move there, in two ``uint16`` (4 bytes; ``uint32`` on maps whose paths may be longer
+than the 16-bit layout holds). The neighbour distances are derived from it per agent and step in
+the kernels (:mod:`sb3_mapf.envs._kernels`), and the expert path follows the stored moves.
 
 Fields are cached by ``(map content, target cell)`` in a least-recently-used cache bounded in
 bytes (:class:`FieldCache`), so episodes on the same map reuse them while big maps stay bounded.
@@ -33,8 +33,10 @@ PATH_HORIZON = _kernels.PATH_HORIZON
 CACHE_ENV_VAR = "SB3_MAPF_FIELD_CACHE_MB"
 #: Default byte bound of the process-wide cache (per process: every vec-env worker has its own).
 DEFAULT_CACHE_MB = 64.0
-#: Largest stored move count of the ``uint16`` layout (0 marks an unreachable cell).
-_U16_MAX_MOVES = np.iinfo(np.uint16).max - 1
+#: Largest straight count of the ``uint16`` layout (stored + 1; 0 marks an unreachable cell).
+_U16_MAX_STRAIGHT = np.iinfo(np.uint16).max - 1
+#: Largest diagonal count of the ``uint16`` layout (stored * 16 + the action).
+_U16_MAX_DIAGONAL = (np.iinfo(np.uint16).max >> 4) - 1
 
 
 def allowed_moves(grid_map: GridMap) -> np.ndarray:
@@ -88,12 +90,12 @@ def cell_index(grid_map: GridMap) -> np.ndarray:
 
 
 def count_dtype(grid_map: GridMap) -> np.dtype:
-    """Dtype of the move counts of a field on ``grid_map``: ``uint16`` when no shortest path can
-    have more than 65 534 moves, else ``uint32``.
+    """Dtype of a field on ``grid_map``: ``uint16`` when no shortest path can have more than
+    65 534 straight or 4 094 diagonal moves, else ``uint32``.
 
-    A path's move count is at most its length, and every length is at most twice the
-    eccentricity of any cell of its component (triangle inequality), so one search per component
-    larger than 65 535 cells bounds them all.
+    A path has fewer moves than its component has cells, its length is at most twice the
+    eccentricity ``e`` of any cell of the component (triangle inequality), and its diagonal count
+    at most its length / sqrt 2: one search per component of more than 4 095 cells bounds them all.
     """
     cached = grid_map._cache.get("count_dtype")
     if cached is None:
@@ -101,14 +103,16 @@ def count_dtype(grid_map: GridMap) -> np.dtype:
         sizes = np.bincount(labels[labels >= 0])
         cached = np.dtype(np.uint16)
         scratch = None
-        for label in np.nonzero(sizes > _U16_MAX_MOVES + 1)[0]:
+        for label in np.nonzero(sizes > _U16_MAX_DIAGONAL + 1)[0]:
             row, col = np.argwhere(labels == label)[0]
             if scratch is None:
                 scratch = np.zeros((int(sizes.sum()), 2), dtype=np.uint32)
             else:
                 scratch[:] = 0
             ecc = search(grid_map, int(row), int(col), scratch)
-            if 2.0 * ecc > _U16_MAX_MOVES:
+            moves = int(sizes[label]) - 1
+            longest, most_diagonal = min(moves, 2.0 * ecc), min(moves, np.sqrt(2.0) * ecc)
+            if longest > _U16_MAX_STRAIGHT or most_diagonal > _U16_MAX_DIAGONAL:
                 cached = np.dtype(np.uint32)
                 break
         grid_map._cache["count_dtype"] = cached
@@ -141,7 +145,8 @@ class TargetField:
     :param grid_map: the map
     :param target: ``(col, row)``
     :param moves: ``(F, 2)`` per free cell (row ``cell_index(grid_map)[row, col]``): straight moves
-        + 1 and diagonal moves of a shortest path to the target, ``(0, 0)`` where it is unreachable
+        + 1 and diagonal moves * 16 + expert action of a shortest path to the target, ``(0, 0)``
+        where it is unreachable
     """
 
     grid_map: GridMap
@@ -190,6 +195,7 @@ def build_target_field(grid_map: GridMap, target: tuple[int, int]) -> TargetFiel
         )
     moves = np.zeros((int(np.count_nonzero(cell_index(grid_map) >= 0)), 2), dtype=count_dtype(grid_map))
     search(grid_map, row, col, moves)
+    _kernels.store_moves(moves, cell_index(grid_map), move_mask(grid_map))
     moves.setflags(write=False)
     return TargetField(grid_map, (col, row), moves)
 
