@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 import pyrvo
 
-from sb3_mapf.envs.actions import ACTION_DIRECTIONS, N_ACTIONS
+from sb3_mapf.envs.actions import ACTION_DIRECTIONS, ACTION_OFFSETS, N_ACTIONS
 from sb3_mapf.envs.maps import GridMap
 
 __all__ = ["ORCAPolicy", "obstacle_rectangles"]
@@ -139,11 +139,8 @@ class ORCAPolicy:
 
     def preferred_velocities(self, world: Any) -> np.ndarray:
         """``(N, 2)`` velocity towards each robot's next shortest-path waypoint (0 on target)."""
-        w = world.grid_map.width
         cells = world.cells
-        flat = cells[:, 1] * w + cells[:, 0]
-        nxt = world.field_path[np.arange(world.n_agents), flat, 0]
-        waypoint = np.stack([nxt % w, nxt // w], axis=1) + 0.5
+        waypoint = cells + ACTION_OFFSETS[world.grid_moves()] + 0.5
         in_target = (cells == world.target_cells).all(axis=1)
         waypoint[in_target] = world.target_pos[in_target]
         d = waypoint - world.pos
