@@ -53,7 +53,6 @@ __all__ = [
 ]
 
 
-
 class ConfigError(ValueError):
     """A config file or override is invalid; the message names the key, the value and what is allowed."""
 
@@ -225,6 +224,7 @@ class CurriculumStage(_Strict):
     @classmethod
     def _known_map(cls, value: str) -> str:
         return _check_map(value)
+
     episodes: int = Field(ge=1, description="episodes (per env copy, summed over copies) spent on this stage")
     range_begin: tuple[float, float] | None = Field(None, description="start–target range at stage start")
     range_end: tuple[float, float] | None = Field(None, description="range at stage end (default: begin)")
@@ -367,7 +367,7 @@ class BenchmarkConfig(_Strict):
 class ExperimentConfig(_Strict):
     """A whole experiment. Every section has defaults; a YAML file overrides what it names."""
 
-    name: str = "experiment"
+    name: str = Field("experiment", description="the run's name: runs/<name> unless --run-dir says otherwise")
     env: EnvConfig = Field(default_factory=EnvConfig)
     algo: AlgoConfig = Field(default_factory=AlgoConfig)
     train: TrainConfig = Field(default_factory=TrainConfig)
@@ -375,6 +375,16 @@ class ExperimentConfig(_Strict):
     eval: EvalConfig = Field(default_factory=EvalConfig)
     render: RenderConfig = Field(default_factory=RenderConfig)
     benchmark: BenchmarkConfig = Field(default_factory=BenchmarkConfig)
+
+    @field_validator("name")
+    @classmethod
+    def _plain_name(cls, value: str) -> str:
+        # the name becomes a directory under runs/: it must not climb out of it or be a path
+        if not value or value in (".", "..") or any(c in value for c in "/\\\0") or value.strip() != value:
+            raise ValueError(
+                f"must be a plain directory name (no '/', '\\', '..' or surrounding spaces), got {value!r}"
+            )
+        return value
 
 
 # --------------------------------------------------------------------------- errors
@@ -509,9 +519,13 @@ def load_config(path: str | Path | None = None, overrides: list[str] | None = No
         if not path.is_file():
             raise ConfigError(f"config file {str(path)!r} does not exist")
         try:
-            data = yaml.safe_load(path.read_text()) or {}
+            data = yaml.safe_load(path.read_text(encoding="utf-8-sig")) or {}
         except yaml.YAMLError as exc:
             raise ConfigError(f"{path}: not valid YAML ({exc})") from None
+        except UnicodeDecodeError as exc:
+            raise ConfigError(
+                f"{path}: not a text file (byte {exc.start} is not UTF-8): give a YAML config"
+            ) from None
         if not isinstance(data, dict):
             raise ConfigError(
                 f"{path}: the top level must be a mapping of sections, not {type(data).__name__}"

@@ -37,6 +37,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_model_arguments(parser)
 
 
+def free_stem(out_dir: Path, stem: str) -> str:
+    """``stem``, or ``stem_2``, ``stem_3``, ... : the first whose tables do not exist yet in ``out_dir``,
+    so that evaluating a run directory again never replaces the training's own evaluation."""
+    candidate, k = stem, 1
+    while any(out_dir.glob(f"{candidate}.*")) or any(out_dir.glob(f"{candidate}_*.csv")):
+        k += 1
+        candidate = f"{stem}_{k}"
+    return candidate
+
+
 def run(args: argparse.Namespace) -> int:
     try:
         config = config_for_model(args)
@@ -58,20 +68,25 @@ def run(args: argparse.Namespace) -> int:
         policy, label = load_policy(args.model, seed=seed, algo=args.algo, trust_pickle=args.trust_pickle)
     except (FileNotFoundError, ValueError) as exc:
         return fail(str(exc))
+    if args.out is not None and args.out.exists() and not args.out.is_dir():
+        return fail(f"--out {str(args.out)!r} is a file; give a directory for the tables")
     from sb3_mapf.evaluation.evaluation import evaluate
     from sb3_mapf.training.train import eval_env_kwargs
 
-    result = evaluate(
-        policy,
-        maps=maps,
-        scenarios=scenarios,
-        n_agents=agents,
-        episodes=episodes,
-        seed=seed,
-        deterministic=config.eval.deterministic,
-        method=label,
-        **eval_env_kwargs(config),
-    )
+    try:
+        result = evaluate(
+            policy,
+            maps=maps,
+            scenarios=scenarios,
+            n_agents=agents,
+            episodes=episodes,
+            seed=seed,
+            deterministic=config.eval.deterministic,
+            method=label,
+            **eval_env_kwargs(config),
+        )
+    except ValueError as exc:  # a map, team size or scenario the env cannot use: it says which
+        return fail(str(exc))
     print(result.to_markdown())
     if args.out is not None:
         out_dir = args.out
@@ -81,6 +96,6 @@ def run(args: argparse.Namespace) -> int:
         out_dir = Path(args.model).parent
     else:
         out_dir = Path("runs") / f"eval_{label}"
-    for kind, path in result.write(out_dir, stem="eval").items():
+    for kind, path in result.write(out_dir, stem=free_stem(out_dir, "eval")).items():
         print(f"{kind}: {path}")
     return 0

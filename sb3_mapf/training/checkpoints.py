@@ -313,6 +313,7 @@ def save_checkpoint(
     directory: str | Path,
     stateful: dict[str, Any] | None = None,
     keep_last: int | None = 3,
+    env_state: bool = True,
 ) -> Checkpoint:
     """Write a complete checkpoint of ``model`` (call it where the model's state is consistent, see above).
 
@@ -320,6 +321,9 @@ def save_checkpoint(
     :param directory: the checkpoints directory
     :param stateful: name -> object with ``state_dict()`` (e.g. the curriculum callback)
     :param keep_last: prune to this many good checkpoints afterwards (``None``: keep all)
+    :param env_state: store the env copies mid-episode; ``False`` (a checkpoint written after a crash,
+        when the envs may be mid-step) makes a resumed run start new episodes and mark the buffer's
+        open episodes as time-outs, as for an env that cannot be stored
     :return: the verified checkpoint
     """
     num_timesteps = int(model.num_timesteps)
@@ -336,7 +340,7 @@ def save_checkpoint(
     state = {
         "num_timesteps": num_timesteps,
         "rng": capture_rng_state(model),
-        "env": capture_env_state(model.get_env()) if model.get_env() is not None else None,
+        "env": capture_env_state(model.get_env()) if env_state and model.get_env() is not None else None,
         "callbacks": {name: obj.state_dict() for name, obj in (stateful or {}).items()},
     }
     atomic_write(path / MODEL_FILE, model.save, pause("model"))
@@ -608,14 +612,33 @@ class CheckpointCallback(BaseCallback):
     def _on_step(self) -> bool:
         return True
 
+    def save_after_crash(self) -> Checkpoint | None:
+        """After an exception inside ``learn``: keep what was learned since the last checkpoint.
+
+        The envs may be mid-step, so their state is not stored (a resumed run starts new episodes).
+        Returns ``None`` when nothing new was learned or the checkpoint itself fails (the original
+        exception is what the user must see).
+        """
+        self._restore_handlers()
+        if self.model is None or self.num_timesteps <= self._last_saved:
+            return None
+        try:
+            return self.save(env_state=False)
+        except Exception as exc:  # noqa: BLE001 - a second failure must not hide the first
+            print(
+                f"could not write a checkpoint after the failure: {type(exc).__name__}: {exc}",
+                file=sys.stderr,
+            )
+            return None
+
     def _on_training_end(self) -> None:
         self._restore_handlers()
         if self._due():
             self.save()
 
-    def save(self) -> Checkpoint:
-        """Write a checkpoint now."""
-        checkpoint = save_checkpoint(self.model, self.directory, self.stateful, self.keep_last)
+    def save(self, env_state: bool = True) -> Checkpoint:
+        """Write a checkpoint now (``env_state``: see :func:`save_checkpoint`)."""
+        checkpoint = save_checkpoint(self.model, self.directory, self.stateful, self.keep_last, env_state)
         self._last_saved = self.num_timesteps
         self.saved.append(checkpoint)
         if self.verbose:

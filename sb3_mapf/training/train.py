@@ -20,6 +20,7 @@ A run directory holds::
 from __future__ import annotations
 
 import json
+import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -170,13 +171,23 @@ def train(
             )
             ours.append(checkpoints)
             start = time.perf_counter()
-            model.learn(
-                total_timesteps=max(config.train.total_timesteps - model.num_timesteps, 0),
-                callback=CallbackList(ours + list(callbacks or [])),
-                log_interval=config.train.log_interval,
-                progress_bar=config.train.progress_bar,
-                reset_num_timesteps=restored is None,
-            )
+            try:
+                model.learn(
+                    total_timesteps=max(config.train.total_timesteps - model.num_timesteps, 0),
+                    callback=CallbackList(ours + list(callbacks or [])),
+                    log_interval=config.train.log_interval,
+                    progress_bar=config.train.progress_bar,
+                    reset_num_timesteps=restored is None,
+                )
+            except Exception:
+                # a crash (a bug, a full disk, a bad map mid-curriculum) keeps what was learned: resume
+                # continues from here (SIGINT/SIGTERM are KeyboardInterrupts and save on their own)
+                saved = checkpoints.save_after_crash()
+                if saved is not None:
+                    print(
+                        f"training failed; wrote a checkpoint to resume from: {saved.path}", file=sys.stderr
+                    )
+                raise
             wall = time.perf_counter() - start
             model.save(run_dir / "model.zip")
             info = {"num_timesteps": int(model.num_timesteps), "wall_time_s": round(wall, 2)}
