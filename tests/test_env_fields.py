@@ -19,7 +19,6 @@ from sb3_mapf.envs import expert, get_map, mapf_v0, memory_budget, world
 from sb3_mapf.envs.expert import FieldCache, build_target_field, count_dtype, field_nbytes
 from sb3_mapf.envs.maps import GridMap, random_map
 from sb3_mapf.envs.memory_budget import MapTooLargeError
-from sb3_mapf.envs.scenario import place_random
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import expert_reference as ref  # noqa: E402
@@ -175,9 +174,10 @@ def test_a_team_larger_than_the_bound_computes_each_field_once(monkeypatch):
     env.reset(seed=1)
     built = cache.misses
     assert cache.nbytes <= cache.max_bytes  # the world took its copies; the cache is back under its bound
-    first = place_random(gm, 12, None, np.random.default_rng(0))[1]  # the constructor's team
+    # placing a team with no range needs no field (the constructor's check builds none), so the
+    # fields built are the reset team's, each once
     second = env.world.target_cells
-    assert built == len({tuple(t) for t in first.tolist()} | {tuple(t) for t in second.tolist()})
+    assert built == len({tuple(t) for t in second.tolist()}) == 12
 
 
 def test_world_pickles_without_its_fields():

@@ -403,6 +403,8 @@ def place_random(
     """
     lo, hi = rng_range if rng_range is not None else (0.0, math.inf)
     lo = max(lo, 1.0)
+    unbounded = lo <= 1.0 and hi == math.inf  # every reachable cell but the target is >= 1 cell away
+    labels = grid_map.components() if unbounded else None
     free = ~grid_map.blocked
     start_used = np.zeros_like(free)
     target_used = np.zeros_like(free)
@@ -413,9 +415,15 @@ def place_random(
             tr, tc = np.nonzero(free & ~target_used)
             k = int(rng.integers(len(tr)))
             target = (int(tc[k]), int(tr[k]))
-            dist = target_field(grid_map, target).distance
-            # isfinite: with hi = inf, "dist <= hi" alone would admit unreachable cells
-            ok = free & ~start_used & (dist >= lo) & (dist <= hi) & np.isfinite(dist)
+            if unbounded:
+                # any length: the cells of the target's component but the target itself (the same
+                # cells the distance test admits, so the draw is the same, without a field per agent)
+                ok = free & ~start_used & (labels == labels[target[1], target[0]])
+                ok[target[1], target[0]] = False
+            else:
+                dist = target_field(grid_map, target).distance
+                # isfinite: with hi = inf, "dist <= hi" alone would admit unreachable cells
+                ok = free & ~start_used & (dist >= lo) & (dist <= hi) & np.isfinite(dist)
             sr, sc = np.nonzero(ok)
             if len(sr):
                 j = int(rng.integers(len(sr)))
