@@ -39,6 +39,7 @@ TINY_TRAINING = [
 
 SMOKED = {
     "discrete_relaxation",
+    "eval_speed",
     "learning_table",
     "map_components",
     "soak",
@@ -72,6 +73,12 @@ def test_every_benchmark_script_has_a_smoke_test():
     )
     for stem in scripts & OWN_SMOKE_TEST:
         assert f'"{stem}"' in tests, f"benchmarks/{stem}.py has no smoke run in tests/"
+
+
+def test_eval_speed_smoke():
+    out = run_script("eval_speed", "--agents", "4", "--episodes", "1", "--methods", "learned", "yield")
+    for name in ("learned", "yield"):
+        assert re.search(rf"^ *{name} +4 +\d+\.\d{{3}} +\d+ +[\d,]+ +\d+\.\d$", out, re.M), out
 
 
 def test_map_components_smoke():
