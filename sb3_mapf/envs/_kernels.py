@@ -14,19 +14,38 @@ import math
 
 import numpy as np
 from numba import njit
+from numba.core.dispatcher import Dispatcher
 
+from sb3_mapf.envs.layout import (
+    COMMANDED_DIRECTION,
+    EXPERT,
+    LATTICE_AGENTS,
+    LATTICE_OBSTACLES,
+    LATTICE_TARGET,
+    N_NEIGHBOURS,
+    NEIGHBOUR_RANGE,
+    NEIGHBOUR_STRIDE,
+    NEIGHBOURS,
+    ON_TARGET,
+    PATH_TO_GO,
+    POSITION,
+    RAY_CAP,
+    RAYS,
+    TARGET_DISTANCE,
+    TARGET_VECTOR,
+    VELOCITY,
+    WINDOW_CELLS,
+    WINDOW_RADIUS,
+    WINDOW_SIZE,
+)
+
+#: Geometric tolerance (cells): touching is not overlapping.
 EPS = 1e-9
 SQRT2 = math.sqrt(2.0)
-# Observation indices (see observation.py for the table).
-_PERSONAL = 36
-_WIN = 9
-_WIN_R = 4
-_CELLS = 81
-_CH_OBST = _PERSONAL
-_CH_AGENTS = _PERSONAL + _CELLS
-_CH_TARGET = _PERSONAL + 2 * _CELLS
-_NEIGHBOUR_RANGE = 4.5
-_RAY_CAP = 4.0
+#: Overlapping discs (``2 r < 1``) have centres in the same or adjacent cells.
+_CONTACT_CELLS = 1
+#: Other agents' centres within ``NEIGHBOUR_RANGE`` on both axes lie within this many cells.
+_VISIBLE_CELLS = int(math.floor(NEIGHBOUR_RANGE)) + 1
 
 
 @njit(cache=True)
@@ -59,22 +78,84 @@ def resolve_walls_one(x0, y0, dx, dy, padded, pad, r):
 
 
 @njit(cache=True)
-def resolve_walls(pos, delta, padded, pad, r, out, hit):
-    """:func:`resolve_walls_one` for every row of ``pos``/``delta`` (writes ``out``, ``hit``)."""
-    for i in range(pos.shape[0]):
-        x1, y1, h = resolve_walls_one(pos[i, 0], pos[i, 1], delta[i, 0], delta[i, 1], padded, pad, r)
-        out[i, 0] = x1
-        out[i, 1] = y1
-        hit[i] = h
+def fill_buckets(pos, width, head, nxt, cell_of):
+    """Put every agent in the bucket of the cell holding its centre (an O(N) rebuild).
+
+    ``head[row * width + col]`` is the first agent of a cell (-1: none), ``nxt[i]`` the next agent
+    in ``i``'s cell (-1: last); each list runs in increasing agent index. ``cell_of[i]`` is ``i``'s
+    cell from the previous fill (-1 before the first), so only those heads need clearing: the
+    cost does not grow with the map.
+    """
+    n = pos.shape[0]
+    for i in range(n):
+        if cell_of[i] >= 0:
+            head[cell_of[i]] = -1
+    for i in range(n - 1, -1, -1):
+        cell = int(math.floor(pos[i, 1])) * width + int(math.floor(pos[i, 0]))
+        cell_of[i] = cell
+        nxt[i] = head[cell]
+        head[cell] = i
+
+
+@njit(cache=True)
+def gather(i, x, y, reach, pos, head, nxt, width, pairwise, out):
+    """Write into ``out`` every other agent whose centre's cell is within ``reach`` cells (both axes)
+    of the cell of ``(x, y)`` (with ``pairwise``: every other agent); return how many.
+
+    A superset of the agents any pairwise test within ``reach`` cells can accept, so a caller that
+    applies the exact test to each gets the all-pairs answer.
+    """
+    n = pos.shape[0]
+    m = 0
+    if pairwise:
+        for j in range(n):
+            if j != i:
+                out[m] = j
+                m += 1
+        return m
+    height = head.shape[0] // width
+    c = int(math.floor(x))
+    rw = int(math.floor(y))
+    for rr in range(max(rw - reach, 0), min(rw + reach + 1, height)):
+        for cc in range(max(c - reach, 0), min(c + reach + 1, width)):
+            j = head[rr * width + cc]
+            while j >= 0:
+                if j != i:
+                    out[m] = j
+                    m += 1
+                j = nxt[j]
+    return m
 
 
 @njit(cache=True)
 def physics_step(
-    pos, actions, moves, padded, pad, r, target_cells, tol, new, vel, wall_hit, agent_hit, on_target
+    pos,
+    actions,
+    moves,
+    padded,
+    pad,
+    r,
+    target_cells,
+    tol,
+    new,
+    vel,
+    wall_hit,
+    agent_hit,
+    on_target,
+    head,
+    nxt,
+    cell_of,
+    pairwise,
 ):
     """Walls per axis, then undo every move that makes two discs overlap (until none do).
 
-    Also writes the displacement ``vel`` and the on-target flags of the new positions.
+    Also writes the displacement ``vel`` and the on-target flags of the new positions. The other
+    agents come from cell buckets (:func:`fill_buckets`) of the wall-resolved positions, filled
+    into the scratch arrays ``head``, ``nxt``, ``cell_of``. Rounds after the first only test the
+    agents sent back in the round before against the agents still moving: a pair of which
+    neither moved back keeps the distance it had, and two agents at their start positions never
+    overlap. ``pairwise`` tests every pair of the current positions in every round instead
+    (cheaper for a few agents; the same result).
     """
     n = pos.shape[0]
     for i in range(n):
@@ -85,25 +166,66 @@ def physics_step(
         wall_hit[i] = h
         agent_hit[i] = False
     limit = 4.0 * r * r - EPS
-    involved = np.zeros(n, dtype=np.bool_)
-    for _ in range(n):
-        found = False
-        involved[:] = False
+    if pairwise:
+        involved = np.zeros(n, dtype=np.bool_)
+        for _ in range(n):
+            found = False
+            involved[:] = False
+            for i in range(n):
+                for j in range(i + 1, n):
+                    ddx = new[i, 0] - new[j, 0]
+                    ddy = new[i, 1] - new[j, 1]
+                    if ddx * ddx + ddy * ddy < limit:
+                        involved[i] = True
+                        involved[j] = True
+                        found = True
+            if not found:
+                break
+            for i in range(n):
+                if involved[i]:
+                    new[i, 0] = pos[i, 0]
+                    new[i, 1] = pos[i, 1]
+                    agent_hit[i] = True
+    else:
+        width = padded.shape[1] - 2 * pad
+        fill_buckets(new, width, head, nxt, cell_of)  # the buckets hold the wall-resolved positions
+        near = np.empty(n, dtype=np.int64)
+        back = np.empty(n, dtype=np.int64)  # agents sent back in the last round
+        m = 0
         for i in range(n):
-            for j in range(i + 1, n):
+            k = gather(i, new[i, 0], new[i, 1], _CONTACT_CELLS, new, head, nxt, width, False, near)
+            for q in range(k):
+                j = near[q]
                 ddx = new[i, 0] - new[j, 0]
                 ddy = new[i, 1] - new[j, 1]
                 if ddx * ddx + ddy * ddy < limit:
-                    involved[i] = True
-                    involved[j] = True
-                    found = True
-        if not found:
-            break
-        for i in range(n):
-            if involved[i]:
+                    agent_hit[i] = True
+                    back[m] = i
+                    m += 1
+                    break
+        follow = np.empty(n, dtype=np.int64)
+        while m > 0:
+            for q in range(m):
+                i = back[q]
                 new[i, 0] = pos[i, 0]
                 new[i, 1] = pos[i, 1]
-                agent_hit[i] = True
+            # Agents still moving (at their bucketed position) that now overlap one sent back.
+            m_next = 0
+            for q in range(m):
+                i = back[q]
+                k = gather(i, pos[i, 0], pos[i, 1], _CONTACT_CELLS, new, head, nxt, width, False, near)
+                for p in range(k):
+                    j = near[p]
+                    if agent_hit[j]:
+                        continue
+                    ddx = pos[i, 0] - new[j, 0]
+                    ddy = pos[i, 1] - new[j, 1]
+                    if ddx * ddx + ddy * ddy < limit:
+                        agent_hit[j] = True
+                        follow[m_next] = j
+                        m_next += 1
+            back, follow = follow, back
+            m = m_next
     tol2 = tol * tol
     for i in range(n):
         vel[i, 0] = new[i, 0] - pos[i, 0]
@@ -170,17 +292,18 @@ def expert_actions(
 
 
 @njit(cache=True)
-def yield_move_safe(i, x1, y1, pos, moving, r, speed):
-    """May agent ``i`` end its step at ``(x1, y1)`` under the yield rule's pairwise margins?"""
-    n = pos.shape[0]
+def yield_move_safe(i, x1, y1, pos, moving, r, speed, near, m):
+    """May agent ``i`` end its step at ``(x1, y1)`` under the yield rule's pairwise margins?
+
+    Only the ``m`` agents of ``near`` are tested: a superset of the ones ``i`` sees.
+    """
     x0 = pos[i, 0]
     y0 = pos[i, 1]
-    for j in range(n):
-        if j == i:
-            continue
+    for q in range(m):
+        j = near[q]
         dx = pos[j, 0] - x0
         dy = pos[j, 1] - y0
-        if abs(dx) >= _NEIGHBOUR_RANGE or abs(dy) >= _NEIGHBOUR_RANGE:
+        if abs(dx) >= NEIGHBOUR_RANGE or abs(dy) >= NEIGHBOUR_RANGE:
             continue  # not visible; also too far to reach in one step
         higher = dx > 0.0 or (dx == 0.0 and dy > 0.0)
         if higher:
@@ -194,13 +317,44 @@ def yield_move_safe(i, x1, y1, pos, moving, r, speed):
 
 @njit(cache=True)
 def yield_actions(
-    pos, vel, on_target, expert, field_nbr, offsets, moves, padded, pad, r, speed, backoff, backoff_range, out
+    pos,
+    vel,
+    on_target,
+    expert,
+    field_nbr,
+    offsets,
+    moves,
+    padded,
+    pad,
+    r,
+    speed,
+    backoff,
+    backoff_range,
+    head,
+    nxt,
+    cell_of,
+    pairwise,
+    out,
 ):
-    """The yield guide per agent (see ``World.yield_actions`` for the rule)."""
+    """The yield guide per agent (see ``World.yield_actions`` for the rule).
+
+    The other agents come from cell buckets (:func:`fill_buckets` into the scratch arrays
+    ``head``, ``nxt``, ``cell_of``), within the visible window and the back-off range;
+    ``pairwise``: all of them.
+    """
     n = pos.shape[0]
+    width = padded.shape[1] - 2 * pad
+    height = padded.shape[0] - 2 * pad
+    if not pairwise:
+        fill_buckets(pos, width, head, nxt, cell_of)
     moving = np.empty(n, dtype=np.bool_)
     for j in range(n):
         moving[j] = vel[j, 0] != 0.0 or vel[j, 1] != 0.0
+    # An agent at distance < R has its centre's cell within ceil(R) cells on both axes.
+    reach = _VISIBLE_CELLS
+    if backoff > 0.0:
+        reach = max(reach, int(min(math.ceil(backoff_range), max(width, height))))
+    near = np.empty(n, dtype=np.int64)
     for i in range(n):
         x = pos[i, 0]
         y = pos[i, 1]
@@ -208,8 +362,9 @@ def yield_actions(
         if a == 0:
             out[i] = 0
             continue
+        m = gather(i, x, y, reach, pos, head, nxt, width, pairwise, near)
         x1, y1, hit = resolve_walls_one(x, y, moves[a, 0], moves[a, 1], padded, pad, r)
-        if not hit and yield_move_safe(i, x1, y1, pos, moving, r, speed):
+        if not hit and yield_move_safe(i, x1, y1, pos, moving, r, speed, near, m):
             out[i] = a
             continue
         # Blocked: the allowed move (or stay) of least potential. An off-target agent also
@@ -220,15 +375,16 @@ def yield_actions(
         best_a = 0
         for b in range(1, 9):
             x1, y1, hit = resolve_walls_one(x, y, moves[b, 0], moves[b, 1], padded, pad, r)
-            if hit or not yield_move_safe(i, x1, y1, pos, moving, r, speed):
+            if hit or not yield_move_safe(i, x1, y1, pos, moving, r, speed, near, m):
                 continue
             cost = potential_one(i, x1, y1, field_nbr, offsets)
             if back:
                 nearest = np.inf
-                for j in range(n):
+                for q in range(m):
+                    j = near[q]
                     dx = pos[j, 0] - x
                     dy = pos[j, 1] - y
-                    if j == i or math.hypot(dx, dy) >= backoff_range:
+                    if math.hypot(dx, dy) >= backoff_range:
                         continue
                     if dx > 0.0 or (dx == 0.0 and dy > 0.0):
                         d = math.hypot(x1 - pos[j, 0], y1 - pos[j, 1])
@@ -248,7 +404,7 @@ def wall_gap_one(x, y, c, rw, win_dx, win_dy, r):
     fx = x - c
     fy = y - rw
     best = np.inf
-    for k in range(_CELLS):
+    for k in range(WINDOW_CELLS):
         ox = win_dx[rw, c, k]
         if ox > 1e5:
             continue
@@ -261,6 +417,30 @@ def wall_gap_one(x, y, c, rw, win_dx, win_dy, r):
     if best == np.inf:
         return np.inf
     return math.sqrt(best) - r
+
+
+@njit(cache=True)
+def see_one(i, j, x, y, c, rw, pos, r, o, gap, best1, j1, best2, j2):
+    """Account for agent ``j`` in agent ``i``'s observation ``o``: the gap, the two nearest visible
+    neighbours (ranked by distance, then index: the same in any visiting order) and the lattice's
+    agent channel. Returns the updated ``(gap, best1, j1, best2, j2)``."""
+    dx = pos[j, 0] - x
+    dy = pos[j, 1] - y
+    d = math.hypot(dx, dy)
+    g = d - 2.0 * r
+    if g < gap:
+        gap = g
+    if abs(dx) < NEIGHBOUR_RANGE and abs(dy) < NEIGHBOUR_RANGE:
+        if d < best1 or (d == best1 and j < j1):
+            best2, j2 = best1, j1
+            best1, j1 = d, j
+        elif d < best2 or (d == best2 and j < j2):
+            best2, j2 = d, j
+    dc = int(math.floor(pos[j, 0])) - c
+    dr = int(math.floor(pos[j, 1])) - rw
+    if abs(dc) <= WINDOW_RADIUS and abs(dr) <= WINDOW_RADIUS:
+        o[LATTICE_AGENTS + (dr + WINDOW_RADIUS) * WINDOW_SIZE + dc + WINDOW_RADIUS] = 1.0
+    return gap, best1, j1, best2, j2
 
 
 @njit(cache=True)
@@ -282,13 +462,25 @@ def observe(
     diag,
     max_speed,
     r,
+    head,
+    nxt,
+    cell_of,
+    pairwise,
     obs,
     min_gap,
 ):
-    """Fill ``obs`` ``(N, 279)`` and ``min_gap`` ``(N,)`` (clearance to nearest disc or wall, cells)."""
+    """Fill ``obs`` ``(N, OBS_SIZE)`` and ``min_gap`` ``(N,)`` (clearance to nearest disc or wall, cells).
+
+    The other agents come from cell buckets (:func:`fill_buckets` into the scratch arrays
+    ``head``, ``nxt``, ``cell_of``) in rings of cells around the agent's, out to the visible
+    window and then on until no farther agent can be closer than the gap found (an agent
+    ``k + 1`` rings out is more than ``k`` cells away); ``pairwise``: all of them.
+    """
     n = pos.shape[0]
-    width = windows.shape[1]
+    height, width = windows.shape[0], windows.shape[1]
     horizon = field_path.shape[2]
+    if not pairwise:
+        fill_buckets(pos, width, head, nxt, cell_of)
     obs[:, :] = 0.0
     for i in range(n):
         x, y = pos[i, 0], pos[i, 1]
@@ -297,18 +489,18 @@ def observe(
         tx = target_cells[i, 0] + 0.5 - x
         ty = target_cells[i, 1] + 0.5 - y
         o = obs[i]
-        o[0] = x / size[0]
-        o[1] = y / size[1]
-        o[2] = vel[i, 0] / max_speed
-        o[3] = vel[i, 1] / max_speed
-        o[4] = tx / diag
-        o[5] = ty / diag
-        o[6] = math.hypot(tx, ty) / diag
-        o[7 + expert[i]] = 1.0
-        o[16] = field_dist[i, rw, c] / diag
-        o[17] = directions[last_action[i], 0]
-        o[18] = directions[last_action[i], 1]
-        o[19] = 1.0 if on_target[i] else 0.0
+        o[POSITION] = x / size[0]
+        o[POSITION + 1] = y / size[1]
+        o[VELOCITY] = vel[i, 0] / max_speed
+        o[VELOCITY + 1] = vel[i, 1] / max_speed
+        o[TARGET_VECTOR] = tx / diag
+        o[TARGET_VECTOR + 1] = ty / diag
+        o[TARGET_DISTANCE] = math.hypot(tx, ty) / diag
+        o[EXPERT + expert[i]] = 1.0
+        o[PATH_TO_GO] = field_dist[i, rw, c] / diag
+        o[COMMANDED_DIRECTION] = directions[last_action[i], 0]
+        o[COMMANDED_DIRECTION + 1] = directions[last_action[i], 1]
+        o[ON_TARGET] = 1.0 if on_target[i] else 0.0
         # Rays: edge of the own cell along the direction + free cell run (E, NE, N, NW, W, SW, S, SE).
         fx = x - c
         fy = y - rw
@@ -325,67 +517,73 @@ def observe(
         )
         for k in range(8):
             step = SQRT2 if k % 2 == 1 else 1.0
-            o[20 + k] = min(edges[k] + ray_runs[rw, c, k] * step, _RAY_CAP) / _RAY_CAP
-        # Two nearest visible neighbours.
+            o[RAYS + k] = min(edges[k] + ray_runs[rw, c, k] * step, RAY_CAP) / RAY_CAP
+        # Two nearest visible neighbours, the gap and the lattice's agent channel.
         best1 = np.inf
         best2 = np.inf
         j1 = -1
         j2 = -1
         gap = wall_gap_one(x, y, c, rw, win_dx, win_dy, r)
-        for j in range(n):
-            if j == i:
-                continue
-            dx = pos[j, 0] - x
-            dy = pos[j, 1] - y
-            d = math.hypot(dx, dy)
-            g = d - 2.0 * r
-            if g < gap:
-                gap = g
-            if abs(dx) < _NEIGHBOUR_RANGE and abs(dy) < _NEIGHBOUR_RANGE:
-                if d < best1:
-                    best2, j2 = best1, j1
-                    best1, j1 = d, j
-                elif d < best2:
-                    best2, j2 = d, j
+        if pairwise:
+            for j in range(n):
+                if j != i:
+                    gap, best1, j1, best2, j2 = see_one(
+                        i, j, x, y, c, rw, pos, r, o, gap, best1, j1, best2, j2
+                    )
+        else:
+            last_ring = max(c, width - 1 - c, rw, height - 1 - rw)
+            k = 0
+            while True:
+                # Ring k: the full top and bottom rows, the two end cells of the rows between.
+                for rr in range(max(rw - k, 0), min(rw + k + 1, height)):
+                    full = rr == rw - k or rr == rw + k
+                    cc = max(c - k, 0) if full else c - k
+                    stop = min(c + k, width - 1) if full else c + k
+                    while cc <= stop:
+                        if 0 <= cc < width:
+                            j = head[rr * width + cc]
+                            while j >= 0:
+                                if j != i:
+                                    gap, best1, j1, best2, j2 = see_one(
+                                        i, j, x, y, c, rw, pos, r, o, gap, best1, j1, best2, j2
+                                    )
+                                j = nxt[j]
+                        cc += 1 if full else 2 * k
+                # Agents k + 1 or more rings out are more than k cells away.
+                if k >= last_ring or (k >= _VISIBLE_CELLS and gap <= k - 2.0 * r):
+                    break
+                k += 1
         min_gap[i] = gap
-        for slot in range(2):
+        for slot in range(N_NEIGHBOURS):
             j = j1 if slot == 0 else j2
-            base = 28 + 4 * slot
+            base = NEIGHBOURS + NEIGHBOUR_STRIDE * slot
             if j < 0:
                 o[base] = 1.0
                 o[base + 1] = 1.0
             else:
-                o[base] = (pos[j, 0] - x) / _NEIGHBOUR_RANGE
-                o[base + 1] = (pos[j, 1] - y) / _NEIGHBOUR_RANGE
+                o[base] = (pos[j, 0] - x) / NEIGHBOUR_RANGE
+                o[base + 1] = (pos[j, 1] - y) / NEIGHBOUR_RANGE
                 o[base + 2] = (vel[j, 0] - vel[i, 0]) / max_speed
                 o[base + 3] = (vel[j, 1] - vel[i, 1]) / max_speed
         # Lattice 0: obstacles.
-        for k in range(_CELLS):
-            o[_CH_OBST + k] = windows[rw, c, k]
-        # Lattice 1: cells of other agents' centres.
-        for j in range(n):
-            if j == i:
-                continue
-            dc = int(math.floor(pos[j, 0])) - c
-            dr = int(math.floor(pos[j, 1])) - rw
-            if abs(dc) <= _WIN_R and abs(dr) <= _WIN_R:
-                o[_CH_AGENTS + (dr + _WIN_R) * _WIN + dc + _WIN_R] = 1.0
+        for k in range(WINDOW_CELLS):
+            o[LATTICE_OBSTACLES + k] = windows[rw, c, k]
         # Lattice 2: expert path (0.5), then own target (1.0, projected onto the border).
         here = rw * width + c
         for k in range(horizon):
             cell = field_path[i, here, k]
             dr = cell // width - rw
             dc = cell % width - c
-            if abs(dc) <= _WIN_R and abs(dr) <= _WIN_R:
-                o[_CH_TARGET + (dr + _WIN_R) * _WIN + dc + _WIN_R] = 0.5
+            if abs(dc) <= WINDOW_RADIUS and abs(dr) <= WINDOW_RADIUS:
+                o[LATTICE_TARGET + (dr + WINDOW_RADIUS) * WINDOW_SIZE + dc + WINDOW_RADIUS] = 0.5
         dc = target_cells[i, 0] - c
         dr = target_cells[i, 1] - rw
         reach = max(abs(dc), abs(dr))
-        if reach > _WIN_R:
-            scale = _WIN_R / reach
+        if reach > WINDOW_RADIUS:
+            scale = WINDOW_RADIUS / reach
             dc = int(np.rint(dc * scale))
             dr = int(np.rint(dr * scale))
-        o[_CH_TARGET + (dr + _WIN_R) * _WIN + dc + _WIN_R] = 1.0
+        o[LATTICE_TARGET + (dr + WINDOW_RADIUS) * WINDOW_SIZE + dc + WINDOW_RADIUS] = 1.0
 
 
 @njit(cache=True)
@@ -479,3 +677,35 @@ def first_bad_action(actions, n_actions):
         if actions[i] < 0 or actions[i] >= n_actions:
             return i
     return -1
+
+
+# numba bakes module globals into the compiled code, and its on-disk cache is keyed on this
+# file alone: after an edit of the layout module the cache would serve kernels built for the
+# old offsets. The first kernel below returns the constants as compiled; when they differ from
+# the layout's, every kernel's cache is dropped so that each compiles afresh on its first call.
+_LAYOUT = (
+    COMMANDED_DIRECTION, EXPERT, LATTICE_AGENTS, LATTICE_OBSTACLES, LATTICE_TARGET, N_NEIGHBOURS,
+    NEIGHBOUR_RANGE, NEIGHBOUR_STRIDE, NEIGHBOURS, ON_TARGET, PATH_TO_GO, POSITION, RAY_CAP, RAYS,
+    TARGET_DISTANCE, TARGET_VECTOR, VELOCITY, WINDOW_CELLS, WINDOW_RADIUS, WINDOW_SIZE,
+)  # fmt: skip
+
+
+@njit(cache=True)
+def compiled_layout():
+    """The layout constants the kernels of this process were compiled with."""
+    return (
+        COMMANDED_DIRECTION, EXPERT, LATTICE_AGENTS, LATTICE_OBSTACLES, LATTICE_TARGET, N_NEIGHBOURS,
+        NEIGHBOUR_RANGE, NEIGHBOUR_STRIDE, NEIGHBOURS, ON_TARGET, PATH_TO_GO, POSITION, RAY_CAP, RAYS,
+        TARGET_DISTANCE, TARGET_VECTOR, VELOCITY, WINDOW_CELLS, WINDOW_RADIUS, WINDOW_SIZE,
+    )  # fmt: skip
+
+
+def _drop_stale_cache() -> None:
+    if compiled_layout() == _LAYOUT:
+        return
+    for kernel in list(globals().values()):
+        if isinstance(kernel, Dispatcher):
+            kernel.recompile()  # drops the on-disk cache and recompiles what this process loaded
+
+
+_drop_stale_cache()

@@ -21,8 +21,9 @@ from pettingzoo.utils.conversions import parallel_to_aec, parallel_to_aec_wrappe
 from sb3_mapf.envs import _kernels as kernels
 from sb3_mapf.envs.actions import N_ACTIONS
 from sb3_mapf.envs.expert import target_field
+from sb3_mapf.envs.layout import OBS_LAYOUT, PERSONAL_SIZE, observation_bounds
 from sb3_mapf.envs.maps import GridMap, get_map
-from sb3_mapf.envs.observation import OBS_LAYOUT, OBS_SIZE, PERSONAL_SIZE, build_observations
+from sb3_mapf.envs.observation import build_observations
 from sb3_mapf.envs.rendering import HumanViewer, Trajectory, render_rgb, save_trajectory_png
 from sb3_mapf.envs.rewards import EQ19_TERMS, REWARD_TERMS, RewardWeights, terminal_completion
 from sb3_mapf.envs.world import World
@@ -35,16 +36,8 @@ _PLACEMENT_TRIES = 200
 
 
 def _observation_bounds() -> tuple[np.ndarray, np.ndarray]:
-    low = np.zeros(OBS_SIZE, dtype=np.float32)
-    high = np.ones(OBS_SIZE, dtype=np.float32)
-    low[2:6] = -1.0  # velocity, vector to target
-    high[16] = np.inf  # path length to go / diagonal exceeds 1 on winding maps
-    low[17:19] = -1.0  # commanded direction
-    low[28:30] = -1.0  # neighbour offsets
-    low[30:32], high[30:32] = -2.0, 2.0  # neighbour relative velocity
-    low[32:34] = -1.0
-    low[34:36], high[34:36] = -2.0, 2.0
-    return low, high
+    """The observation space's bounds, part by part from :func:`sb3_mapf.envs.layout.observation_bounds`."""
+    return observation_bounds()
 
 
 def _check_range(value: Any) -> tuple[float, float] | None:
@@ -82,7 +75,7 @@ class MAPFParallelEnv(ParallelEnv):
         targets (termination) each also gets ``r * gamma / (1 - gamma)``, the value of waiting on
         target for ever, so that arriving is never worse than hovering (see
         :mod:`sb3_mapf.envs.rewards`); ``None``: plain Eq. 19
-    :param guide: what the expert one-hot of the observation (``personal[7:16]``) and the reward's
+    :param guide: what the expert one-hot of the observation (``OBS_LAYOUT.expert``) and the reward's
         expert-direction term refer to: ``"astar"`` the first move of the agent's own shortest path,
         blind to the other agents (the paper); ``"yield"`` that move made safe against the agents
         the agent sees (:meth:`~sb3_mapf.envs.world.World.yield_actions`, a decentralized rule under

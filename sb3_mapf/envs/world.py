@@ -3,7 +3,9 @@
 Units: positions in grid cells (x right, y up, cell ``(col, row)`` spans
 ``[col, col + 1) x [row, row + 1)``), speeds in cells per step.
 
-One step, for all agents at once (numpy over agents):
+One step, for all agents at once (compiled loops in :mod:`~sb3_mapf.envs._kernels`; an agent meets
+only the agents in the cells around its own, through per-cell buckets, so a step costs
+O(N x neighbours), not O(N^2)):
 
 1. Each agent's commanded displacement is ``ACTION_DIRECTIONS[a] * max_speed``
    (diagonals normalised, so every move has the same length).
@@ -30,15 +32,9 @@ import numpy as np
 from sb3_mapf.envs import _kernels
 from sb3_mapf.envs.actions import ACTION_DIRECTIONS, ACTION_OFFSETS, N_ACTIONS
 from sb3_mapf.envs.expert import TargetField, allowed_moves, target_field
+from sb3_mapf.envs.layout import RAY_CAP, WINDOW_RADIUS, WINDOW_SIZE
 from sb3_mapf.envs.maps import GridMap
 
-#: Geometric tolerance (cells): touching is not overlapping.
-EPS = 1e-9
-#: Half-width of the observation window (9 x 9 cells).
-WINDOW_RADIUS = 4
-WINDOW_SIZE = 2 * WINDOW_RADIUS + 1
-#: Ray length cap (cells) of the personal observation.
-RAY_CAP = 4.0
 #: Back-off weight and range (cells) of the ``yield`` guide (measured in docs/LEARNING.md).
 YIELD_BACKOFF = 0.8
 YIELD_BACKOFF_RANGE = 2.5
@@ -108,12 +104,21 @@ def map_tables(grid_map: GridMap) -> MapTables:
 class World:
     """State and physics of ``n_agents`` discs on a grid.
 
+    Pairwise work (contacts, the guide's margins, the observation's neighbours) finds the other
+    agents through per-cell buckets of the agents' centres, rebuilt in O(N) by each kernel that
+    needs them from the positions it is given (so positions set by hand are always seen); teams
+    of at most :attr:`pairwise_max_agents` compare all pairs instead, which is cheaper for a few
+    agents. Both give the same results, bit for bit.
+
     :param grid_map: the map
     :param n_agents: number of agents
     :param max_speed: cells per step, in (0, 1)
     :param agent_radius: disc radius in cells, in (0, 0.5)
     :param goal_tolerance: on target = centre within this many cells of the target centre
     """
+
+    #: Largest team that compares all pairs instead of using the cell buckets (measured crossover).
+    pairwise_max_agents: int = 32
 
     def __init__(
         self, grid_map: GridMap, n_agents: int, max_speed: float, agent_radius: float, goal_tolerance: float
@@ -135,13 +140,11 @@ class World:
         """Place agents at ``starts`` (``(N, 2)`` positions) with target cells ``targets`` (``(N, 2)``)."""
         n = self.n_agents
         self.pos = np.array(starts, dtype=np.float64).reshape(n, 2)
-        self.prev_pos = self.pos.copy()
         self.vel = np.zeros((n, 2))
         self.last_action = np.zeros(n, dtype=np.int64)
         self.target_cells = np.array(targets, dtype=np.int64).reshape(n, 2)
         self.target_pos = self.target_cells + 0.5
         fields: list[TargetField] = [target_field(self.grid_map, tuple(t)) for t in self.target_cells]
-        self.fields = fields
         self.field_dist = np.stack([f.distance for f in fields])
         self.field_action = np.stack([f.action for f in fields])
         self.field_nbr = np.stack([f.neighbour_distance for f in fields])
@@ -150,19 +153,19 @@ class World:
         self.agent_hit = np.zeros(n, dtype=bool)
         d = self.target_pos - self.pos
         self.on_target = (d * d).sum(axis=1) <= self.goal_tolerance**2
+        # Scratch space of the cell buckets (see _kernels.fill_buckets), sized for this map and team.
+        self.buckets = (
+            np.full(self.grid_map.height * self.grid_map.width, -1, dtype=np.int64),
+            np.empty(n, dtype=np.int64),
+            np.full(n, -1, dtype=np.int64),
+        )
+
+    @property
+    def pairwise(self) -> bool:
+        """Whether this team compares all pairs (see :attr:`pairwise_max_agents`)."""
+        return self.n_agents <= self.pairwise_max_agents
 
     # ------------------------------------------------------------------ physics
-    def resolve_walls(self, pos: np.ndarray, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Move the squares at ``pos`` by ``delta`` per axis, stopping at wall faces.
-
-        :return: new positions ``(M, 2)`` and a bool ``(M,)`` mask of moves a wall shortened
-        """
-        pos = np.ascontiguousarray(pos, dtype=np.float64)
-        delta = np.ascontiguousarray(delta, dtype=np.float64)
-        out = np.empty_like(pos)
-        hit = np.empty(len(pos), dtype=bool)
-        _kernels.resolve_walls(pos, delta, self.tables.padded, self.tables.pad, self.radius, out, hit)
-        return out, hit
 
     def step(self, actions: np.ndarray) -> None:
         """Advance one step with validated int64 actions ``(N,)``."""
@@ -187,8 +190,9 @@ class World:
             wall_hit,
             agent_hit,
             on_target,
+            *self.buckets,
+            self.pairwise,
         )
-        self.prev_pos = self.pos
         self.pos = new
         self.vel = vel
         self.wall_hit = wall_hit
@@ -201,12 +205,6 @@ class World:
     def cells(self) -> np.ndarray:
         """``(N, 2)`` ``(col, row)`` cell of each agent's centre."""
         return np.floor(self.pos).astype(np.intp)
-
-    @property
-    def target_dist(self) -> np.ndarray:
-        """``(N,)`` centre-to-target distance, cells."""
-        d = self.target_pos - self.pos
-        return np.hypot(d[:, 0], d[:, 1])
 
     def expert_actions(self) -> np.ndarray:
         """The expert's action for each agent at its current position.
@@ -277,6 +275,8 @@ class World:
             self.max_speed,
             float(backoff),
             float(backoff_range),
+            *self.buckets,
+            self.pairwise,
             out,
         )
         return out
