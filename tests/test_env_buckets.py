@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 from sb3_mapf.envs import mapf_v0, random_map
 from sb3_mapf.envs import observation as observation_module
 from sb3_mapf.envs.actions import ACTION_OFFSETS
-from sb3_mapf.envs.world import World
+from sb3_mapf.envs.world import YIELD_BACKOFF, YIELD_BACKOFF_RANGE, World
 
 
 class ReferenceWorld(World):
@@ -37,7 +37,7 @@ class ReferenceWorld(World):
         self.pos, self.vel, self.last_action = new, vel, actions
         self.wall_hit, self.agent_hit, self.on_target = wall_hit, agent_hit, on_target
 
-    def yield_actions(self, expert, backoff=0.8, backoff_range=2.5):
+    def yield_actions(self, expert, backoff=YIELD_BACKOFF, backoff_range=YIELD_BACKOFF_RANGE):
         out = np.empty(self.n_agents, dtype=np.int64)
         t = self.tables
         ref.yield_actions(
@@ -81,10 +81,12 @@ def rollout(case: dict, mode: str, monkeypatch: pytest.MonkeyPatch) -> list:
                 break
             # Mostly the guide's moves (they drive agents into each other's way), some random.
             guide = env._expert
-            acts = np.where(rng.random(case["n"]) < case["random_share"], rng.integers(0, 9, case["n"]), guide)
+            explore = rng.random(case["n"]) < case["random_share"]
+            acts = np.where(explore, rng.integers(0, 9, case["n"]), guide)
             out = env.step(dict(zip(env.agents, acts.tolist(), strict=True)))
             w = env.world
-            record.append((*out, w.pos.copy(), w.vel.copy(), w.agent_hit.copy(), w.wall_hit.copy(), env._expert))
+            record.append((*out, w.pos.copy(), w.vel.copy(), w.agent_hit.copy(), w.wall_hit.copy()))
+            record.append(env._expert)
     return record
 
 
@@ -162,3 +164,105 @@ def test_a_jam_chains_back_through_the_rounds(monkeypatch) -> None:
     pos, hit = records["buckets"][1], records["buckets"][2]
     assert pos[:, 0] == pytest.approx(np.arange(1.5, 41.5) + 3 * 0.9)
     assert hit.all()
+
+
+def random_state(side: int, density: float, n: int, seed: int, radius: float, speed: float) -> World | None:
+    """A world with ``n`` non-overlapping discs at random continuous positions (``None``: no room)."""
+    rng = np.random.default_rng(seed)
+    grid = random_map(side, side, density, seed=seed)
+    rows, cols = np.nonzero(~grid.blocked)
+    if len(rows) < n:
+        return None
+    world = World(grid, n, speed, radius, 0.3)
+    cells = rng.choice(len(rows), n, replace=False)
+    free = np.stack([cols, rows], axis=1)
+    world.reset(free[cells] + 0.5, free[cells[::-1]])
+    pos = np.empty((n, 2))
+    for i in range(n):  # somewhere in a free cell, the square inside it, no overlap with the ones before
+        for _ in range(100):
+            k = rng.integers(len(rows))
+            p = np.array([cols[k], rows[k]]) + rng.uniform(radius, 1 - radius, 2)
+            if i == 0 or np.min(np.hypot(*(pos[:i] - p).T)) >= 2 * radius:
+                pos[i] = p
+                break
+        else:
+            return None
+    world.pos = pos
+    world.vel = rng.uniform(-speed, speed, (n, 2)) * rng.integers(0, 2, (n, 1))
+    world.last_action = rng.integers(0, 9, n)
+    world.on_target = rng.random(n) < 0.2
+    return world
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    side=st.integers(4, 40),
+    density=st.sampled_from([0.0, 0.1, 0.3]),
+    n=st.one_of(st.integers(1, 6), st.integers(1, 80)),  # sparse teams search far
+    seed=st.integers(0, 2**16),
+    radius=st.sampled_from([0.3, 0.45]),
+    speed=st.sampled_from([0.5, 0.9]),
+    backoff=st.sampled_from([0.8, 3.0]),
+    backoff_range=st.sampled_from([2.5, 7.3]),
+)
+def test_kernels_match_the_reference_on_random_states(
+    side, density, n, seed, radius, speed, backoff, backoff_range
+):
+    """Any state, not only those a rollout reaches: sparse teams on open maps make the observation
+    search far for the nearest disc, dense ones make long chains of undone moves."""
+    world = random_state(side, density, n, seed, radius, speed)
+    if world is None:
+        return
+    rng = np.random.default_rng(seed + 1)
+    expert = rng.integers(0, 9, n)
+    acts = rng.integers(0, 9, n)
+    want_obs = reference_observations(world, expert)
+    want_yield = ReferenceWorld.yield_actions(world, expert, backoff, backoff_range)
+    start = (world.pos, world.vel, world.last_action, world.on_target)
+    reference = ReferenceWorld.__new__(ReferenceWorld)
+    reference.__dict__.update(world.__dict__)
+    reference.step(acts)
+    want_step = (reference.pos, reference.vel, reference.wall_hit, reference.agent_hit, reference.on_target)
+    for limit in (0, 10**9):  # buckets, pairwise
+        world.pairwise_max_agents = limit
+        world.pos, world.vel, world.last_action, world.on_target = start
+        assert_identical(observation_module.build_observations(world, expert), want_obs, f"observe {limit}")
+        assert_identical(world.yield_actions(expert, backoff, backoff_range), want_yield, f"yield {limit}")
+        world.step(acts)
+        got = (world.pos, world.vel, world.wall_hit, world.agent_hit, world.on_target)
+        assert_identical(got, want_step, f"physics {limit}")
+
+
+def _open_world(pos: list[tuple[float, float]], targets: list[tuple[int, int]]) -> World:
+    world = World(random_map(30, 30, 0.0, seed=0), len(pos), 0.5, 0.3, 0.3)
+    world.reset(np.floor(pos) + 0.5, targets)
+    world.pos = np.array(pos)
+    return world
+
+
+@pytest.mark.parametrize("limit", [0, 10**9])
+def test_the_gap_search_goes_past_the_ring_of_the_first_disc_found(limit) -> None:
+    """Agent 0 at (10.9, 10.5), no wall in view: agent 1 is 6 rings up at distance 6.45, agent 2
+    7 rings right but nearer, at 6.15. The gap is 6.15 - 2 * 0.3 = 5.55, not 5.85."""
+    world = _open_world([(10.9, 10.5), (10.9, 16.95), (17.05, 10.5)], [(1, 1), (2, 2), (3, 3)])
+    world.pairwise_max_agents = limit
+    expert = np.zeros(3, dtype=np.int64)
+    obs, gap = observation_module.build_observations(world, expert)
+    assert gap[0] == pytest.approx(5.55)
+    assert_identical((obs, gap), reference_observations(world, expert))
+
+
+@pytest.mark.parametrize("limit", [0, 10**9])
+def test_the_back_off_sees_past_the_window(limit) -> None:
+    """Agent 0 (target due north) is blocked by agent 1, which is left of it (lower priority) and
+    1.1 would be needed. With back-off 3 and range 7.3 the only agent of priority in range is agent 2,
+    7.2 cells east (8 cells out): moving away from it (SW) beats the way round (NE) that agent 0
+    takes without agent 2."""
+    pos = [(10.9, 10.5), (10.0, 11.2), (18.1, 10.5)]
+    targets = [(10, 28), (1, 1), (2, 2)]
+    for world, want in ((_open_world(pos, targets), 6), (_open_world(pos[:2], targets[:2]), 2)):
+        world.pairwise_max_agents = limit
+        expert = world.expert_actions()
+        got = world.yield_actions(expert, backoff=3.0, backoff_range=7.3)
+        assert expert[0] == 3 and got[0] == want
+        assert_identical(got, ReferenceWorld.yield_actions(world, expert, backoff=3.0, backoff_range=7.3))

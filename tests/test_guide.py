@@ -20,7 +20,8 @@ R, V = 0.3, 0.5  # the env's default disc radius and speed (cells)
 def safe(i, target, pos, moving):
     pos = np.asarray(pos, dtype=np.float64)
     others = np.array([j for j in range(len(pos)) if j != i], dtype=np.int64)
-    return _kernels.yield_move_safe(i, target[0], target[1], pos, np.asarray(moving), R, V, others, len(others))
+    moving = np.asarray(moving)
+    return _kernels.yield_move_safe(i, target[0], target[1], pos, moving, R, V, others, len(others))
 
 
 def test_margins_by_hand():
