@@ -419,27 +419,35 @@ def wall_gap_one(x, y, c, rw, win_dx, win_dy, r):
     return math.sqrt(best) - r
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def see_one(i, j, x, y, c, rw, pos, r, o, gap, best1, j1, best2, j2):
     """Account for agent ``j`` in agent ``i``'s observation ``o``: the gap, the two nearest visible
     neighbours (ranked by distance, then index: the same in any visiting order) and the lattice's
     agent channel. Returns the updated ``(gap, best1, j1, best2, j2)``."""
     dx = pos[j, 0] - x
     dy = pos[j, 1] - y
+    dc = int(math.floor(pos[j, 0])) - c
+    dr = int(math.floor(pos[j, 1])) - rw
+    if abs(dc) <= WINDOW_RADIUS and abs(dr) <= WINDOW_RADIUS:
+        o[LATTICE_AGENTS + (dr + WINDOW_RADIUS) * WINDOW_SIZE + dc + WINDOW_RADIUS] = 1.0
+    visible = abs(dx) < NEIGHBOUR_RANGE and abs(dy) < NEIGHBOUR_RANGE
+    # Most agents are too far to change anything: tell from the squared distance, with a margin
+    # far above rounding, and skip the hypot.
+    reach = gap + 2.0 * r
+    if visible and best2 > reach:
+        reach = best2
+    if dx * dx + dy * dy > reach * reach * (1.0 + 1e-9):
+        return gap, best1, j1, best2, j2
     d = math.hypot(dx, dy)
     g = d - 2.0 * r
     if g < gap:
         gap = g
-    if abs(dx) < NEIGHBOUR_RANGE and abs(dy) < NEIGHBOUR_RANGE:
+    if visible:
         if d < best1 or (d == best1 and j < j1):
             best2, j2 = best1, j1
             best1, j1 = d, j
         elif d < best2 or (d == best2 and j < j2):
             best2, j2 = d, j
-    dc = int(math.floor(pos[j, 0])) - c
-    dr = int(math.floor(pos[j, 1])) - rw
-    if abs(dc) <= WINDOW_RADIUS and abs(dr) <= WINDOW_RADIUS:
-        o[LATTICE_AGENTS + (dr + WINDOW_RADIUS) * WINDOW_SIZE + dc + WINDOW_RADIUS] = 1.0
     return gap, best1, j1, best2, j2
 
 
@@ -531,9 +539,21 @@ def observe(
                         i, j, x, y, c, rw, pos, r, o, gap, best1, j1, best2, j2
                     )
         else:
+            # The visible square first (one pass over its rows), then ring after ring around it.
+            k = _VISIBLE_CELLS
+            for rr in range(max(rw - k, 0), min(rw + k + 1, height)):
+                for cc in range(max(c - k, 0), min(c + k + 1, width)):
+                    j = head[rr * width + cc]
+                    while j >= 0:
+                        if j != i:
+                            gap, best1, j1, best2, j2 = see_one(
+                                i, j, x, y, c, rw, pos, r, o, gap, best1, j1, best2, j2
+                            )
+                        j = nxt[j]
             last_ring = max(c, width - 1 - c, rw, height - 1 - rw)
-            k = 0
-            while True:
+            # Agents k + 1 or more rings out are more than k cells away.
+            while k < last_ring and gap > k - 2.0 * r:
+                k += 1
                 # Ring k: the full top and bottom rows, the two end cells of the rows between.
                 for rr in range(max(rw - k, 0), min(rw + k + 1, height)):
                     full = rr == rw - k or rr == rw + k
@@ -543,16 +563,11 @@ def observe(
                         if 0 <= cc < width:
                             j = head[rr * width + cc]
                             while j >= 0:
-                                if j != i:
-                                    gap, best1, j1, best2, j2 = see_one(
-                                        i, j, x, y, c, rw, pos, r, o, gap, best1, j1, best2, j2
-                                    )
+                                gap, best1, j1, best2, j2 = see_one(
+                                    i, j, x, y, c, rw, pos, r, o, gap, best1, j1, best2, j2
+                                )
                                 j = nxt[j]
                         cc += 1 if full else 2 * k
-                # Agents k + 1 or more rings out are more than k cells away.
-                if k >= last_ring or (k >= _VISIBLE_CELLS and gap <= k - 2.0 * r):
-                    break
-                k += 1
         min_gap[i] = gap
         for slot in range(N_NEIGHBOURS):
             j = j1 if slot == 0 else j2

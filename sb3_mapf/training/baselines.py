@@ -46,8 +46,8 @@ __all__ = [
 SCRIPTED_METHODS = ("astar", "yield", "random")
 LEARNED_METHODS = ("ppo", "dqn", "ddpg", "td3", "maddpg", "maddpg_gumbel", "matd3")
 
-# Where the expert's one-hot action sits in the observation (see sb3_mapf.envs.observation).
-EXPERT_SLICE = slice(OBS_LAYOUT.personal.start + 7, OBS_LAYOUT.personal.start + 16)
+# Where the expert's one-hot action sits in the observation (see sb3_mapf.envs.layout).
+EXPERT_SLICE = OBS_LAYOUT.expert
 
 
 class ExpertPolicy:
