@@ -166,7 +166,8 @@ def main(argv: list[str] | None = None) -> None:
     warnings.simplefilter("ignore")
     spread = simple_spread()
 
-    print(f"agent-steps/s on {Path(map_name).name}, best of {args.repeats}, ~{args.agent_steps} agent-steps each")
+    name = Path(map_name).name
+    print(f"agent-steps/s on {name}, best of {args.repeats}, ~{args.agent_steps} agent-steps each")
     print(
         f"{'N':>5} {'copies':>6} {'raw':>9} {'vec':>9} {'ceiling':>9} {'mpe2':>9} "
         f"{'vec/mpe2':>8} {'vec/ceil':>8} {'reset s':>8}"
