@@ -71,8 +71,10 @@ def test_every_benchmark_script_has_a_smoke_test():
     tests = "".join(
         p.read_text() for p in Path(__file__).parent.glob("test_*.py") if p.name != Path(__file__).name
     )
-    for stem in scripts & OWN_SMOKE_TEST:
-        assert f'"{stem}"' in tests, f"benchmarks/{stem}.py has no smoke run in tests/"
+    for stem in scripts & OWN_SMOKE_TEST:  # run by name or by path
+        assert f'"{stem}"' in tests or f'"{stem}.py"' in tests, (
+            f"benchmarks/{stem}.py has no smoke run in tests/"
+        )
 
 
 def test_eval_speed_smoke():

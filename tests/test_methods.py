@@ -222,7 +222,7 @@ def test_method_config_applies_the_entry_and_method_kwargs():
     assert ddpg.name == "ddpg_seed2" and not ddpg.eval.enabled and "stdout" not in ddpg.train.loggers
     gumbel = method_config(config, "maddpg_gumbel", 0)
     assert (gumbel.algo.name, gumbel.algo.action_scheme) == ("maddpg", "gumbel_softmax")
-    assert config.algo.action_scheme is None  # the base config is untouched
+    assert config.algo.action_scheme == load_config(QUICKSTART).algo.action_scheme  # the base is untouched
     ppo = method_config(load_config(QUICKSTART, ["train.checkpoint_freq=100"]), "ppo", 0)
     assert ppo.train.checkpoint_freq == 0 and ppo.algo.name == config.algo.name
 

@@ -164,7 +164,10 @@ def test_tracking_never_collides(size, density, k, seed, solver):
     rec, policy, _ = _play(solver, grid_map, _instance(grid_map, k, seed), max_steps=300)
     assert sum(rec.collisions) == 0
     assert policy.filter_waits == 0  # the claim: tracking a valid plan needs no correction
-    if solver == "lacam" and policy.plan is not None and policy.plan.complete:
+    plan = policy.plan
+    # a complete plan is followed to its end when the step limit allows it (LaCAM's first solution
+    # can be long on a crowded tiny map: 3 561 grid steps for 4 agents on a 5x5 map with seed 120)
+    if solver == "lacam" and plan is not None and plan.complete and 2 * (len(plan.cells) - 1) <= 300:
         assert all(rec.on_target)
 
 

@@ -480,8 +480,14 @@ def test_evaluation_plan_ignores_the_trial_weights() -> None:
     assert (custom.episodes, custom.seed, custom.intermediate_episodes) == (9, 5, 2)
     other = TrainingObjective(str(QUICKSTART), space, tuple(TINY), evaluations=4, eval_seed=5)
     settings = other.evaluation_settings()
-    # quickstart: 30 final episodes, so 30 // 4 = 7 intermediate ones
-    assert settings == {"eval_episodes": 30, "intermediate_episodes": 7, "eval_seed": 5, "evaluations": 4}
+    # the config's final episodes, and a quarter of them for the intermediate evaluations
+    episodes = load_config(QUICKSTART).eval.episodes
+    assert settings == {
+        "eval_episodes": episodes,
+        "intermediate_episodes": max(2, episodes // 4),
+        "eval_seed": 5,
+        "evaluations": 4,
+    }
 
 
 def test_tune_command_reports_bad_input_clearly(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -522,9 +528,9 @@ def test_resuming_with_another_evaluation_is_refused(
         ({"--eval-episodes": "9"}, "eval_episodes (8, now 9)"),
         ({"--eval-seed": "8"}, "eval_seed (7, now 8)"),
         ({"--evaluations": "3"}, "evaluations (2, now 3)"),
-        # left out, the settings are the config's eval section (30 episodes, seed 1000)
-        ({"--eval-episodes": None}, "eval_episodes (8, now 30)"),
-        ({"--eval-seed": None}, "eval_seed (7, now 1000)"),
+        # left out, the settings are the config's eval section
+        ({"--eval-episodes": None}, f"eval_episodes (8, now {load_config(QUICKSTART).eval.episodes})"),
+        ({"--eval-seed": None}, f"eval_seed (7, now {load_config(QUICKSTART).eval.seed})"),
     ]
     for changed, needle in cases:
         err = tune(**changed)
