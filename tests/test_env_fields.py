@@ -92,6 +92,44 @@ def test_long_paths_switch_to_uint32_counts():
     assert want > 65534 and dist[np.isfinite(dist)].max() == want
 
 
+def _two_pass_moves(grid_map: GridMap, moves: np.ndarray) -> np.ndarray:
+    """The field's counts with the expert moves recomputed by the separate pass over the finished
+    field (``store_moves``, the argmin of ``expert_move`` per cell), the way fields were built before
+    the search decided them itself."""
+    ref = moves.copy()
+    ref[:, 1] = ref[:, 1] >> 4 << 4
+    expert._kernels.store_moves(ref, expert.cell_index(grid_map), expert.move_mask(grid_map))
+    return ref
+
+
+# Every target of the small maps; a fixed sample of the big ones (every one would take minutes).
+FUSED_CASES = [(name, None) for name in ref.MAPS] + [("random-64-64-10", None), ("Berlin_1_256", 200)]
+
+
+@pytest.mark.parametrize(("name", "sample"), FUSED_CASES)
+def test_moves_decided_during_the_search_equal_the_two_pass_argmin(name, sample):
+    gm = get_map(name)
+    cells = gm.free_cells
+    if sample is not None:
+        cells = cells[np.random.default_rng(0).choice(len(cells), sample, replace=False)]
+    for col, row in cells.tolist():
+        moves = build_target_field(gm, (col, row)).moves
+        np.testing.assert_array_equal(moves, _two_pass_moves(gm, moves), err_msg=f"{name} {(col, row)}")
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    size=st.tuples(st.integers(1, 12), st.integers(1, 12)),
+    density=st.floats(0.0, 0.6),
+    seed=st.integers(0, 2**16),
+)
+def test_moves_decided_during_the_search_equal_the_two_pass_argmin_on_random_maps(size, density, seed):
+    gm = random_map(size[0], size[1], density, seed=seed)
+    for col, row in gm.free_cells.tolist():
+        moves = build_target_field(gm, (col, row)).moves
+        np.testing.assert_array_equal(moves, _two_pass_moves(gm, moves))
+
+
 def _model_of(cache_ops, max_bytes, sizes):
     """Reference LRU: key -> bytes, evicting least recent until the new entry fits."""
     store: OrderedDict = OrderedDict()

@@ -557,7 +557,10 @@ def stored_move(field, cell_index, rw, c):
 
 @njit(cache=True)
 def store_moves(field, cell_index, mask):
-    """Write :func:`expert_move` of every free cell into the low 4 bits of its diagonal word."""
+    """Write :func:`expert_move` of every free cell into the low 4 bits of its diagonal word.
+
+    :func:`octile_field` writes the same moves during the search; this second pass over a finished
+    field is the reference it is tested against."""
     h, w = cell_index.shape
     for rw in range(h):
         for c in range(w):
@@ -610,7 +613,8 @@ def stored_moves_at(fields, cell_index, cells, out):
 
 @njit(cache=True)
 def octile_field(mask, cell_index, row, col, out, q1c, q1k, q2c, q2k):
-    """Shortest-path move counts to ``(row, col)`` for every free cell into ``out`` ``(F, 2)`` (zeroed).
+    """Shortest-path move counts and expert moves to ``(row, col)`` for every free cell into ``out``
+    ``(F, 2)`` (zeroed): the field layout, what :func:`store_moves` would write included.
 
     Dijkstra with two FIFO queues, one per edge cost (1 and sqrt 2): cells leave the search in
     non-decreasing distance, so the keys pushed into each queue are non-decreasing and the
@@ -618,6 +622,12 @@ def octile_field(mask, cell_index, row, col, out, q1c, q1k, q2c, q2k):
     symmetric (no corner cutting either way), so distances from the target are distances to it.
     ``q1c``/``q1k`` and ``q2c``/``q2k`` are the queues' cells and keys (workspace, equal lengths):
     a search pushes about one entry per cell, at most four per cell into each queue.
+
+    The expert move (:func:`expert_move`) is decided when a cell leaves the search with its
+    distance ``d``: a neighbour still in the search will leave at ``>= d``, so its total (step
+    cost + distance) is ``>= d + 1``, beyond the minimum (``<= d``, through the cell that reached
+    this one) plus the 1e-9 tie tolerance; the neighbours that decide the argmin have left
+    already, with the distances ``expert_move`` decodes (the same ``straight + diagonal * sqrt 2``).
 
     :return: the largest finite distance (the target's eccentricity), or -1.0 when a queue ran
         out of room (``out`` is then incomplete: search again with longer queues)
@@ -632,6 +642,10 @@ def octile_field(mask, cell_index, row, col, out, q1c, q1k, q2c, q2k):
     straight = np.empty(n, dtype=np.int32)
     diagonal = np.empty(n, dtype=np.int32)
     done = np.zeros(n, dtype=np.bool_)
+    cost = np.empty(9)
+    for a in range(9):
+        cost[a] = 1.0 if a % 2 == 1 else SQRT2
+    total = np.empty(9)
     start = row * w + col
     dist[start] = 0.0
     straight[start] = 0
@@ -659,16 +673,17 @@ def octile_field(mask, cell_index, row, col, out, q1c, q1k, q2c, q2k):
         c = flat - r * w
         sa = straight[flat]
         sb = diagonal[flat]
-        k = cell_index[r, c]
-        out[k, 0] = sa + 1
-        out[k, 1] = sb << 4
         ecc = key
         m = mask[r, c]
+        best = np.inf
         for a in range(1, 9):
+            total[a] = np.inf
             if not (m >> a) & 1:
                 continue
             nxt = flat + step[a]
             if done[nxt]:
+                total[a] = dist[nxt] + cost[a]
+                best = min(best, total[a])
                 continue
             if a % 2 == 1:
                 nd = float(sa + 1) + float(sb) * SQRT2
@@ -692,6 +707,16 @@ def octile_field(mask, cell_index, row, col, out, q1c, q1k, q2c, q2k):
                     q2c[t2] = nxt
                     q2k[t2] = nd
                     t2 += 1
+        move = 0
+        if key != 0.0:  # the target stays (expert_move: 0 where the distance is 0)
+            limit = best + _TIE_TOL
+            for a in range(1, 9):
+                if total[a] <= limit:
+                    move = a
+                    break
+        k = cell_index[r, c]
+        out[k, 0] = sa + 1
+        out[k, 1] = (sb << 4) | move
     return ecc
 
 

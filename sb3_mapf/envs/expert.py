@@ -120,8 +120,9 @@ def count_dtype(grid_map: GridMap) -> np.dtype:
 
 
 def search(grid_map: GridMap, row: int, col: int, out: np.ndarray) -> float:
-    """Fill ``out`` ``(F, 2)`` with the move counts of the shortest paths to ``(row, col)``
-    (:func:`~sb3_mapf.envs._kernels.octile_field`); returns the largest finite distance."""
+    """Fill ``out`` ``(F, 2)`` (zeroed) with the field of ``(row, col)``: the move counts of the shortest
+    paths and the expert moves (:func:`~sb3_mapf.envs._kernels.octile_field`); returns the largest
+    finite distance."""
     index, mask = cell_index(grid_map), move_mask(grid_map)
     room = out.shape[0] + 16  # a search pushes about one entry per cell; 4 per cell always suffice
     while True:
@@ -194,8 +195,7 @@ def build_target_field(grid_map: GridMap, target: tuple[int, int]) -> TargetFiel
             f"target cell {(col, row)} is blocked or outside the {grid_map.width}x{grid_map.height} map"
         )
     moves = np.zeros((int(np.count_nonzero(cell_index(grid_map) >= 0)), 2), dtype=count_dtype(grid_map))
-    search(grid_map, row, col, moves)
-    _kernels.store_moves(moves, cell_index(grid_map), move_mask(grid_map))
+    search(grid_map, row, col, moves)  # the expert moves too (no second pass)
     moves.setflags(write=False)
     return TargetField(grid_map, (col, row), moves)
 
