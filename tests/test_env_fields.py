@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import pickle
+import re
 import subprocess
 import sys
 from collections import OrderedDict
@@ -15,7 +16,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sb3_mapf.envs import expert, get_map, mapf_v0, memory_budget, world
+from sb3_mapf.envs import expert, get_map, mapf_v0, memory_budget, scenario, world
 from sb3_mapf.envs.expert import FieldCache, build_target_field, count_dtype, field_nbytes
 from sb3_mapf.envs.maps import GridMap, random_map
 from sb3_mapf.envs.memory_budget import MapTooLargeError
@@ -128,6 +129,59 @@ def test_moves_decided_during_the_search_equal_the_two_pass_argmin_on_random_map
     for col, row in gm.free_cells.tolist():
         moves = build_target_field(gm, (col, row)).moves
         np.testing.assert_array_equal(moves, _two_pass_moves(gm, moves))
+
+
+def _place_by_masks(grid_map: GridMap, n_agents: int, rng: np.random.Generator):
+    """Random placement with no range as it was written first: masks of the whole grid and
+    ``np.nonzero`` per agent (the reference for the candidate lists of ``place_random``)."""
+    labels = grid_map.components()
+    free = ~grid_map.blocked
+    start_used, target_used = np.zeros_like(free), np.zeros_like(free)
+    starts, targets = [], []
+    for _ in range(n_agents):
+        for _ in range(scenario._PLACEMENT_TRIES):
+            tr, tc = np.nonzero(free & ~target_used)
+            k = int(rng.integers(len(tr)))
+            target = (int(tc[k]), int(tr[k]))
+            ok = free & ~start_used & (labels == labels[target[1], target[0]])
+            ok[target[1], target[0]] = False
+            sr, sc = np.nonzero(ok)
+            if len(sr):
+                j = int(rng.integers(len(sr)))
+                starts.append((int(sc[j]), int(sr[j])))
+                targets.append(target)
+                start_used[sr[j], sc[j]] = True
+                target_used[target[1], target[0]] = True
+                break
+        else:
+            return scenario._complete_by_matching(grid_map, n_agents, 1.0, math.inf, rng, starts, targets)
+    return np.array(starts, dtype=np.int64), np.array(targets, dtype=np.int64)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    size=st.tuples(st.integers(1, 10), st.integers(1, 10)),
+    density=st.floats(0.0, 0.6),
+    map_seed=st.integers(0, 2**16),
+    seed=st.integers(0, 2**16),
+    fill=st.floats(0.0, 0.6),
+)
+def test_placement_draws_equal_the_whole_grid_masks(size, density, map_seed, seed, fill):
+    """The placement's shrinking candidate lists draw the same cells, and leave the generator in the
+    same state, as masking the grid per agent (so existing seeds keep their episodes)."""
+    gm = random_map(size[0], size[1], density, seed=map_seed)
+    n = max(1, int(fill * len(gm.free_cells)))
+    rng_new, rng_old = np.random.default_rng(seed), np.random.default_rng(seed)
+    try:
+        want = _place_by_masks(gm, n, rng_old)
+    except ValueError as err:
+        with pytest.raises(ValueError, match=re.escape(str(err))):
+            scenario.place_random(gm, n, None, rng_new)
+        return
+    got = scenario.place_random(gm, n, None, rng_new)
+    np.testing.assert_array_equal(got[0], want[0])
+    np.testing.assert_array_equal(got[1], want[1])
+    assert rng_new.integers(2**62) == rng_old.integers(2**62)
 
 
 def _model_of(cache_ops, max_bytes, sizes):

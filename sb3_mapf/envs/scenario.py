@@ -404,37 +404,79 @@ def place_random(
     lo, hi = rng_range if rng_range is not None else (0.0, math.inf)
     lo = max(lo, 1.0)
     unbounded = lo <= 1.0 and hi == math.inf  # every reachable cell but the target is >= 1 cell away
-    labels = grid_map.components() if unbounded else None
+    w = grid_map.width
     free = ~grid_map.blocked
     start_used = np.zeros_like(free)
-    target_used = np.zeros_like(free)
+    # The candidates are drawn by index into their row-major list (what np.nonzero of a mask
+    # lists), kept as sorted flat indices and shrunk as cells are taken: the same draws as masking
+    # the whole grid per agent, without two passes over the grid per agent.
+    target_pool = np.flatnonzero(free.ravel())
+    start_pools = _ComponentPools(grid_map, target_pool) if unbounded else None
     starts: list[tuple[int, int]] = []
     targets: list[tuple[int, int]] = []
     for _ in range(n_agents):
         for _ in range(_PLACEMENT_TRIES):
-            tr, tc = np.nonzero(free & ~target_used)
-            k = int(rng.integers(len(tr)))
-            target = (int(tc[k]), int(tr[k]))
-            if unbounded:
+            k = int(rng.integers(len(target_pool)))
+            flat = int(target_pool[k])
+            target = (flat % w, flat // w)
+            if start_pools is not None:
                 # any length: the cells of the target's component but the target itself (the same
                 # cells the distance test admits, so the draw is the same, without a field per agent)
-                ok = free & ~start_used & (labels == labels[target[1], target[0]])
-                ok[target[1], target[0]] = False
+                start = start_pools.draw(flat, rng)
             else:
                 dist = target_field(grid_map, target).distance
                 # isfinite: with hi = inf, "dist <= hi" alone would admit unreachable cells
-                ok = free & ~start_used & (dist >= lo) & (dist <= hi) & np.isfinite(dist)
-            sr, sc = np.nonzero(ok)
-            if len(sr):
-                j = int(rng.integers(len(sr)))
-                starts.append((int(sc[j]), int(sr[j])))
+                sr, sc = np.nonzero(free & ~start_used & (dist >= lo) & (dist <= hi) & np.isfinite(dist))
+                start = None
+                if len(sr):
+                    j = int(rng.integers(len(sr)))
+                    start = int(sr[j]) * w + int(sc[j])
+                    start_used[sr[j], sc[j]] = True
+            if start is not None:
+                starts.append((start % w, start // w))
                 targets.append(target)
-                start_used[sr[j], sc[j]] = True
-                target_used[target[1], target[0]] = True
+                target_pool = np.delete(target_pool, k)
                 break
         else:
             return _complete_by_matching(grid_map, n_agents, lo, hi, rng, starts, targets)
     return np.array(starts, dtype=np.int64), np.array(targets, dtype=np.int64)
+
+
+class _ComponentPools:
+    """The cells not yet a start of each connected component, as sorted flat indices (row-major).
+
+    :param grid_map: the map
+    :param free_flat: the flat indices of its free cells, sorted
+    """
+
+    def __init__(self, grid_map: GridMap, free_flat: np.ndarray) -> None:
+        labels = grid_map.components().ravel()[free_flat]
+        order = np.argsort(labels, kind="stable")  # stable: row-major order within a component
+        self._labels = labels
+        self._sorted_labels = labels[order]
+        self._sorted_cells = free_flat[order]
+        self._free_flat = free_flat
+        self._pools: dict[int, np.ndarray] = {}
+
+    def draw(self, target: int, rng: np.random.Generator) -> int | None:
+        """Draw and take a start in the component of the flat cell ``target``, other than ``target``,
+        uniformly by one ``rng.integers`` over the candidates in row-major order; ``None`` (no draw)
+        when there is none."""
+        label = int(self._labels[np.searchsorted(self._free_flat, target)])
+        pool = self._pools.get(label)
+        if pool is None:
+            lo, hi = np.searchsorted(self._sorted_labels, (label, label + 1))
+            pool = self._pools[label] = self._sorted_cells[lo:hi].copy()
+        skip = int(np.searchsorted(pool, target))
+        has_target = skip < len(pool) and int(pool[skip]) == target
+        n = len(pool) - int(has_target)
+        if n == 0:
+            return None
+        j = int(rng.integers(n))
+        if has_target and j >= skip:
+            j += 1
+        self._pools[label] = np.delete(pool, j)
+        return int(pool[j])
 
 
 def _complete_by_matching(
