@@ -28,7 +28,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_mapf.maddpg.action_schemes import ActionScheme
 from sb3_mapf.maddpg.buffers import JointReplayBuffer, ObsSegment
-from sb3_mapf.maddpg.policies import IndependentPolicy, MATD3Policy, MlpPolicy
+from sb3_mapf.maddpg.policies import IndependentPolicy, KNearestPolicy, MATD3Policy, MlpPolicy
 from sb3_mapf.vec_env import get_n_agents
 
 SelfMATD3 = TypeVar("SelfMATD3", bound="MATD3")
@@ -88,8 +88,10 @@ class MATD3(OffPolicyAlgorithm):
     critic(s) see the observations and actions of all N agents of one env copy and give one Q value per
     agent for per-agent rewards (see :mod:`sb3_mapf.maddpg.policies`).
 
-    :param policy: ``"MlpPolicy"`` (central critic), ``"IndependentPolicy"`` (each agent's critic sees only
-        its own observation and action) or a :class:`~sb3_mapf.maddpg.policies.MATD3Policy` subclass
+    :param policy: ``"MlpPolicy"`` (central critic of all N agents), ``"KNearestPolicy"`` (each agent's
+        critic sees it and its ``critic_k`` nearest agents within ``critic_radius``, policy kwargs: the
+        central critic for large teams), ``"IndependentPolicy"`` (each agent's critic sees only its own
+        observation and action) or a :class:`~sb3_mapf.maddpg.policies.MATD3Policy` subclass
     :param env: a vec env from :func:`sb3_mapf.make_vec_env` (it knows N); ``None`` only for loading
     :param learning_rate: learning rate of actor and critic (Adam), constant or schedule
     :param buffer_size: replay capacity in joint transitions
@@ -138,6 +140,7 @@ class MATD3(OffPolicyAlgorithm):
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
         "MlpPolicy": MlpPolicy,
         "IndependentPolicy": IndependentPolicy,
+        "KNearestPolicy": KNearestPolicy,
     }
     policy: MATD3Policy
     replay_buffer: JointReplayBuffer
@@ -252,6 +255,11 @@ class MATD3(OffPolicyAlgorithm):
         self.policy_kwargs.update(
             n_agents=self.n_agents, action_scheme=self.action_scheme, n_critics=self.n_critics
         )
+        knn = issubclass(self.policy_class, KNearestPolicy)
+        if knn and "critic_position_slice" not in self.policy_kwargs:
+            # the k-nearest critic measures distances between the agents' positions in the observation
+            position = obs_layout_slice(self.env, "position") or slice(0, 2)
+            self.policy_kwargs["critic_position_slice"] = (position.start or 0, position.stop)
         # a new dict: SB3 keeps the caller's, which may be shared with other models
         self.replay_buffer_kwargs = {**self.replay_buffer_kwargs, "n_agents": self.n_agents}
         if self.replay_buffer_kwargs.get("obs_segments", "auto") == "auto":

@@ -9,6 +9,9 @@
   rotations are stacked into the batch and evaluated with one matmul per layer.
 * :class:`IndependentCritic` / :class:`IndependentPolicy`: the same with each agent's critic seeing only its
   own observation and action (the "independent DDPG/TD3" baseline).
+* :class:`KNearestCritic` / :class:`KNearestPolicy`: agent ``i``'s critic sees ``i`` first and then its ``k``
+  nearest agents within a radius (nearest first, "nobody" blocks when fewer are in range), so its input is
+  ``(1 + k)`` blocks whatever N is and the update costs O(N * k) instead of O(N²).
 
 How actor outputs become actions (what the critic sees, the executed action, exploration) is the action
 scheme's: :mod:`sb3_mapf.maddpg.action_schemes`.
@@ -18,6 +21,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
@@ -27,11 +31,14 @@ from torch import nn
 
 from sb3_mapf.maddpg.action_schemes import action_scheme_class
 from sb3_mapf.maddpg.buffers import action_vector_dim
+from sb3_mapf.maddpg.neighbours import nearest_agents
 
 __all__ = [
     "CentralCritic",
     "IndependentCritic",
     "IndependentPolicy",
+    "KNearestCritic",
+    "KNearestPolicy",
     "MATD3Policy",
     "MlpPolicy",
     "SharedActor",
@@ -95,7 +102,7 @@ class CentralCritic(nn.Module):
             n_agents,
             n_critics,
         )
-        in_dim = self.n_input_blocks() * (obs_dim + action_dim)
+        in_dim = self.input_dim()
         self.q_networks = nn.ModuleList(
             [nn.Sequential(*create_mlp(in_dim, 1, net_arch, activation_fn)) for _ in range(n_critics)]
         )
@@ -106,6 +113,10 @@ class CentralCritic(nn.Module):
     def n_input_blocks(self) -> int:
         """How many agents' ``(observation, action)`` blocks one critic input holds: all N."""
         return self.n_agents
+
+    def input_dim(self) -> int:
+        """Size of one agent's critic input."""
+        return self.n_input_blocks() * (self.obs_dim + self.action_dim)
 
     def joint_input(
         self, obs: th.Tensor, actions: th.Tensor, ego_actions: th.Tensor | None = None
@@ -218,6 +229,7 @@ class MATD3Policy(BasePolicy):
                 self.net_arch["qf"],
                 self.activation_fn,
                 self.n_critics,
+                **self._critic_kwargs(),
             )
 
         self.actor, self.actor_target = make_actor(), make_actor()
@@ -233,6 +245,10 @@ class MATD3Policy(BasePolicy):
         # target networks are never trained directly
         self.actor_target.train(False)
         self.critic_target.train(False)
+
+    def _critic_kwargs(self) -> dict[str, Any]:
+        """Keyword arguments of :attr:`critic_class` beyond the common ones (none for the full critic)."""
+        return {}
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
@@ -289,3 +305,148 @@ class IndependentPolicy(MATD3Policy):
 
 
 MlpPolicy = MATD3Policy
+
+
+def _position_slice(value: Any, obs_dim: int) -> tuple[int, int]:
+    """``(start, stop)`` of the position inside an observation of ``obs_dim`` values, checked."""
+    if isinstance(value, slice):
+        if value.step not in (None, 1):
+            raise ValueError(f"critic_position_slice must be contiguous, got {value!r}")
+        value = (0 if value.start is None else value.start, obs_dim if value.stop is None else value.stop)
+    try:  # saved models hold it as a JSON list
+        start, stop = (int(v) for v in value)
+    except (TypeError, ValueError):
+        raise ValueError(f"critic_position_slice must be (start, stop), got {value!r}") from None
+    if not 0 <= start < stop <= obs_dim:
+        raise ValueError(
+            f"critic_position_slice {value!r} must satisfy 0 <= start < stop <= {obs_dim} "
+            "(the observation size)"
+        )
+    return start, stop
+
+
+class KNearestCritic(CentralCritic):
+    """Central critic(s) over each agent and its ``k`` nearest agents: ``(1 + k)`` input blocks for any N.
+
+    Agent ``i``'s input is ``[o_i, a_i, (p, p * o_j, p * a_j) for j in its k nearest, nearest first]`` with
+    ``p = 1`` for a neighbour and ``p = 0`` for "nobody" (fewer than ``k`` other agents within ``radius``,
+    including teams with ``N - 1 < k``): the flag tells an absent neighbour from one whose observation is
+    zero. Same ego-first sharing as :class:`CentralCritic`: one network for every agent, the N agents
+    stacked into the batch. The weights do not depend on N.
+
+    Selection (:func:`~sb3_mapf.maddpg.neighbours.nearest_agents`): Euclidean distance between the
+    observations' position values ``obs[..., position_slice]``; equal distances keep the ego-relative index
+    order ``(j - i) mod N``. So ``Q_i`` does not depend on how the other agents are numbered whenever their
+    distances to ``i`` differ. In mapf_v0 the position is ``(x / width, y / height)``, so ``radius`` is in
+    those normalised units (on a 32 x 32 map, 0.25 is 8 cells; on a non-square map the units differ per axis).
+
+    :param obs_dim: observation size of one agent
+    :param action_dim: action vector size of one agent
+    :param n_agents: N of the training env (kept for the interface; the network accepts any N)
+    :param net_arch: hidden layer sizes
+    :param activation_fn: activation between hidden layers
+    :param n_critics: number of independent critics
+    :param k: neighbours each agent's critic sees (>= 1)
+    :param radius: only neighbours within this distance (units of the positions); ``None``: no limit
+    :param position_slice: ``(start, stop)`` of the position values inside one observation
+    """
+
+    def __init__(
+        self,
+        obs_dim: int,
+        action_dim: int,
+        n_agents: int,
+        net_arch: list[int],
+        activation_fn: type[nn.Module] = nn.ReLU,
+        n_critics: int = 2,
+        k: int = 4,
+        radius: float | None = None,
+        position_slice: tuple[int, int] | slice = (0, 2),
+    ):
+        if isinstance(k, bool) or not isinstance(k, int | np.integer) or k < 1:
+            raise ValueError(f"critic_k must be a positive integer, got {k!r}")
+        if radius is not None and (
+            isinstance(radius, bool) or not isinstance(radius, int | float | np.number) or not radius > 0
+        ):
+            raise ValueError(f"critic_radius must be a positive number or None (no limit), got {radius!r}")
+        # set before CentralCritic.__init__, which sizes the networks with input_dim()
+        self.k = int(k)
+        self.radius = None if radius is None else float(radius)
+        self.position_slice = _position_slice(position_slice, obs_dim)
+        super().__init__(obs_dim, action_dim, n_agents, net_arch, activation_fn, n_critics)
+
+    def n_input_blocks(self) -> int:
+        """The agent itself and its ``k`` neighbour slots."""
+        return 1 + self.k
+
+    def input_dim(self) -> int:
+        """``(obs_dim + action_dim)`` for the ego, ``1 + obs_dim + action_dim`` per neighbour slot."""
+        block = self.obs_dim + self.action_dim
+        return block + self.k * (1 + block)
+
+    def neighbours(self, obs: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        """``index (B, N, k)`` and ``present (B, N, k)`` of each agent's neighbour slots (no gradient)."""
+        start, stop = self.position_slice
+        return nearest_agents(obs[..., start:stop], self.k, self.radius)
+
+    def joint_input(
+        self, obs: th.Tensor, actions: th.Tensor, ego_actions: th.Tensor | None = None
+    ) -> th.Tensor:
+        """Each agent's block and its neighbours' flagged blocks: ``(B, N, input_dim())``, any N >= 1.
+
+        :param obs: ``(B, N, obs_dim)`` observations of the N agents of one env copy at one time step
+        :param actions: ``(B, N, action_dim)`` their actions (the neighbours' blocks)
+        :param ego_actions: if given, agent ``i``'s own action (block 0) is ``ego_actions[:, i]``
+        """
+        batch, n_agents, _ = obs.shape
+        index, present = self.neighbours(obs)
+        x = th.cat([obs, actions], dim=-1)
+        rows = th.arange(batch, device=obs.device)[:, None, None]
+        # masked_fill rather than a product with the flag: a nobody block is exactly 0 even for inf inputs
+        blocks = x[rows, index].masked_fill(~present.unsqueeze(-1), 0.0)  # (B, N, k, D + A)
+        others = th.cat([present.unsqueeze(-1).to(x.dtype), blocks], dim=-1)  # (B, N, k, 1 + D + A)
+        ego = x if ego_actions is None else th.cat([obs, ego_actions], dim=-1)
+        return th.cat([ego, others.reshape(batch, n_agents, -1)], dim=-1)
+
+
+class KNearestPolicy(MATD3Policy):
+    """:class:`MATD3Policy` with :class:`KNearestCritic` critics: the central critic for large teams.
+
+    Parameters as :class:`MATD3Policy`, plus:
+
+    :param critic_k: neighbours each agent's critic sees
+    :param critic_radius: neighbour radius in the units of the observation's positions (mapf_v0: the
+        normalised ``(x / width, y / height)``); ``None``: the ``critic_k`` nearest at any distance
+    :param critic_position_slice: ``(start, stop)`` of the position inside one observation. MATD3 fills it
+        from the env's ``obs_layout.position`` when not given, else ``(0, 2)`` (mapf_v0's personal vector)
+    """
+
+    critic_class = KNearestCritic
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        lr_schedule: Schedule,
+        critic_k: int = 4,
+        critic_radius: float | None = None,
+        critic_position_slice: tuple[int, int] | slice = (0, 2),
+        **kwargs: Any,
+    ):
+        # the critic checks and normalises them when _build constructs it
+        self.critic_k = critic_k
+        self.critic_radius = critic_radius
+        self.critic_position_slice = critic_position_slice
+        super().__init__(observation_space, action_space, lr_schedule, **kwargs)
+
+    def _critic_kwargs(self) -> dict[str, Any]:
+        return dict(k=self.critic_k, radius=self.critic_radius, position_slice=self.critic_position_slice)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(
+            critic_k=self.critic.k,
+            critic_radius=self.critic.radius,
+            critic_position_slice=self.critic.position_slice,
+        )
+        return data
