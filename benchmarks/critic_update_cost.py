@@ -2,13 +2,16 @@
 ("KNearestPolicy") for growing teams, side by side in one run.
 
     python benchmarks/critic_update_cost.py [--quick] [--agents 3 4 8 16 32 64] [--k 4] [--algo matd3]
-        [--batch 256] [--updates 2]
+        [--batch 256] [--repeats 2]
 
 One MATD3 (or MADDPG) gradient step of ``model.train`` (batch sampling, target, critics, delayed actor and
 target updates) on CPU with one torch thread, batch 256 joint transitions, the mapf_v0 observation (279
 values) and Discrete(9) actions, the default widths (actor [256, 256], critic 4 x 512 + output). The
 replay buffer is filled with random observations (positions uniform in the unit square, lattice values in
-multiples of 0.5), as ``train_throughput.py`` does: the cost does not depend on the values. The
+multiples of 0.5), as ``train_throughput.py`` does: the cost does not depend on the values. Timing: one
+cycle = ``policy_delay`` steps (so each holds one actor update); the two models' cycles alternate after a
+warm-up cycle each, and the best of ``--repeats`` is kept, which filters out other jobs on a shared machine.
+The
 full-stack critic's input is ``N * 288`` values per agent row, the k-nearest one's ``288 + k * 289``, and
 each has ``256 * N`` rows per batch: O(N²) against O(N * k). ``select`` is the k-nearest selection alone
 (distances of all pairs, stable sort; no network), per update (it runs for the target critic, the critic
@@ -30,7 +33,7 @@ import numpy as np  # noqa: E402
 import torch as th  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from train_throughput import ACT, OBS, PI, QF, _null_logger, time_train, update_flops  # noqa: E402
+from train_throughput import ACT, OBS, PI, QF, _null_logger, update_flops  # noqa: E402
 
 FULL_AGENTS = (3, 4, 8, 16, 32, 64)
 QUICK_AGENTS = (3, 8)
@@ -58,6 +61,24 @@ def make_model(policy: str, n_agents: int, k: int, algo_name: str, batch: int, v
     return model
 
 
+def time_cycle(model) -> float:
+    """Seconds per gradient step over one cycle of ``policy_delay`` steps (one actor update)."""
+    steps = model.policy_delay
+    t = time.perf_counter()
+    model.train(gradient_steps=steps, batch_size=model.batch_size)
+    return (time.perf_counter() - t) / steps
+
+
+def time_pair(full, knn, repeats: int) -> tuple[float, float]:
+    """Best seconds per step of each model, their cycles interleaved after one warm-up cycle each."""
+    time_cycle(full), time_cycle(knn)  # allocations, first-call costs
+    best_full = best_knn = float("inf")
+    for _ in range(repeats):
+        best_full = min(best_full, time_cycle(full))
+        best_knn = min(best_knn, time_cycle(knn))
+    return best_full, best_knn
+
+
 def time_selection(model, repeats: int = 5) -> float:
     """Seconds per call of the k-nearest selection on a sampled batch (best of ``repeats``)."""
     obs = model.replay_buffer.sample(model.batch_size).observations
@@ -75,7 +96,7 @@ def main() -> None:
     parser.add_argument("--k", type=int, default=4, help="neighbours of the k-nearest critic")
     parser.add_argument("--algo", choices=("matd3", "maddpg"), default="matd3")
     parser.add_argument("--batch", type=int, help="joint transitions per update (default 256)")
-    parser.add_argument("--updates", type=int, default=2, help="timed steps per point, after 2 warm-up")
+    parser.add_argument("--repeats", type=int, default=2, help="timed cycles per model and N (best kept)")
     parser.add_argument(
         "--quick", action="store_true", help=f"N = {QUICK_AGENTS}, batch {QUICK_BATCH} (the smoke test)"
     )
@@ -92,7 +113,7 @@ def main() -> None:
     calls = 2 + 1 / delay  # selections per update: target critic, critic, actor every `delay` steps
     print(
         f"{args.algo}, torch {th.__version__}, 1 thread, batch {batch} joint transitions, obs {OBS}, "
-        f"actions {ACT}, critic {QF} + 1, actor {PI}; {args.updates} timed updates per point"
+        f"actions {ACT}, critic {QF} + 1, actor {PI}; best of {args.repeats} interleaved cycles"
     )
     print(
         f"| N | MlpPolicy ms/update | KNearestPolicy k={args.k} ms/update | ratio | "
@@ -103,9 +124,7 @@ def main() -> None:
         venv = make_vec_env("mapf_v0", n_envs=1, n_agents=n, map_name=grid)
         full = make_model("MlpPolicy", n, args.k, args.algo, batch, venv, None)
         knn = make_model("KNearestPolicy", n, args.k, args.algo, batch, venv, full.replay_buffer)
-        full_s = time_train(full, args.updates)
-        del full  # the full critic's activations at N = 64 are gigabytes
-        knn_s = time_train(knn, args.updates)
+        full_s, knn_s = time_pair(full, knn, args.repeats)
         select_s = time_selection(knn) * calls
         rows, block = batch * n, OBS + ACT
         flops_full = update_flops([OBS, *PI, ACT], [n * block, *QF, 1], rows, n_critics, delay)
@@ -115,6 +134,7 @@ def main() -> None:
             f"{flops_full / 1e9:.1f} / {flops_knn / 1e9:.1f} | {select_s * 1e3:.1f} |",
             flush=True,
         )
+        del full, knn  # the full critic's activations at N = 64 are gigabytes
         venv.close()
 
 

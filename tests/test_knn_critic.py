@@ -8,6 +8,7 @@ import os
 import subprocess
 import sys
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pytest
@@ -201,6 +202,25 @@ def test_learn_on_mapf_v0_six_agents_k2():
     index, present = model.critic.neighbours(data.observations)
     assert index.shape == (8, 6, 2) and present.any()
     assert th.isfinite(th.stack(model.critic(data.observations, data.actions))).all()
+
+
+class PositionLayout(NamedTuple):
+    position: slice
+
+
+class LaidOutToyEnv(ToyParallelEnv):
+    """The toy env publishing where its position is, as mapf_v0's ObsLayout will."""
+
+    obs_layout = PositionLayout(position=slice(*TOY_POSITION))
+
+
+def test_position_slice_comes_from_obs_layout_without_touching_the_callers_dict():
+    kwargs = dict(net_arch=[8], critic_k=2)
+    model = MATD3("KNearestPolicy", make_vec_env(LaidOutToyEnv, n_agents=3), policy_kwargs=kwargs, **TINY)
+    assert model.critic.position_slice == TOY_POSITION
+    assert "critic_position_slice" not in kwargs  # so the second model below reads its own env
+    other = MATD3("KNearestPolicy", make_vec_env(ToyParallelEnv, n_agents=3), policy_kwargs=kwargs, **TINY)
+    assert other.critic.position_slice == (0, 2)  # no obs_layout: mapf_v0's personal[0:2]
 
 
 def test_save_load_round_trip_and_acting_with_other_team_sizes(tmp_path):

@@ -259,7 +259,9 @@ class MATD3(OffPolicyAlgorithm):
         if knn and "critic_position_slice" not in self.policy_kwargs:
             # the k-nearest critic measures distances between the agents' positions in the observation
             position = obs_layout_slice(self.env, "position") or slice(0, 2)
-            self.policy_kwargs["critic_position_slice"] = (position.start or 0, position.stop)
+            # a new dict, so that a caller's dict reused for another env does not keep this env's slice
+            position_slice = (position.start or 0, position.stop)
+            self.policy_kwargs = {**self.policy_kwargs, "critic_position_slice": position_slice}
         # a new dict: SB3 keeps the caller's, which may be shared with other models
         self.replay_buffer_kwargs = {**self.replay_buffer_kwargs, "n_agents": self.n_agents}
         if self.replay_buffer_kwargs.get("obs_segments", "auto") == "auto":
