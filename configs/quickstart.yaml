@@ -1,9 +1,9 @@
 # The recipe in small (configs/recipe.yaml, docs/LEARNING.md): 3 robots trained through the five
 # maps env1 -> env5 with the yield guide, then evaluated with 3 and 4 robots on the maps with walls
 # and drawn with 4 robots on env4 (a corridor and a 1-wide door). About 2 minutes on 2 CPU cores.
-#   * env.guide: yield -- the observation's expert one-hot (personal[7:16]) is the A* move made safe
+#   * env.guide: yield -- the observation's expert one-hot (OBS_LAYOUT.expert) is the A* move made safe
 #     against the agents in view, a decentralized rule under which agents never collide;
-#   * the guide used through expert_action_slice: warm-up with the guide's action in 80 % of the
+#   * the guide used through the observation's expert slice (read from the env's obs_layout): warm-up with the guide's action in 80 % of the
 #     slots, a behaviour-cloning pretrain of the shared actor, a BC term in every actor loss.
 # A third of the recipe's budget, shorter curriculum stages, 40 evaluation episodes per map.
 name: quickstart
@@ -24,7 +24,6 @@ algo:
   actor_net: [128, 128]
   critic_net: [256, 256]
   kwargs:
-    expert_action_slice: [7, 16]
     warmup_expert_prob: 0.8
     bc_pretrain_steps: 500
     bc_coef: 0.5

@@ -3,11 +3,11 @@
 # + unknown.
 #
 # Two things make it work at this budget:
-#   * env.guide: yield -- the expert one-hot that mapf_v0 puts in every observation (personal[7:16])
+#   * env.guide: yield -- the expert one-hot that mapf_v0 puts in every observation (OBS_LAYOUT.expert)
 #     is the A* move made safe against the agents in view (sb3_mapf.envs.world.World.yield_actions),
 #     a decentralized rule under which agents never collide. With the paper's blind A* move
 #     (--set env.guide=astar) the same recipe reaches the blind expert's 60-86 % and no more.
-#   * the guide used env-agnostically through expert_action_slice:
+#   * the guide used env-agnostically through the observation's expert slice (read from the env's obs_layout):
 #       - warm-up with the guide's action in 80 % of the slots (20 % uniform random),
 #       - a behaviour-cloning pretrain of the shared actor before the first RL update,
 #       - a TD3+BC-style cross-entropy term in every actor loss, scaled by mean |Q|, so that the
@@ -32,7 +32,6 @@ algo:
   actor_net: [128, 128]
   critic_net: [256, 256]
   kwargs:
-    expert_action_slice: [7, 16]
     warmup_expert_prob: 0.8
     bc_pretrain_steps: 500
     bc_coef: 0.5

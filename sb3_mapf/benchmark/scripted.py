@@ -21,8 +21,8 @@ from sb3_mapf.envs.observation import OBS_LAYOUT
 
 __all__ = ["ExpertPolicy", "RandomPolicy", "astar_policy", "yield_policy"]
 
-# Where the expert's one-hot action sits in the observation (see sb3_mapf.envs.observation).
-EXPERT_SLICE = slice(OBS_LAYOUT.personal.start + 7, OBS_LAYOUT.personal.start + 16)
+# Where the expert's one-hot action sits in the observation (sb3_mapf.envs.layout).
+EXPERT_SLICE = OBS_LAYOUT.expert
 
 
 class ExpertPolicy:
@@ -30,7 +30,7 @@ class ExpertPolicy:
 
     After ``reset(env, seed)`` on a ``mapf_v0`` env the actions come from the env's world,
     whatever guide its observations show; without it (another env, or no reset hook) they are
-    the one-hot of the observation (``personal[7:16]``), i.e. the env's own guide.
+    the one-hot of the observation (``OBS_LAYOUT.expert``), i.e. the env's own guide.
 
     :param guide: ``"astar"`` (the first move of each agent's own shortest path) or ``"yield"``
     """
