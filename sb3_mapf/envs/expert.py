@@ -45,9 +45,10 @@ def allowed_moves(grid_map: GridMap) -> np.ndarray:
     Action 0 (stay) is allowed on every free cell; a move needs a free destination and,
     for a diagonal, both orthogonal neighbours free.
     """
-    cached = grid_map._cache.get("allowed_moves")
-    if cached is not None:
-        return cached
+    return grid_map.derived("allowed_moves", _allowed_moves)
+
+
+def _allowed_moves(grid_map: GridMap) -> np.ndarray:
     h, w = grid_map.height, grid_map.width
     pad = grid_map.padded(1)
     free = ~grid_map.blocked
@@ -59,34 +60,32 @@ def allowed_moves(grid_map: GridMap) -> np.ndarray:
         if dx != 0 and dy != 0:
             ok &= ~pad[1 : 1 + h, 1 + dx : 1 + dx + w] & ~pad[1 + dy : 1 + dy + h, 1 : 1 + w]
         out[a] = ok
-    out.setflags(write=False)
-    grid_map._cache["allowed_moves"] = out
     return out
 
 
 def move_mask(grid_map: GridMap) -> np.ndarray:
     """``(H, W)`` uint16: bit ``a`` set when action ``a`` is allowed (:func:`allowed_moves`) from the cell."""
-    cached = grid_map._cache.get("move_mask")
-    if cached is None:
-        allowed = allowed_moves(grid_map)
-        cached = np.zeros((grid_map.height, grid_map.width), dtype=np.uint16)
+
+    def build(gm: GridMap) -> np.ndarray:
+        allowed = allowed_moves(gm)
+        mask = np.zeros((gm.height, gm.width), dtype=np.uint16)
         for a in range(N_ACTIONS):
-            cached |= allowed[a].astype(np.uint16) << a
-        cached.setflags(write=False)
-        grid_map._cache["move_mask"] = cached
-    return cached
+            mask |= allowed[a].astype(np.uint16) << a
+        return mask
+
+    return grid_map.derived("move_mask", build)
 
 
 def cell_index(grid_map: GridMap) -> np.ndarray:
     """``(H, W)`` int32: rank of each free cell in row-major order (the row of a field), -1 if blocked."""
-    cached = grid_map._cache.get("cell_index")
-    if cached is None:
-        free = ~grid_map.blocked
-        cached = np.full(free.shape, -1, dtype=np.int32)
-        cached[free] = np.arange(int(free.sum()), dtype=np.int32)
-        cached.setflags(write=False)
-        grid_map._cache["cell_index"] = cached
-    return cached
+
+    def build(gm: GridMap) -> np.ndarray:
+        free = ~gm.blocked
+        index = np.full(free.shape, -1, dtype=np.int32)
+        index[free] = np.arange(int(free.sum()), dtype=np.int32)
+        return index
+
+    return grid_map.derived("cell_index", build)
 
 
 def count_dtype(grid_map: GridMap) -> np.dtype:
@@ -97,26 +96,27 @@ def count_dtype(grid_map: GridMap) -> np.dtype:
     eccentricity ``e`` of any cell of the component (triangle inequality), and its diagonal count
     at most its length / sqrt 2: one search per component of more than 4 095 cells bounds them all.
     """
-    cached = grid_map._cache.get("count_dtype")
-    if cached is None:
-        labels = grid_map.components()
-        sizes = np.bincount(labels[labels >= 0])
-        cached = np.dtype(np.uint16)
-        scratch = None
-        for label in np.nonzero(sizes > _U16_MAX_DIAGONAL + 1)[0]:
-            row, col = np.argwhere(labels == label)[0]
-            if scratch is None:
-                scratch = np.zeros((int(sizes.sum()), 2), dtype=np.uint32)
-            else:
-                scratch[:] = 0
-            ecc = search(grid_map, int(row), int(col), scratch)
-            moves = int(sizes[label]) - 1
-            longest, most_diagonal = min(moves, 2.0 * ecc), min(moves, np.sqrt(2.0) * ecc)
-            if longest > _U16_MAX_STRAIGHT or most_diagonal > _U16_MAX_DIAGONAL:
-                cached = np.dtype(np.uint32)
-                break
-        grid_map._cache["count_dtype"] = cached
-    return cached
+    return grid_map.derived("count_dtype", _count_dtype)
+
+
+def _count_dtype(grid_map: GridMap) -> np.dtype:
+    labels = grid_map.components()
+    sizes = np.bincount(labels[labels >= 0])
+    dtype = np.dtype(np.uint16)
+    scratch = None
+    for label in np.nonzero(sizes > _U16_MAX_DIAGONAL + 1)[0]:
+        row, col = np.argwhere(labels == label)[0]
+        if scratch is None:
+            scratch = np.zeros((int(sizes.sum()), 2), dtype=np.uint32)
+        else:
+            scratch[:] = 0
+        ecc = search(grid_map, int(row), int(col), scratch)
+        moves = int(sizes[label]) - 1
+        longest, most_diagonal = min(moves, 2.0 * ecc), min(moves, np.sqrt(2.0) * ecc)
+        if longest > _U16_MAX_STRAIGHT or most_diagonal > _U16_MAX_DIAGONAL:
+            dtype = np.dtype(np.uint32)
+            break
+    return dtype
 
 
 def search(grid_map: GridMap, row: int, col: int, out: np.ndarray) -> float:

@@ -20,6 +20,7 @@ import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -130,6 +131,20 @@ class GridMap:
     @property
     def width(self) -> int:
         return int(self.blocked.shape[1])
+
+    def derived(self, name: str, build: Callable[[GridMap], Any]) -> Any:
+        """A table computed once from the grid (``build(self)``), kept with the map, read-only.
+
+        :param name: the table's cache key
+        :param build: computes it; an array result is made read-only, as every map table is
+        """
+        value = self._cache.get(name)
+        if value is None:
+            value = build(self)
+            if isinstance(value, np.ndarray):
+                value.setflags(write=False)
+            self._cache[name] = value
+        return value
 
     @property
     def key(self) -> str:
@@ -269,13 +284,22 @@ def parse_map(text: str, source: str = "<string>", name: str | None = None) -> G
 def load_map(path: str | os.PathLike) -> GridMap:
     """Read a MovingAI ``.map`` file."""
     path = Path(path)
+    return parse_map(read_text(path, "map", MapFormatError), source=str(path), name=path.stem)
+
+
+def read_text(path: Path, kind: str, error: type[ValueError]) -> str:
+    """The text of a benchmark file (``.map``, ``.scen``), with errors that name it.
+
+    :param kind: what the file is, for the message (``"map"``, ``"scenario"``)
+    :param error: the format error raised for a file that is not UTF-8 text
+    :raises FileNotFoundError: the file cannot be read
+    """
     try:
-        text = path.read_text(encoding="utf-8")
+        return path.read_text(encoding="utf-8")
     except UnicodeDecodeError as exc:
-        raise MapFormatError(f"{path}: not a text file (byte {exc.start} is not UTF-8)") from None
+        raise error(f"{path}: not a text file (byte {exc.start} is not UTF-8)") from None
     except OSError as exc:
-        raise FileNotFoundError(f"cannot read map file {str(path)!r}: {exc.strerror}") from exc
-    return parse_map(text, source=str(path), name=path.stem)
+        raise FileNotFoundError(f"cannot read {kind} file {str(path)!r}: {exc.strerror}") from exc
 
 
 def save_map(grid_map: GridMap, path: str | os.PathLike) -> None:

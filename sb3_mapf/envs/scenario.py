@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from sb3_mapf.envs.expert import distance_field, target_field
-from sb3_mapf.envs.maps import MOVINGAI_DIR, GridMap
+from sb3_mapf.envs.maps import MOVINGAI_DIR, GridMap, read_text
 
 #: The benchmark's bucket width: ``bucket = floor(optimal_length / BUCKET_WIDTH)``.
 BUCKET_WIDTH = 4.0
@@ -222,13 +222,7 @@ def load_scenario(scenario: str | os.PathLike | Scenario) -> Scenario:
                 f"({', '.join(SHIPPED_SCENARIOS)})"
             )
         path = MOVINGAI_DIR / f"{stem}.scen"
-    try:
-        text = path.read_text(encoding="utf-8")
-    except UnicodeDecodeError as exc:
-        raise ScenarioError(f"{path}: not a text file (byte {exc.start} is not UTF-8)") from None
-    except OSError as exc:
-        raise FileNotFoundError(f"cannot read scenario file {str(path)!r}: {exc.strerror}") from exc
-    return parse_scenario(text, source=str(path))
+    return parse_scenario(read_text(path, "scenario", ScenarioError), source=str(path))
 
 
 def format_scenario(scenario: Scenario) -> str:
