@@ -25,6 +25,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "sb3_mapf.commands.benchmark",
     "sb3_mapf.commands.tune",
     "sb3_mapf.commands.scen",
+    "sb3_mapf.commands.validate",
 )
 
 
