@@ -52,7 +52,9 @@ def test_mjcf_of_a_tiny_map_has_its_boxes_and_the_border():
 
 
 def _open_world(n: int, dynamics: MujocoDynamics | None = None) -> MujocoWorld:
-    return MujocoWorld(GridMap(np.zeros((3, 14), dtype=bool), name="open"), n, 0.5, 0.3, 0.3, 0.1, 0.01, dynamics)
+    return MujocoWorld(
+        GridMap(np.zeros((3, 14), dtype=bool), name="open"), n, 0.5, 0.3, 0.3, 0.1, 0.01, dynamics
+    )
 
 
 @pytest.mark.parametrize("k", [2, 8])
@@ -63,7 +65,8 @@ def test_robot_commanded_east_moves_k_times_v_less_the_acceleration_lag(k):
         world.step(np.array([1]))
     v = 0.5  # cells per env step
     # full speed after 0.5 steps at constant acceleration: 0.5 * v * 0.5 cells lost; the drive's
-    # velocity loop (tau = 0.05 step) and floor friction cost a little more
+    # velocity loop (tau = 0.05 step) and floor friction cost a little more, and semi-implicit Euler at
+    # 10 substeps (positions advance with the end-of-substep velocity) gains 0.025 back
     expected = k * v - 0.5 * v * MujocoDynamics.DEFAULT_ACCEL_STEPS
     assert world.true_pos[0, 0] - 0.5 == pytest.approx(expected, abs=0.04)
     assert world.true_pos[0, 1] == pytest.approx(1.5, abs=1e-9)
@@ -113,7 +116,7 @@ def test_wrapper_observations_have_the_env_layout_and_bounds():
         if not env.agents:
             env.reset(seed=4)
         obs, _, _, _, infos = env.step({a: int(rng.integers(9)) for a in env.agents})
-        for a, o in obs.items():
+        for o in obs.values():
             assert o.shape == (279,) and o.dtype == np.float32 and space.contains(o)
         assert set(infos["agent_0"]) >= {"on_target", "collisions", "time_to_target"}
     traj = env.trajectory()
@@ -147,3 +150,24 @@ def test_bad_input_is_a_clear_one_line_error(argv, message, tmp_path, capsys):
     assert main(["validate", *argv, "--maps", "env1", "--agents", "2", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1
+
+
+def test_noisy_estimates_stay_where_the_training_world_kernels_can_hold_them():
+    grid = GridMap(np.pad(TINY, 1), name="tiny_padded")  # free ring around the tiny map's walls
+    world = MujocoWorld(grid, 2, 0.5, 0.3, 0.3, 0.1, 0.01, MujocoDynamics(obs_noise=1.0, seed=5))
+    world.reset(np.array([[0.5, 0.5], [5.5, 4.5]]), np.array([[5, 0], [0, 4]]))
+    world.seed_noise(0)
+    rng = np.random.default_rng(1)
+    moved = 0.0
+    for _ in range(40):
+        world.step(rng.integers(0, 9, size=2))
+        moved += np.abs(world.pos - world.true_pos).sum()
+        for x, y in world.pos:  # the robot's square (half-side r) inside the map and off every wall
+            # a square stopped at a wall face touches it: 1e-9 of rounding on either side
+            lo, hi = (
+                np.floor([x - 0.3 + 1e-9, y - 0.3 + 1e-9]).astype(int),
+                np.floor([x + 0.3 - 1e-9, y + 0.3 - 1e-9]),
+            )
+            assert lo.min() >= 0 and hi[0] < grid.width and hi[1] < grid.height
+            assert not grid.blocked[lo[1] : int(hi[1]) + 1, lo[0] : int(hi[0]) + 1].any()
+    assert moved > 1.0  # the noise did reach the observations

@@ -20,12 +20,19 @@ HELP = (
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     policies = methods.method_names(methods.POLICY_KINDS)
     parser.add_argument(
-        "models", nargs="+", metavar="MODEL", help=f"model .zip, run directory, or a policy: {', '.join(policies)}"
+        "models",
+        nargs="+",
+        metavar="MODEL",
+        help=f"model .zip, run directory, or a policy: {', '.join(policies)}",
     )
     parser.add_argument("--engine", default="mujoco", help="physics engine (allowed: mujoco)")
     parser.add_argument("--maps", nargs="+", default=None, help="maps (default: the config's eval.maps)")
-    parser.add_argument("--agents", nargs="+", type=int, default=None, help="team sizes (default: eval.agents)")
-    parser.add_argument("--episodes", type=int, default=None, help="episodes per map (default: eval.episodes)")
+    parser.add_argument(
+        "--agents", nargs="+", type=int, default=None, help="team sizes (default: eval.agents)"
+    )
+    parser.add_argument(
+        "--episodes", type=int, default=None, help="episodes per map (default: eval.episodes)"
+    )
     parser.add_argument("--seed", type=int, default=None, help="episode e uses seed+e (default: eval.seed)")
     parser.add_argument(
         "--max-accel",

@@ -67,8 +67,10 @@ def wall_boxes(blocked: np.ndarray) -> list[Box]:
         grown: dict[tuple[int, int], Box] = {}
         for key in runs:
             box = open_runs.pop(key, None)
-            grown[key] = Box(key[0], row, key[1], 1) if box is None else Box(
-                box.col, box.row, box.width, box.height + 1
+            grown[key] = (
+                Box(key[0], row, key[1], 1)
+                if box is None
+                else Box(box.col, box.row, box.width, box.height + 1)
             )
         done.extend(open_runs.values())  # runs that did not continue in this row are finished
         open_runs = grown
@@ -135,8 +137,10 @@ def build_mjcf(grid_map: GridMap, n_robots: int, robot: RobotModel) -> str:
             f'size="{_f(0.5 * b.width * s)} {_f(0.5 * b.height * s)} {_f(z)}" '
             f'contype="{WALL_CONTYPE}" conaffinity="{WALL_CONAFFINITY}" rgba="0.3 0.3 0.3 1"/>'
         )
-    force = "" if math.isinf(robot.force_limit) else (
-        f' forcelimited="true" forcerange="{_f(-robot.force_limit)} {_f(robot.force_limit)}"'
+    force = (
+        ""
+        if math.isinf(robot.force_limit)
+        else (f' forcelimited="true" forcerange="{_f(-robot.force_limit)} {_f(robot.force_limit)}"')
     )
     bodies, actuators = [], []
     for i in range(n_robots):
@@ -161,7 +165,8 @@ def build_mjcf(grid_map: GridMap, n_robots: int, robot: RobotModel) -> str:
             f'<mujoco model="{grid_map.name}">',
             # implicitfast integrates the drives' velocity feedback implicitly: stiff gains stay stable
             f'  <option timestep="{_f(robot.timestep)}" gravity="0 0 {-GRAVITY}" integrator="implicitfast"/>',
-            f'  <default><geom friction="{_f(robot.contact_friction)} 0.005 0.0001" solref="{solref}"/></default>',
+            f'  <default><geom friction="{_f(robot.contact_friction)} 0.005 0.0001" solref="{solref}"/>'
+            "</default>",
             "  <worldbody>",
             f'    <geom name="floor" type="plane" size="{_f(w * s)} {_f(hgt * s)} 0.1" '
             f'pos="{_f(0.5 * w * s)} {_f(0.5 * hgt * s)} 0" contype="0" conaffinity="0"/>',

@@ -16,12 +16,14 @@ Everything that is not physics (the distance fields, the guide, the observations
    displacement of this step (cells), ``on_target`` from the goal tolerance, ``last_action`` = the
    policy's actions; ``wall_hit`` / ``agent_hit`` = the robot touched a wall / another robot in some
    substep (``data.contact``: one per agent per step at most of each kind, like the env's counters).
-4. **Perception**: with ``obs_noise > 0`` the position the world holds (what observations, the guide
-   and planners see) is the true one plus Gaussian noise (std in cells, per axis); an estimate whose
-   centre falls outside the map or in a blocked cell is replaced by the true position (a localiser
-   rejects a pose inside a wall). Starts are known exactly, so the reset state is noise-free. The
-   true positions stay in :attr:`MujocoWorld.true_pos` and drive every metric except the reward's
-   distance term.
+4. **Perception**: the position the world holds (what observations, the guide and planners see) is
+   the true one, plus Gaussian noise with ``obs_noise > 0`` (std in cells, per axis), then moved out of
+   the walls by the training world's own wall rule (:meth:`World.resolve_walls` from the last held
+   position): the env's kernels assume that no robot's square overlaps a blocked cell, and a disc in a
+   corner's rounded-off part (up to ``r (sqrt 2 - 1)`` cells from where the square would stop) or a
+   noisy estimate can break that. Starts are known exactly, so the reset state is noise-free. The
+   true positions stay in :attr:`MujocoWorld.true_pos` and drive every metric (arrivals, contacts,
+   path length, the picture) except the reward's distance term.
 """
 
 from __future__ import annotations
@@ -49,7 +51,9 @@ def import_mujoco():
     except ImportError as exc:
         raise ImportError(INSTALL_HINT) from exc
     if not hasattr(mujoco, "MjModel"):  # the engine-less placeholder wheels of mujoco>=4
-        raise ImportError(f"this 'mujoco' ({getattr(mujoco, '__version__', '?')}) has no engine; {INSTALL_HINT}")
+        raise ImportError(
+            f"this 'mujoco' ({getattr(mujoco, '__version__', '?')}) has no engine; {INSTALL_HINT}"
+        )
     return mujoco
 
 
@@ -240,14 +244,13 @@ class MujocoWorld(World):
         self.pos = self.perceive(new)
 
     def perceive(self, true_pos: np.ndarray) -> np.ndarray:
-        """The positions the robots observe: ``true_pos`` plus the observation noise (module docstring)."""
+        """The positions the robots observe: ``true_pos`` plus the observation noise, kept where the
+        training world's kernels can hold them (module docstring)."""
         sigma = self.dynamics.obs_noise
-        if sigma == 0:
-            return true_pos.copy()
-        noisy = true_pos + self._noise_rng.normal(0.0, sigma, size=true_pos.shape)
-        cells = np.floor(noisy).astype(np.intp)
-        gm = self.grid_map
-        inside = (cells[:, 0] >= 0) & (cells[:, 0] < gm.width) & (cells[:, 1] >= 0) & (cells[:, 1] < gm.height)
-        ok = inside.copy()
-        ok[inside] = ~gm.blocked[cells[inside, 1], cells[inside, 0]]
-        return np.where(ok[:, None], noisy, true_pos)
+        seen = true_pos
+        if sigma > 0:
+            seen = true_pos + self._noise_rng.normal(0.0, sigma, size=true_pos.shape)
+        # the wall rule is exact for moves under one cell per axis (World's docstring)
+        delta = np.clip(seen - self.pos, -0.99, 0.99)
+        held, _ = self.resolve_walls(self.pos, delta)
+        return held
