@@ -154,6 +154,7 @@ def run_benchmark(config: ExperimentConfig, out_dir: str | Path, command: str = 
     save_config(config, out / "config.yaml")
     results: dict[str, dict[int, EvalResult]] = {}
     wall: dict[str, list[float]] = {}
+    eval_wall: dict[str, list[float]] = {}
     start_all = time.perf_counter()
     for method in config.benchmark.methods:
         results[method], wall[method] = {}, []
@@ -163,7 +164,9 @@ def run_benchmark(config: ExperimentConfig, out_dir: str | Path, command: str = 
             t0 = time.perf_counter()
             policy = train_method(config, method, seed, out / method / f"seed{seed}")
             wall[method].append(time.perf_counter() - t0)
+            t1 = time.perf_counter()
             result = evaluate_with_config(policy, config, method)
+            eval_wall.setdefault(method, []).append(time.perf_counter() - t1)
             result.write(out / method / f"seed{seed}", stem="eval")
             results[method][seed] = result
             print(f"benchmark: {method} seed {seed}: {time.perf_counter() - t0:.1f} s", flush=True)
@@ -172,6 +175,7 @@ def run_benchmark(config: ExperimentConfig, out_dir: str | Path, command: str = 
         "total_wall_time_s": round(time.perf_counter() - start_all, 1),
         "machine": f"{platform.machine()}, {os.cpu_count()} CPU cores, {platform.platform()}",
         "torch_threads": _torch_threads(),
+        "eval_wall_time_s": {m: [round(t, 1) for t in ts] for m, ts in eval_wall.items()},
     }
     report = BenchmarkReport(results, wall, meta=meta)
     if config.benchmark.report == "field":
@@ -273,10 +277,20 @@ def run_facts(config: ExperimentConfig, report: BenchmarkReport) -> list[str]:
         f"- Machine: {report.meta.get('machine', '?')}; total wall time "
         f"{report.meta.get('total_wall_time_s', 0):.0f} s",
         "",
-        "Wall time per method and seed, training and evaluation (s): "
-        + ", ".join(f"{m} {np.mean(t):.0f}" for m, t in report.wall_time_s.items()),
-        "",
     ]
+    if learned:
+        lines += [
+            "Training wall time per seed (s): "
+            + ", ".join(f"{m} {np.mean(report.wall_time_s[m]):.0f}" for m in learned),
+            "",
+        ]
+    evals = report.meta.get("eval_wall_time_s") or {}
+    if evals:
+        lines += [
+            "Evaluation wall time per seed (s): "
+            + ", ".join(f"{m} {np.mean(t):.0f}" for m, t in evals.items()),
+            "",
+        ]
     return lines
 
 
