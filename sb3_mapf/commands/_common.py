@@ -80,6 +80,23 @@ def scenarios_from_args(
     return pairs
 
 
+def eval_selection(
+    args: argparse.Namespace, config: ExperimentConfig
+) -> tuple[int, list[int], int, list[str]]:
+    """``--episodes``, ``--agents``, ``--seed`` and ``--maps``, each defaulting to the config's ``eval``.
+
+    :raises ValueError: for a count below 1 (the message names the option and the value)
+    """
+    episodes = args.episodes if args.episodes is not None else config.eval.episodes
+    if episodes < 1:
+        raise ValueError(f"--episodes must be >= 1, got {episodes}")
+    agents = args.agents or config.eval.agents
+    if any(n < 1 for n in agents):
+        raise ValueError(f"--agents must be positive team sizes, got {agents}")
+    seed = args.seed if args.seed is not None else config.eval.seed
+    return episodes, agents, seed, args.maps or config.eval.maps
+
+
 def config_from_args(args: argparse.Namespace) -> ExperimentConfig:
     return load_config(args.config, args.overrides)
 

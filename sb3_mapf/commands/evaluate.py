@@ -10,6 +10,7 @@ from sb3_mapf.commands._common import (
     add_scenario_argument,
     add_trust_pickle_argument,
     config_for_model,
+    eval_selection,
     fail,
     load_policy,
     scenarios_from_args,
@@ -52,14 +53,10 @@ def run(args: argparse.Namespace) -> int:
         config = config_for_model(args)
     except ConfigError as exc:
         return fail(str(exc))
-    episodes = args.episodes if args.episodes is not None else config.eval.episodes
-    if episodes < 1:
-        return fail(f"--episodes must be >= 1, got {episodes}")
-    agents = args.agents or config.eval.agents
-    if any(n < 1 for n in agents):
-        return fail(f"--agents must be positive team sizes, got {agents}")
-    seed = args.seed if args.seed is not None else config.eval.seed
-    maps = args.maps or config.eval.maps
+    try:
+        episodes, agents, seed, maps = eval_selection(args, config)
+    except ValueError as exc:
+        return fail(str(exc))
     try:
         scenarios = scenarios_from_args(args, maps, config.eval.scenarios)
     except ValueError as exc:

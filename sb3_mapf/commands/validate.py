@@ -7,7 +7,13 @@ import math
 from pathlib import Path
 
 from sb3_mapf import methods
-from sb3_mapf.commands._common import add_config_arguments, add_trust_pickle_argument, fail, load_policy
+from sb3_mapf.commands._common import (
+    add_config_arguments,
+    add_trust_pickle_argument,
+    eval_selection,
+    fail,
+    load_policy,
+)
 from sb3_mapf.config import ConfigError
 
 NAME = "validate"
@@ -90,14 +96,10 @@ def run(args: argparse.Namespace) -> int:
         config = _config(args)
     except ConfigError as exc:
         return fail(str(exc))
-    episodes = args.episodes if args.episodes is not None else config.eval.episodes
-    if episodes < 1:
-        return fail(f"--episodes must be >= 1, got {episodes}")
-    agents = args.agents or config.eval.agents
-    if any(n < 1 for n in agents):
-        return fail(f"--agents must be positive team sizes, got {agents}")
-    seed = args.seed if args.seed is not None else config.eval.seed
-    maps = args.maps or config.eval.maps
+    try:
+        episodes, agents, seed, maps = eval_selection(args, config)
+    except ValueError as exc:
+        return fail(str(exc))
     if args.max_accel is not None and not args.max_accel > 0:
         return fail(f"--max-accel must be a positive number of m/s^2 (inf: no limit), got {args.max_accel}")
     try:
