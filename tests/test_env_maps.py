@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from bench_scripts import load
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -128,25 +129,8 @@ def test_utf8_bom_map_file_loads(tmp_path):
 
 # ------------------------------------------------------------------------------------ components
 def _reference_components(blocked: np.ndarray) -> np.ndarray:
-    """The former pure-Python BFS, kept as the oracle of the compiled labelling."""
-    from collections import deque
-
-    h, w = blocked.shape
-    labels = np.full(blocked.shape, -1, dtype=np.int32)
-    current = 0
-    for row, col in zip(*np.nonzero(~blocked), strict=True):
-        if labels[row, col] >= 0:
-            continue
-        labels[row, col] = current
-        queue = deque([(row, col)])
-        while queue:
-            r, c = queue.popleft()
-            for rr, cc in ((r + 1, c), (r - 1, c), (r, c + 1), (r, c - 1)):
-                if 0 <= rr < h and 0 <= cc < w and not blocked[rr, cc] and labels[rr, cc] < 0:
-                    labels[rr, cc] = current
-                    queue.append((rr, cc))
-        current += 1
-    return labels
+    """The former pure-Python BFS (the benchmark's peer), kept as the oracle of the compiled labelling."""
+    return load("map_components").python_components(blocked)
 
 
 @settings(max_examples=100, deadline=None)
