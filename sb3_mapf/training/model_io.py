@@ -111,17 +111,18 @@ def load_model(
     :raises ModelFileError: a damaged file, not a model, or a model for other spaces
     :raises PickleRequiredError: (a ModelFileError) the file needs unpickling and ``trust_pickle`` is off
     """
-    from sb3_mapf import MADDPG, MATD3
+    from sb3_mapf import MADDPG, methods
 
     path = Path(path)
     data = check_model_file(path, trust_pickle=trust_pickle)
-    classes: dict[str, type[BaseAlgorithm]] = {"maddpg": MADDPG, "matd3": MATD3}
+    names = methods.algorithm_names()  # the registry's algorithms (maddpg, matd3)
     if algo is None:
-        cls: type[BaseAlgorithm] = classes.get(_saved_algorithm(path).lower(), MADDPG)
+        saved = _saved_algorithm(path).lower()
+        cls: type[BaseAlgorithm] = methods.algorithm_class(saved) if saved in names else MADDPG
     elif isinstance(algo, str):
-        if algo.lower() not in classes:
-            raise ValueError(f"unknown algorithm {algo!r}; allowed: {', '.join(classes)}")
-        cls = classes[algo.lower()]
+        if algo.lower() not in names:
+            raise ValueError(f"unknown algorithm {algo!r}; allowed: {', '.join(names)}")
+        cls = methods.algorithm_class(algo.lower())
     else:
         cls = algo
     if env is not None:
