@@ -150,6 +150,10 @@ class EnvConfig(_Strict):
     # What the observation's expert one-hot (and the reward's expert term) shows: the blind A*
     # move (the paper) or that move made safe against the agents in view (sb3_mapf.envs.world).
     guide: Literal["astar", "yield"] = "astar"
+    # A centralized teacher for training (sb3_mapf.planners.teacher): its action per agent, from the
+    # whole world state, goes into info["teacher_action"], never into the observation. Evaluation
+    # envs are built without it. Used by algo.kwargs bc_source: teacher / teacher_rollout_prob.
+    teacher: Literal["pibt", "lacam"] | None = None
     reward: RewardConfig = Field(default_factory=RewardConfig)
 
     @field_validator("start_target_range")
@@ -177,6 +181,8 @@ class EnvConfig(_Strict):
                 kwargs[key] = tuple(value) if key == "start_target_range" else value
         kwargs["success_discount"] = self.success_discount
         kwargs["guide"] = self.guide
+        if self.teacher is not None:
+            kwargs["teacher"] = self.teacher
         kwargs["reward_weights"] = RewardWeights(**self.reward.model_dump())
         kwargs.update(replace)
         return kwargs

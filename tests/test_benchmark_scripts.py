@@ -47,7 +47,7 @@ SMOKED = {
     "tune_reward_weights",
 }
 # scripts whose smoke run sits beside the tests of what they measure (named there as "<stem>")
-OWN_SMOKE_TEST = {"env_throughput", "planner_speed", "memory", "critic_update_cost"}
+OWN_SMOKE_TEST = {"env_throughput", "planner_speed", "memory", "critic_update_cost", "teacher_cost"}
 
 
 def run_script(name: str, *args: str, timeout: float = 120) -> str:

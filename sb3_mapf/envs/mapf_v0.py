@@ -104,6 +104,11 @@ class MAPFParallelEnv(ParallelEnv):
         blind to the other agents (the paper); ``"yield"`` that move made safe against the agents
         the agent sees (:meth:`~sb3_mapf.envs.world.World.yield_actions`, a decentralized rule under
         which agents that all follow it never collide)
+    :param teacher: a centralized teacher for training (:mod:`sb3_mapf.planners.teacher`): ``"pibt"``
+        (one PIBT step from the agents' cells, cheap at every step) or ``"lacam"`` (a complete LaCAM
+        plan, replanned when the world leaves it). After every reset and step its action for each
+        agent, computed from the whole world state, is ``infos[agent]["teacher_action"]`` (an int).
+        Nothing of it enters the observation. ``None`` (default): no teacher, no such info
     :param render_mode: ``None``, ``"rgb_array"`` or ``"human"``
     """
 
@@ -130,6 +135,7 @@ class MAPFParallelEnv(ParallelEnv):
         scenario_offset: int = 0,
         success_discount: float | None = 0.95,
         guide: str = "astar",
+        teacher: str | None = None,
         render_mode: str | None = None,
     ) -> None:
         if isinstance(n_agents, bool) or not isinstance(n_agents, (int, np.integer)):
@@ -169,6 +175,12 @@ class MAPFParallelEnv(ParallelEnv):
         if guide not in GUIDES:
             raise ValueError(f"guide must be one of {list(GUIDES)}, got {guide!r}")
         self.guide = guide
+        self.teacher = teacher
+        self._teacher = None
+        if teacher is not None:
+            from sb3_mapf.planners.teacher import make_teacher  # the planners import the env's modules
+
+            self._teacher = make_teacher(teacher)
         self.n_agents = int(n_agents)
         #: the argument (``"auto"`` or an int); ``max_steps`` is the current episode's limit
         self.max_steps_setting: int | str = max_steps if max_steps == "auto" else int(max_steps)
@@ -199,6 +211,7 @@ class MAPFParallelEnv(ParallelEnv):
             # fail now, not at reset: placement finds a team whenever one exists, so one seed tells
             place_random(grid_map, self.n_agents, self._start_target_range, np.random.default_rng(0))
         self._rng = np.random.default_rng()
+        self._episodes = 0
         self._pending: dict[str, Any] = {}
         self._viewer: HumanViewer | None = HumanViewer() if render_mode == "human" else None
         self._t = 0
@@ -329,7 +342,18 @@ class MAPFParallelEnv(ParallelEnv):
         obs, _ = build_observations(world, self._expert)
         zero_terms = dict.fromkeys(REWARD_TERMS, 0.0)
         infos = self._infos([dict(zero_terms) for _ in range(n)])
+        if self._teacher is not None:
+            # the teacher's tie-breaking follows the episode seed, so seeded runs repeat
+            self._teacher.reset(self, self._episodes if seed is None else int(seed))
+            self._episodes += 1
+            self._label(infos)
         return {a: obs[i] for i, a in enumerate(self.agents)}, infos
+
+    def _label(self, infos: dict[str, dict]) -> None:
+        """Write the teacher's action for every agent at the current world state into ``infos``."""
+        labels = self._teacher.act(self.world).tolist()
+        for i, a in enumerate(self.possible_agents):
+            infos[a]["teacher_action"] = labels[i]
 
     def _guide_actions(self) -> np.ndarray:
         """The guide's action per agent at the current state (what the observation shows)."""
@@ -461,6 +485,8 @@ class MAPFParallelEnv(ParallelEnv):
         term_d = dict.fromkeys(agents, terminated)
         trunc_d = dict.fromkeys(agents, truncated)
         infos = self._infos(term_rows)
+        if self._teacher is not None:
+            self._label(infos)
         if terminated or truncated:
             self.agents = []
         if self.render_mode == "human":

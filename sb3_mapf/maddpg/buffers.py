@@ -16,6 +16,13 @@ Memory:
   segment is promoted to float32 (``strict=False``, with a warning; already stored values are exact) or
   a :class:`ValueError` is raised (``strict=True``). A ``float16`` segment is lossy (relative error
   <= 2**-11, values must be finite and |x| <= 65504) and is only used when asked for.
+
+Teacher labels (``teacher=True``): the env's ``info["teacher_action"]`` of step ``t`` is the
+centralized teacher's action at the state *after* the step, so row ``t`` stores it as the label of
+its next observation: a state the learner's own rollout visited, labelled by the teacher (DAgger
+data, no alignment needed). SuperSuit merges the reset's infos into the step that ends an episode,
+so there the label belongs to the new episode's first observation, not to the stored next
+observation: such rows, and rows without a label, are masked (``teacher_mask`` 0).
 """
 
 from __future__ import annotations
@@ -37,7 +44,13 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 from sb3_mapf.plain_data import PlainDataError, decode, encode, read_npz, write_npz
 
-__all__ = ["JointReplayBuffer", "JointReplaySamples", "ObsSegment", "action_vector_dim"]
+__all__ = [
+    "JointReplayBuffer",
+    "JointReplaySamples",
+    "JointTeacherSamples",
+    "ObsSegment",
+    "action_vector_dim",
+]
 
 #: Version of the ``.npz`` layout written by :meth:`JointReplayBuffer.save`.
 BUFFER_FORMAT = 1
@@ -65,6 +78,20 @@ class JointReplaySamples(NamedTuple):
     next_observations: th.Tensor
     dones: th.Tensor
     rewards: th.Tensor
+
+
+class JointTeacherSamples(NamedTuple):
+    """A batch of joint transitions of a buffer built with ``teacher=True``: the fields of
+    :class:`JointReplaySamples`, then ``teacher_actions`` (int64 ``(batch, N)``, the teacher's actions at
+    ``next_observations``) and ``teacher_mask`` (float ``(batch, N)``, 1 where that label is valid)."""
+
+    observations: th.Tensor
+    actions: th.Tensor
+    next_observations: th.Tensor
+    dones: th.Tensor
+    rewards: th.Tensor
+    teacher_actions: th.Tensor
+    teacher_mask: th.Tensor
 
 
 def action_vector_dim(action_space: spaces.Space) -> int:
@@ -110,6 +137,8 @@ class JointReplayBuffer(ReplayBuffer):
     :param n_agents: agents per env copy
     :param obs_segments: compact storage of observation parts (``None``: one float32 segment)
     :param strict: raise instead of promoting a segment to float32 when a value is not exactly storable
+    :param teacher: also store ``info["teacher_action"]`` as the label of each row's next observation
+        (see the module docstring)
     """
 
     def __init__(
@@ -124,6 +153,7 @@ class JointReplayBuffer(ReplayBuffer):
         n_agents: int = 1,
         obs_segments: Sequence[ObsSegment] | None = None,
         strict: bool = False,
+        teacher: bool = False,
     ):
         if not (isinstance(observation_space, spaces.Box) and len(observation_space.shape) == 1):
             raise ValueError(f"JointReplayBuffer needs a flat Box observation space, got {observation_space}")
@@ -155,6 +185,10 @@ class JointReplayBuffer(ReplayBuffer):
         self.rewards = np.zeros(shape, dtype=np.float32)
         self.dones = np.zeros(shape, dtype=np.float32)
         self.timeouts = np.zeros(shape, dtype=np.float32)
+        self.teacher = bool(teacher)
+        if self.teacher:
+            self.teacher_actions = np.zeros(shape, dtype=np.int16)
+            self.teacher_mask = np.zeros(shape, dtype=bool)
 
     # -- encoding ----------------------------------------------------------------------------------
     def _encode(self, obs: np.ndarray) -> list[np.ndarray]:
@@ -214,6 +248,8 @@ class JointReplayBuffer(ReplayBuffer):
     def bytes_per_transition(self) -> float:
         """Bytes stored per joint transition (all N agents), amortised (final observations not counted)."""
         arrays = list(self.observations) + [self.actions, self.rewards, self.dones, self.timeouts]
+        if self.teacher:
+            arrays += [self.teacher_actions, self.teacher_mask]
         if self.next_observations is not None:
             arrays += list(self.next_observations)
         return sum(a.nbytes for a in arrays) / (self.buffer_size * self.n_copies)
@@ -255,12 +291,20 @@ class JointReplayBuffer(ReplayBuffer):
         if self.handle_timeout_termination:
             timeouts = [info.get("TimeLimit.truncated", False) for info in infos]
             self.timeouts[self.pos] = np.asarray(timeouts, dtype=np.float32).reshape(c, n)
+        if self.teacher:
+            labels = np.array([info.get("teacher_action", -1) for info in infos], dtype=np.int64)
+            labels = labels.reshape(c, n)
+            valid = (labels >= 0) & (done == 0)  # an episode's end carries the next episode's label
+            self.teacher_actions[self.pos] = np.where(valid, labels, 0)
+            self.teacher_mask[self.pos] = valid
         self.pos += 1
         if self.pos == self.buffer_size:
             self.full = True
             self.pos = 0
 
-    def sample(self, batch_size: int, env: VecNormalize | None = None) -> JointReplaySamples:
+    def sample(
+        self, batch_size: int, env: VecNormalize | None = None
+    ) -> JointReplaySamples | JointTeacherSamples:
         """Sample ``batch_size`` joint transitions uniformly (rows and copies with replacement)."""
         if env is not None:
             raise ValueError("VecNormalize is not supported by JointReplayBuffer")
@@ -277,7 +321,9 @@ class JointReplayBuffer(ReplayBuffer):
             batch_inds = np.random.randint(0, self.pos, size=batch_size)
         return self._get_samples(batch_inds, env=env)
 
-    def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> JointReplaySamples:
+    def _get_samples(
+        self, batch_inds: np.ndarray, env: VecNormalize | None = None
+    ) -> JointReplaySamples | JointTeacherSamples:
         copy_inds = np.random.randint(0, self.n_copies, size=len(batch_inds))
         obs = self._decode([p[batch_inds, copy_inds] for p in self.observations])
         if self.optimize_memory_usage:
@@ -298,7 +344,13 @@ class JointReplayBuffer(ReplayBuffer):
             dones,
             self.rewards[batch_inds, copy_inds],
         )
-        return JointReplaySamples(*(self.to_torch(d) for d in data))
+        tensors = [self.to_torch(d) for d in data]
+        if self.teacher:
+            labels = self.teacher_actions[batch_inds, copy_inds].astype(np.int64)
+            labels = th.as_tensor(labels, device=self.device)
+            tensors += [labels, self.to_torch(self.teacher_mask[batch_inds, copy_inds].astype(np.float32))]
+            return JointTeacherSamples(*tensors)
+        return JointReplaySamples(*tensors)
 
     # -- episodes cut short ------------------------------------------------------------------------
     def truncate_last_trajectory(self) -> None:
@@ -354,6 +406,7 @@ class JointReplayBuffer(ReplayBuffer):
                 raise PlainDataError(f"not a replay buffer of format {BUFFER_FORMAT}")
             state = decode(tree["state"], arrays, objects=True)
             buffer = cls.__new__(cls)
+            buffer.teacher = False  # files written before teacher labels existed have none
             buffer.__dict__.update(state)
             buffer._check_loaded()
         except (PlainDataError, KeyError, TypeError, AttributeError) as exc:
@@ -377,3 +430,5 @@ class JointReplayBuffer(ReplayBuffer):
                 raise PlainDataError(f"{name} has shape {getattr(self, name).shape}, expected {shape}")
         if self.actions.shape != (*shape, self.action_dim) or not 0 <= self.pos < self.buffer_size:
             raise PlainDataError("actions or position do not match the buffer's size")
+        if self.teacher and (self.teacher_actions.shape != shape or self.teacher_mask.shape != shape):
+            raise PlainDataError(f"teacher labels do not have the buffer's shape {shape}")

@@ -5,6 +5,7 @@ One central critic, the actor updated at every critic update, no target policy s
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any, TypeVar
 
 import torch as th
@@ -46,6 +47,8 @@ class MADDPG(MATD3):
         warmup_expert_prob: float = 0.0,
         bc_pretrain_steps: int = 0,
         bc_coef: float = 0.0,
+        bc_source: str = "guide",
+        teacher_rollout_prob: float | tuple[float, float] | Callable[[float], float] = 0.0,
         replay_buffer_kwargs: dict[str, Any] | None = None,
         optimize_memory_usage: bool = True,
         stats_window_size: int = 100,
@@ -75,6 +78,8 @@ class MADDPG(MATD3):
             warmup_expert_prob=warmup_expert_prob,
             bc_pretrain_steps=bc_pretrain_steps,
             bc_coef=bc_coef,
+            bc_source=bc_source,
+            teacher_rollout_prob=teacher_rollout_prob,
             replay_buffer_kwargs=replay_buffer_kwargs,
             optimize_memory_usage=optimize_memory_usage,
             policy_delay=1,

@@ -16,6 +16,7 @@ from __future__ import annotations
 # ruff: noqa: NPY002 - SB3 seeds the global numpy RNG (set_random_seed); we draw from it so `seed=` reproduces runs
 import io
 import zipfile
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, ClassVar, TypeVar
 
@@ -36,7 +37,10 @@ from sb3_mapf.vec_env import get_n_agents
 
 SelfMATD3 = TypeVar("SelfMATD3", bound="MATD3")
 
-__all__ = ["MATD3", "auto_obs_segments", "obs_layout_slice"]
+__all__ = ["BC_SOURCES", "MATD3", "auto_obs_segments", "obs_layout_slice"]
+
+#: Values of ``bc_source``: the observation's guide slice, or the env's centralized teacher labels.
+BC_SOURCES = ("guide", "teacher")
 
 
 def obs_layout_slice(env: VecEnv | None, name: str) -> slice | None:
@@ -72,6 +76,26 @@ def auto_obs_segments(env: VecEnv | None, obs_dim: int) -> list[ObsSegment] | No
     if stop < obs_dim:
         segments.append(ObsSegment(stop, obs_dim, "float32", 1.0))
     return segments
+
+
+def _check_teacher_options(bc_source: str, teacher_rollout_prob: Any) -> None:
+    """Validate ``bc_source`` and ``teacher_rollout_prob`` (a probability, a pair or a schedule)."""
+    if bc_source not in BC_SOURCES:
+        raise ValueError(f"bc_source must be one of {list(BC_SOURCES)}, got {bc_source!r}")
+    if callable(teacher_rollout_prob):
+        return
+    values = teacher_rollout_prob
+    if not isinstance(values, list | tuple):
+        values = [values]
+    try:
+        ok = len(values) in (1, 2) and all(0.0 <= float(v) <= 1.0 for v in values)
+    except (TypeError, ValueError):
+        ok = False
+    if not ok or any(isinstance(v, bool) for v in values):
+        raise ValueError(
+            "teacher_rollout_prob must be a probability in [0, 1], a pair (start, end) of them (linear "
+            f"over training) or a schedule progress_remaining -> probability, got {teacher_rollout_prob!r}"
+        )
 
 
 def _check_guide_options(warmup_expert_prob: float, bc_pretrain_steps: int, bc_coef: float) -> None:
@@ -123,6 +147,16 @@ class MATD3(OffPolicyAlgorithm):
         action on replayed observations) run once, just before the first RL update
     :param bc_coef: weight of the same cross-entropy added to every actor loss, scaled by ``mean |Q|`` of
         the batch as in TD3+BC (Fujimoto & Gu 2021) so that it does not depend on the reward scale
+    :param bc_source: what the three options above imitate: ``"guide"`` the observation's
+        ``expert_action_slice``; ``"teacher"`` the env's centralized teacher (``mapf_v0(teacher=...)``):
+        the warm-up takes ``info["teacher_action"]`` of the current state, behaviour cloning uses the
+        buffer's teacher labels of the next observations (states the rollouts visited, DAgger-style;
+        the buffer is built with ``teacher=True``)
+    :param teacher_rollout_prob: after ``learning_starts``, each slot executes the teacher's action
+        instead of the actor's with this probability (DAgger's beta): a number in [0, 1], a pair
+        ``(start, end)`` interpolated linearly over ``learn`` (``(1, 0)``: teacher-driven rollouts first,
+        learner-driven later), or a schedule ``progress_remaining -> probability`` (SB3's convention).
+        Needs an env with a teacher
     :param replay_buffer_kwargs: for :class:`~sb3_mapf.maddpg.buffers.JointReplayBuffer`: ``obs_segments``
         (``"auto"``: compact lattice storage when the env publishes ``obs_layout``; ``None``: float32) and
         ``strict``
@@ -168,6 +202,8 @@ class MATD3(OffPolicyAlgorithm):
         warmup_expert_prob: float = 0.0,
         bc_pretrain_steps: int = 0,
         bc_coef: float = 0.0,
+        bc_source: str = "guide",
+        teacher_rollout_prob: float | tuple[float, float] | Callable[[float], float] = 0.0,
         replay_buffer_kwargs: dict[str, Any] | None = None,
         optimize_memory_usage: bool = True,
         policy_delay: int = 2,
@@ -196,6 +232,7 @@ class MATD3(OffPolicyAlgorithm):
         if exploration_std < 0:
             raise ValueError(f"exploration_std must be >= 0, got {exploration_std!r}")
         _check_guide_options(warmup_expert_prob, bc_pretrain_steps, bc_coef)
+        _check_teacher_options(bc_source, teacher_rollout_prob)
         super().__init__(
             policy,
             env,  # type: ignore[arg-type]
@@ -229,6 +266,10 @@ class MATD3(OffPolicyAlgorithm):
         self.warmup_expert_prob = float(warmup_expert_prob)
         self.bc_pretrain_steps = int(bc_pretrain_steps)
         self.bc_coef = float(bc_coef)
+        self.bc_source = bc_source
+        self.teacher_rollout_prob = teacher_rollout_prob
+        # the teacher's action at the current state of each slot (-1: none), from the last infos
+        self._last_teacher_actions: np.ndarray | None = None
         self._bc_pretrained = False
         self.policy_delay = policy_delay
         self.target_policy_noise = target_policy_noise
@@ -267,6 +308,8 @@ class MATD3(OffPolicyAlgorithm):
             self.policy_kwargs = {**self.policy_kwargs, "critic_position_slice": position_slice}
         # a new dict: SB3 keeps the caller's, which may be shared with other models
         self.replay_buffer_kwargs = {**self.replay_buffer_kwargs, "n_agents": self.n_agents}
+        if self.bc_source == "teacher":
+            self.replay_buffer_kwargs["teacher"] = True
         if self.replay_buffer_kwargs.get("obs_segments", "auto") == "auto":
             self.replay_buffer_kwargs["obs_segments"] = auto_obs_segments(
                 self.env, int(self.observation_space.shape[0])
@@ -278,6 +321,9 @@ class MATD3(OffPolicyAlgorithm):
     def _setup_expert_slice(self) -> None:
         """Resolve ``expert_action_slice`` (the argument, else the env's ``obs_layout.expert``); check it."""
         guided = self.warmup_expert_prob > 0 or self.bc_pretrain_steps > 0 or self.bc_coef > 0
+        guided = guided and self.bc_source == "guide"
+        if self.bc_source == "teacher" and not isinstance(self.action_space, spaces.Discrete):
+            raise ValueError(f"bc_source='teacher' needs a Discrete action space, got {self.action_space}")
         value: Any = self.expert_action_slice
         if value is None and guided:
             value = obs_layout_slice(self.env, "expert")
@@ -371,7 +417,68 @@ class MATD3(OffPolicyAlgorithm):
         with th.no_grad():
             obs = th.as_tensor(self._last_obs, dtype=th.float32, device=self.device)
             out = self.actor(obs).cpu().numpy()
-        return self.scheme.explore(out, action_noise)
+        actions, vectors = self.scheme.explore(out, action_noise)
+        beta = self.teacher_prob()
+        if beta > 0:
+            labels = self._teacher_labels(n_envs)
+            taught = (np.random.uniform(size=n_envs) < beta) & (labels >= 0)
+            if taught.any():
+                actions = np.where(taught, labels, actions)
+                vectors = np.where(taught[:, None], self.scheme.encode(np.maximum(labels, 0)), vectors)
+        return actions, vectors
+
+    def teacher_prob(self) -> float:
+        """The current ``teacher_rollout_prob`` (DAgger's beta) at this point of ``learn``."""
+        value, remaining = self.teacher_rollout_prob, self._current_progress_remaining
+        if callable(value):
+            return float(value(remaining))
+        if isinstance(value, list | tuple):
+            start, end = (float(v) for v in value)
+            return end + (start - end) * remaining
+        return float(value)
+
+    def _teacher_labels(self, n: int) -> np.ndarray:
+        """The teacher's action of every slot at the current state (-1 where the env gave none)."""
+        labels = self._last_teacher_actions
+        if labels is None and self.env is not None:
+            # the first state of learn(): the reset's infos
+            labels = _teacher_from_infos(_reset_infos(self.env), n)
+            self._last_teacher_actions = labels
+        if labels is None or not (labels >= 0).any():
+            raise ValueError(
+                "bc_source='teacher' and teacher_rollout_prob need an env with a centralized teacher "
+                "(mapf_v0 teacher='pibt' or 'lacam'; config env.teacher); this env gives no "
+                "info['teacher_action']"
+            )
+        return labels
+
+    def _store_transition(
+        self,
+        replay_buffer: Any,
+        buffer_action: np.ndarray,
+        new_obs: Any,
+        reward: np.ndarray,
+        dones: np.ndarray,
+        infos: list[dict[str, Any]],
+    ) -> None:
+        # keep the teacher's labels of the new current state (after an episode end SuperSuit's infos
+        # carry the reset's, which label the new episode's first observation, i.e. new_obs)
+        self._last_teacher_actions = _teacher_from_infos(infos, len(infos))
+        super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
+
+    def _setup_learn(
+        self,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        reset_num_timesteps: bool = True,
+        tb_log_name: str = "run",
+        progress_bar: bool = False,
+    ) -> Any:
+        resets = reset_num_timesteps or self._last_obs is None  # SB3 resets the env then
+        out = super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
+        if resets:
+            self._last_teacher_actions = None  # the labels of the new states come from its reset_infos
+        return out
 
     def expert_actions(self, obs: np.ndarray | th.Tensor) -> Any:
         """The guide's action (argmax over ``expert_action_slice``) for each observation row."""
@@ -381,11 +488,26 @@ class MATD3(OffPolicyAlgorithm):
         return obs[..., start:stop].argmax(-1)
 
     def _guided_warmup_action(self, n: int) -> tuple[np.ndarray, np.ndarray]:
-        """Warm-up mixing the guide's action (probability ``warmup_expert_prob``) with uniform random ones."""
+        """Warm-up mixing the guide's (or teacher's) action, probability ``warmup_expert_prob``, with
+        uniform random ones."""
         random_actions = np.random.randint(0, self.policy.action_dim, size=n)
         guided = np.random.uniform(size=n) < self.warmup_expert_prob
-        actions = np.where(guided, self.expert_actions(np.asarray(self._last_obs)), random_actions)
+        if self.bc_source == "teacher":
+            labels = self._teacher_labels(n)
+            guided &= labels >= 0
+        else:
+            labels = self.expert_actions(np.asarray(self._last_obs))
+        actions = np.where(guided, labels, random_actions)
         return actions, self.scheme.encode(actions)
+
+    def _bc_batch(self, batch_size: int) -> tuple[th.Tensor, th.Tensor]:
+        """Observations and the actions to imitate on them: the guide's on replayed observations, or
+        the teacher's on replayed next observations (only the labelled ones)."""
+        data = self.replay_buffer.sample(batch_size)
+        if self.bc_source == "guide":
+            return data.observations, self.expert_actions(data.observations)
+        keep = data.teacher_mask > 0
+        return data.next_observations[keep], data.teacher_actions[keep]
 
     # -- learning ----------------------------------------------------------------------------------
     def pretrain_actor(self, steps: int, batch_size: int | None = None) -> float:
@@ -402,8 +524,10 @@ class MATD3(OffPolicyAlgorithm):
         loss_value = float("nan")
         self.policy.set_training_mode(True)
         for _ in range(steps):
-            obs = self.replay_buffer.sample(batch_size).observations
-            loss = scheme.bc_loss(self.actor(obs), self.expert_actions(obs))
+            obs, targets = self._bc_batch(batch_size)
+            if len(obs) == 0:  # no labelled state in this batch
+                continue
+            loss = scheme.bc_loss(self.actor(obs), targets)
             self.actor.optimizer.zero_grad()
             loss.backward()
             self.actor.optimizer.step()
@@ -411,6 +535,16 @@ class MATD3(OffPolicyAlgorithm):
         self.actor_target.load_state_dict(self.actor.state_dict())
         self.logger.record("train/bc_pretrain_loss", loss_value)
         return loss_value
+
+    def _bc_term(self, scheme: ActionScheme, actor_out: th.Tensor, data: Any) -> th.Tensor | None:
+        """The behaviour-cloning loss of an actor update (``None``: no labelled state in the batch)."""
+        if self.bc_source == "guide":
+            return scheme.bc_loss(actor_out, self.expert_actions(data.observations))
+        keep = data.teacher_mask > 0
+        if not keep.any():
+            return None
+        # the labels are of the next observations: a second actor pass, on the labelled ones
+        return scheme.bc_loss(self.actor(data.next_observations[keep]), data.teacher_actions[keep])
 
     def train(self, gradient_steps: int, batch_size: int = 1024) -> None:
         if self.bc_pretrain_steps > 0 and not self._bc_pretrained:
@@ -448,9 +582,10 @@ class MATD3(OffPolicyAlgorithm):
                 q = self.critic.q1_forward(data.observations, data.actions, ego_actions)
                 actor_loss = -q.mean()
                 if self.bc_coef > 0:
-                    bc = scheme.bc_loss(actor_out, self.expert_actions(data.observations))
-                    actor_loss = actor_loss + self.bc_coef * q.abs().mean().detach() * bc
-                    bc_losses.append(bc.item())
+                    bc = self._bc_term(scheme, actor_out, data)
+                    if bc is not None:
+                        actor_loss = actor_loss + self.bc_coef * q.abs().mean().detach() * bc
+                        bc_losses.append(bc.item())
                 self.actor.optimizer.zero_grad()
                 actor_loss.backward()
                 self.actor.optimizer.step()
@@ -509,7 +644,14 @@ class MATD3(OffPolicyAlgorithm):
         return self
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "actor", "critic", "actor_target", "critic_target"]
+        return [
+            *super()._excluded_save_params(),
+            "actor",
+            "critic",
+            "actor_target",
+            "critic_target",
+            "_last_teacher_actions",
+        ]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy", "actor.optimizer", "critic.optimizer"], []
@@ -553,6 +695,24 @@ class MATD3(OffPolicyAlgorithm):
             force_reset=force_reset,
             **kwargs,
         )
+
+
+def _reset_infos(env: Any) -> list[dict[str, Any]]:
+    """The infos of the last reset: SB3 wrappers such as ``VecMonitor`` keep their own, never-filled
+    ``reset_infos``, so the first wrapped env down the chain that has a teacher label is asked."""
+    while env is not None:
+        infos = getattr(env, "reset_infos", None) or []
+        if any("teacher_action" in info for info in infos):
+            return list(infos)
+        env = getattr(env, "venv", None)
+    return []
+
+
+def _teacher_from_infos(infos: list[dict[str, Any]], n: int) -> np.ndarray:
+    """``info["teacher_action"]`` per slot (-1 where an info has none)."""
+    if len(infos) != n:
+        infos = [{}] * n
+    return np.array([int(info.get("teacher_action", -1)) for info in infos], dtype=np.int64)
 
 
 def _buffer_file(path: Any) -> Any:
