@@ -80,6 +80,18 @@ def scenarios_from_args(
     return pairs
 
 
+def add_eval_selection_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--maps``, ``--agents``, ``--episodes``, ``--seed``: what :func:`eval_selection` reads."""
+    parser.add_argument("--maps", nargs="+", default=None, help="maps (default: the config's eval.maps)")
+    parser.add_argument(
+        "--agents", nargs="+", type=int, default=None, help="team sizes (default: eval.agents)"
+    )
+    parser.add_argument(
+        "--episodes", type=int, default=None, help="episodes per map (default: eval.episodes)"
+    )
+    parser.add_argument("--seed", type=int, default=None, help="episode e uses seed+e (default: eval.seed)")
+
+
 def eval_selection(
     args: argparse.Namespace, config: ExperimentConfig
 ) -> tuple[int, list[int], int, list[str]]:

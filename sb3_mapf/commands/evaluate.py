@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from sb3_mapf.commands._common import (
+    add_eval_selection_arguments,
     add_model_arguments,
     add_scenario_argument,
     add_trust_pickle_argument,
@@ -22,14 +23,7 @@ HELP = "Evaluate a model (or a scripted policy by name) on fixed-seed episodes; 
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--maps", nargs="+", default=None, help="maps (default: the config's eval.maps)")
-    parser.add_argument(
-        "--agents", nargs="+", type=int, default=None, help="team sizes (default: eval.agents)"
-    )
-    parser.add_argument(
-        "--episodes", type=int, default=None, help="episodes per map (default: eval.episodes)"
-    )
-    parser.add_argument("--seed", type=int, default=None, help="episode e uses seed+e (default: eval.seed)")
+    add_eval_selection_arguments(parser)
     add_scenario_argument(parser)
     parser.add_argument(
         "--out", type=Path, default=None, help="directory for the tables (default: beside the model)"

@@ -9,6 +9,7 @@ from pathlib import Path
 from sb3_mapf import methods
 from sb3_mapf.commands._common import (
     add_config_arguments,
+    add_eval_selection_arguments,
     add_trust_pickle_argument,
     eval_selection,
     fail,
@@ -32,14 +33,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"model .zip, run directory, or a policy: {', '.join(policies)}",
     )
     parser.add_argument("--engine", default="mujoco", help="physics engine (allowed: mujoco)")
-    parser.add_argument("--maps", nargs="+", default=None, help="maps (default: the config's eval.maps)")
-    parser.add_argument(
-        "--agents", nargs="+", type=int, default=None, help="team sizes (default: eval.agents)"
-    )
-    parser.add_argument(
-        "--episodes", type=int, default=None, help="episodes per map (default: eval.episodes)"
-    )
-    parser.add_argument("--seed", type=int, default=None, help="episode e uses seed+e (default: eval.seed)")
+    add_eval_selection_arguments(parser)
     parser.add_argument(
         "--max-accel",
         type=float,
