@@ -16,11 +16,15 @@ algo:
   batch_size: 1024
   learning_rate: 0.001
   buffer_size: 1000000
+  # The paper does not say how often it updates; OpenAI's MADDPG code (the stack its particle
+  # environment comes from) updates once every 100 env steps: 4 copies x 25 vec steps.
+  train_freq: 25
+  gradient_steps: 1
   critic_net: [512, 512, 512, 512]   # five linear layers (Fig. 6): 4 hidden of 512 + output
   actor_net: [256, 256]
 train:
-  total_timesteps: 2000000
-  n_envs: 8
+  total_timesteps: 3000000   # an upper bound: 5000 episodes x 200 steps x 3 agents; the curriculum ends it
+  n_envs: 4
   num_cpus: 0
   seed: 0
   checkpoint_freq: 100000
@@ -28,6 +32,7 @@ train:
 curriculum:
   enabled: true
   growth_steps: 10
+  stop_at_end: true            # the budget is 5 x 1000 episodes
   stages:                      # ranges in cells (start-target straight-line distance)
     - {map_name: env1, episodes: 1000, range_begin: [1, 4], range_end: [2, 8]}
     - {map_name: env2, episodes: 1000, range_begin: [2, 8], range_end: [3, 10]}

@@ -253,6 +253,11 @@ class CurriculumConfig(_Strict):
     enabled: bool = False
     stages: list[CurriculumStage] = Field(default_factory=list)
     growth_steps: int = Field(10, ge=1, description="range updates per stage (each is one env_method call)")
+    stop_at_end: bool = Field(
+        False,
+        description="end training when the stages' episodes are all played (the paper counts its budget in "
+        "episodes); train.total_timesteps stays an upper bound",
+    )
 
     @model_validator(mode="after")
     def _stages_when_enabled(self) -> CurriculumConfig:

@@ -91,3 +91,22 @@ def test_training_switches_maps_at_episode_counts(num_cpus, tmp_path):
         assert set(venv.get_attr("start_target_range")) == {(2.0, 5.0)}  # stage 3 keeps stage 2's range
     finally:
         venv.close()
+
+
+def test_stop_at_end_ends_learn_after_the_last_stage(tmp_path):
+    # 1 copy x 2 agents, 5-step episodes of random actions (no agent gets home that fast): one episode
+    # ends every 5 vec steps, so the 3 episodes of the schedule end at vec step 15 of the 100 allowed.
+    venv = make_vec_env("mapf_v0", n_envs=1, seed=0, n_agents=2, map_name="env1", max_steps=5)
+    stages = [CurriculumStage(map_name="env1", episodes=2), CurriculumStage(map_name="env2", episodes=1)]
+    cb = CurriculumCallback(CurriculumConfig(enabled=True, stages=stages, stop_at_end=True))
+    assert cb.stop_at_end
+    try:
+        model = DQN("MlpPolicy", venv, learning_starts=10**9, buffer_size=1000, seed=0, device="cpu")
+        model.set_logger(configure(str(tmp_path), ["csv"]))
+        model.learn(100 * venv.num_envs, callback=cb)
+        assert cb.episodes == 3
+        assert model.num_timesteps == 15 * venv.num_envs
+    finally:
+        venv.close()
+    # off by default: the schedule then stays on its last stage until total_timesteps
+    assert not CurriculumCallback(CurriculumConfig(enabled=True, stages=stages)).stop_at_end

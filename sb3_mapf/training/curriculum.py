@@ -94,12 +94,21 @@ class CurriculumCallback(BaseCallback):
     :param schedule: the schedule, or a :class:`~sb3_mapf.config.CurriculumConfig`
     :param n_agents: agents per env copy; by default read from the vec env (``venv.n_agents``)
     :param verbose: 1 prints every stage change
+    :param stop_at_end: end ``learn()`` once the schedule's episodes are all played; by default the
+        ``stop_at_end`` of a :class:`~sb3_mapf.config.CurriculumConfig`, else False
     """
 
     def __init__(
-        self, schedule: CurriculumSchedule | CurriculumConfig, n_agents: int | None = None, verbose: int = 0
+        self,
+        schedule: CurriculumSchedule | CurriculumConfig,
+        n_agents: int | None = None,
+        verbose: int = 0,
+        stop_at_end: bool | None = None,
     ) -> None:
         super().__init__(verbose)
+        if stop_at_end is None:
+            stop_at_end = bool(getattr(schedule, "stop_at_end", False))
+        self.stop_at_end = stop_at_end
         self.schedule = (
             schedule if isinstance(schedule, CurriculumSchedule) else CurriculumSchedule.from_config(schedule)
         )
@@ -143,6 +152,10 @@ class CurriculumCallback(BaseCallback):
         if setting.start_target_range is not None:
             self.logger.record("curriculum/range_lo", setting.start_target_range[0])
             self.logger.record("curriculum/range_hi", setting.start_target_range[1])
+        if self.stop_at_end and self.episodes >= self.schedule.total_episodes:
+            if self.verbose:
+                print(f"curriculum: all {self.schedule.total_episodes} episodes played, training ends")
+            return False
         return True
 
     def _apply(self, setting: CurriculumSetting) -> None:
