@@ -266,3 +266,21 @@ def test_cli_resume_errors(tmp_path, capsys):
     assert f"cannot resume {tmp_path}: no complete checkpoint" in err
     assert main(["train", "--resume", str(tmp_path), "--config", QUICKSTART]) == 2
     assert "drop --config/--run-dir" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not th.cuda.is_available(), reason="no CUDA device (torch.cuda.is_available())")
+def test_a_run_trained_on_cuda_resumes_on_cpu(tmp_path):
+    # the run trains on the GPU (replay samples and updates there), is interrupted, and goes on with
+    # algo.device=cpu: every tensor of the checkpoint (weights, optimizer state) is mapped to the CPU
+    config = load_config(QUICKSTART, [*TINY_RUN, "algo.device=cuda"])
+    run = tmp_path / "run"
+    with pytest.raises(TrainingInterrupted):
+        train(config, run, callbacks=[SignalAt(500, signal.SIGTERM)])
+    resumed = train(load_config(QUICKSTART, TINY_RUN), run, resume=True)
+    assert resumed.num_timesteps == 800 and resumed.device.type == "cpu"
+    assert {p.device.type for p in resumed.policy.parameters()} == {"cpu"}
+    for optimizer in (resumed.actor.optimizer, resumed.critic.optimizer):
+        for state in optimizer.state.values():
+            assert {v.device.type for v in state.values() if isinstance(v, th.Tensor)} == {"cpu"}
+    assert {t.device.type for t in resumed.replay_buffer.sample(4)} == {"cpu"}
