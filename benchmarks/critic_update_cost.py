@@ -2,7 +2,7 @@
 ("KNearestPolicy") for growing teams, side by side in one run.
 
     python benchmarks/critic_update_cost.py [--quick] [--agents 3 4 8 16 32 64] [--k 4] [--algo matd3]
-        [--batch 256] [--repeats 2]
+        [--batch 256] [--repeats 2] [--device cpu|cuda]
 
 One MATD3 (or MADDPG) gradient step of ``model.train`` (batch sampling, target, critics, delayed actor and
 target updates) on CPU with one torch thread, batch 256 joint transitions, the mapf_v0 observation (279
@@ -11,7 +11,8 @@ replay buffer is filled with random observations (positions uniform in the unit 
 multiples of 0.5), as ``train_throughput.py`` does: the cost does not depend on the values. Timing: one
 cycle = ``policy_delay`` steps (so each holds one actor update); the two models' cycles alternate after a
 warm-up cycle each, and the best of ``--repeats`` is kept, which filters out other jobs on a shared machine.
-The
+``--device cuda`` runs the same updates on the GPU (replay samples and networks there; the clock waits
+for the device after each cycle). The
 full-stack critic's input is ``N * 288`` values per agent row, the k-nearest one's ``288 + k * 289``, and
 each has ``256 * N`` rows per batch: O(N²) against O(N * k). ``select`` is the k-nearest selection alone
 (distances of all pairs, stable sort; no network), per update (it runs for the target critic, the critic
@@ -40,13 +41,15 @@ QUICK_AGENTS = (3, 8)
 QUICK_BATCH = 32  # --quick is the smoke test: the same code path on an eighth of the rows
 
 
-def make_model(policy: str, n_agents: int, k: int, algo_name: str, batch: int, venv, buffer):
+def make_model(
+    policy: str, n_agents: int, k: int, algo_name: str, batch: int, venv, buffer, device: str = "cpu"
+):
     """A model on ``venv`` with the given critic; ``buffer`` (None: fill a new one) is shared by both."""
     from sb3_mapf import MADDPG, MATD3
 
     algo = MADDPG if algo_name == "maddpg" else MATD3
     kwargs = dict(critic_k=k) if policy == "KNearestPolicy" else {}
-    model = algo(policy, venv, batch_size=batch, buffer_size=512, policy_kwargs=kwargs, seed=0, device="cpu")
+    model = algo(policy, venv, batch_size=batch, buffer_size=512, policy_kwargs=kwargs, seed=0, device=device)
     model.set_logger(_null_logger())
     if buffer is not None:
         model.replay_buffer = buffer
@@ -66,6 +69,8 @@ def time_cycle(model) -> float:
     steps = model.policy_delay
     t = time.perf_counter()
     model.train(gradient_steps=steps, batch_size=model.batch_size)
+    if model.device.type == "cuda":
+        th.cuda.synchronize(model.device)
     return (time.perf_counter() - t) / steps
 
 
@@ -86,8 +91,14 @@ def time_selection(model, repeats: int = 5) -> float:
     for _ in range(repeats):
         t = time.perf_counter()
         model.critic.neighbours(obs)
+        if model.device.type == "cuda":
+            th.cuda.synchronize(model.device)
         best = min(best, time.perf_counter() - t)
     return best
+
+
+def _device_name(device: str) -> str:
+    return th.cuda.get_device_name(0) if device == "cuda" else "CPU"
 
 
 def main() -> None:
@@ -100,7 +111,10 @@ def main() -> None:
     parser.add_argument(
         "--quick", action="store_true", help=f"N = {QUICK_AGENTS}, batch {QUICK_BATCH} (the smoke test)"
     )
+    parser.add_argument("--device", choices=("cpu", "cuda"), default="cpu", help="where the updates run")
     args = parser.parse_args()
+    if args.device == "cuda" and not th.cuda.is_available():
+        parser.error("--device cuda: torch sees no CUDA device here (torch.cuda.is_available() is False)")
     agents = args.agents or (QUICK_AGENTS if args.quick else FULL_AGENTS)
     batch = args.batch or (QUICK_BATCH if args.quick else 256)
     th.set_num_threads(1)
@@ -112,7 +126,8 @@ def main() -> None:
     n_critics, delay = (1, 1) if args.algo == "maddpg" else (2, 2)
     calls = 2 + 1 / delay  # selections per update: target critic, critic, actor every `delay` steps
     print(
-        f"{args.algo}, torch {th.__version__}, 1 thread, batch {batch} joint transitions, obs {OBS}, "
+        f"{args.algo} on {_device_name(args.device)}, torch {th.__version__}, 1 thread, "
+        f"batch {batch} joint transitions, obs {OBS}, "
         f"actions {ACT}, critic {QF} + 1, actor {PI}; best of {args.repeats} interleaved cycles"
     )
     print(
@@ -122,8 +137,8 @@ def main() -> None:
     print("|---|---|---|---|---|---|")
     for n in agents:
         venv = make_vec_env("mapf_v0", n_envs=1, n_agents=n, map_name=grid)
-        full = make_model("MlpPolicy", n, args.k, args.algo, batch, venv, None)
-        knn = make_model("KNearestPolicy", n, args.k, args.algo, batch, venv, full.replay_buffer)
+        full = make_model("MlpPolicy", n, args.k, args.algo, batch, venv, None, args.device)
+        knn = make_model("KNearestPolicy", n, args.k, args.algo, batch, venv, full.replay_buffer, args.device)
         full_s, knn_s = time_pair(full, knn, args.repeats)
         select_s = time_selection(knn) * calls
         rows, block = batch * n, OBS + ACT

@@ -284,3 +284,16 @@ def test_update_cost_benchmark_quick_runs():
     for r in rows:  # ms for both critics and their ratio are numbers
         full, knn, ratio = (float(v.strip().rstrip("×")) for v in r[2:5])
         assert full > 0 and knn > 0 and ratio == pytest.approx(full / knn, rel=0.02)
+
+
+@pytest.mark.skipif(th.cuda.is_available(), reason="checks the refusal on a machine without CUDA")
+def test_update_cost_benchmark_refuses_cuda_without_a_device():
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1"}
+    done = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "critic_update_cost.py"), "--quick", "--device", "cuda"],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+    )
+    assert done.returncode == 2 and "--device cuda: torch sees no CUDA device" in done.stderr
