@@ -210,8 +210,38 @@ class AlgoConfig(_Strict):
     exploration_std: float | None = Field(None, ge=0, description="std of the Gaussian exploration noise")
     actor_net: list[int] | None = Field(None, description="hidden widths of the shared actor")
     critic_net: list[int] | None = Field(None, description="hidden widths of the central critic")
+    bc_pretrain_steps: int | None = Field(
+        None,
+        ge=0,
+        description="behaviour-cloning gradient steps on the bc_source's labels before RL (the MADDPG "
+        "family: on its warm-up buffer; the benchmark's ppo_bc / dqn_bc: the same; training/pretrain.py)",
+    )
+    # the values of sb3_mapf.maddpg.matd3.BC_SOURCES (spelled out: this module does not import torch)
+    bc_source: Literal["guide", "teacher"] | None = Field(
+        None, description="what behaviour cloning imitates: the observation's guide one-hot or env.teacher"
+    )
     device: str = "auto"
     kwargs: dict[str, Any] = Field(default_factory=dict, description="extra keyword arguments for the class")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _bc_options_from_kwargs(cls, data: Any) -> Any:
+        # Configs written before these were fields give them in algo.kwargs: they move to their field,
+        # so the loaded config has one home for each (given in both places, they must agree).
+        if not isinstance(data, dict) or not isinstance(data.get("kwargs"), dict):
+            return data
+        data, extra = dict(data), dict(data["kwargs"])
+        for key in ("bc_pretrain_steps", "bc_source"):
+            if key not in extra:
+                continue
+            value = extra.pop(key)
+            if data.get(key) is not None and data[key] != value:
+                raise ValueError(
+                    f"algo.{key} = {data[key]!r} and algo.kwargs.{key} = {value!r} disagree; give one"
+                )
+            data[key] = value
+        data["kwargs"] = extra
+        return data
 
     @field_validator("actor_net", "critic_net")
     @classmethod

@@ -87,6 +87,9 @@ class Method:
     :param trainer: learned: ``"config"`` (trained by :func:`sb3_mapf.training.train` from the
         config's ``algo`` section) or ``"shared"`` (a parameter-shared SB3 learner)
     :param deterministic: the policy does not depend on its seed, so the benchmark evaluates it once
+    :param pretrained: a shared learner behaviour-cloned on the config's labels before it learns, with the
+        MADDPG family's pretraining budget (:mod:`sb3_mapf.training.pretrain`; how much:
+        :func:`sb3_mapf.benchmark.runner.shared_learner_kwargs`)
     """
 
     label: str
@@ -97,6 +100,7 @@ class Method:
     algo_kwargs: Mapping[str, Any] = field(default_factory=dict)
     trainer: str = "config"
     deterministic: bool = False
+    pretrained: bool = False
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -108,6 +112,9 @@ class Method:
                 raise ValueError(f"trainer must be one of {list(TRAINERS)}, got {self.trainer!r}")
         elif self.factory is None or self.algorithm is not None:
             raise ValueError(f"a {self.kind} method needs a factory and no algorithm: {self.label!r}")
+        if self.pretrained and not (self.kind == "learned" and self.trainer == "shared"):
+            # the MADDPG family pretrains itself (its bc_pretrain_steps); a policy has nothing to train
+            raise ValueError(f"only a shared learner is pretrained by the benchmark: {self.label!r}")
         # frozen all the way down: an entry's arguments cannot be edited by whoever reads them
         object.__setattr__(self, "algo_kwargs", MappingProxyType(dict(self.algo_kwargs)))
 
@@ -144,6 +151,22 @@ class Method:
 _MADDPG = "sb3_mapf.maddpg:MADDPG"
 _MATD3 = "sb3_mapf.maddpg:MATD3"
 _SCRIPTED = "sb3_mapf.benchmark.scripted"
+_PPO = "stable_baselines3:PPO"
+_DQN = "stable_baselines3:DQN"
+# SB3 settings for short budgets on small vec envs (SB3's own defaults: PPO n_steps=2048 per
+# slot, DQN a 1M-transition buffer of ~2 GB here); benchmark.method_kwargs override them.
+_PPO_KWARGS = {"n_steps": 256, "batch_size": 256, "n_epochs": 5, "ent_coef": 0.01}
+_DQN_KWARGS = {
+    "buffer_size": 200_000,
+    "learning_starts": 1000,
+    "batch_size": 256,
+    "train_freq": 4,
+    "exploration_fraction": 0.2,
+    "target_update_interval": 1000,
+}
+# A pretrained learner's budget when the config's MADDPG family has none (configs/recipe.yaml's: 500
+# gradient steps, rollouts 80 % label-driven); a config with algo.bc_pretrain_steps gives its own.
+_RECIPE_PRETRAINING = {"bc_pretrain_steps": 500, "warmup_expert_prob": 0.8}
 
 
 def _maddpg_family(
@@ -164,28 +187,29 @@ METHODS: dict[str, Method] = {
         "yield guide (scripted)", "scripted", factory=f"{_SCRIPTED}:yield_policy", deterministic=True
     ),
     "random": Method("random", "scripted", factory=f"{_SCRIPTED}:RandomPolicy"),
-    # SB3 settings for short budgets on small vec envs (SB3's own defaults: PPO n_steps=2048 per
-    # slot, DQN a 1M-transition buffer of ~2 GB here); benchmark.method_kwargs override them.
     "ppo": Method(
-        "PPO, shared (SuperSuit)",
-        "learned",
-        algorithm="stable_baselines3:PPO",
-        trainer="shared",
-        algo_kwargs={"n_steps": 256, "batch_size": 256, "n_epochs": 5, "ent_coef": 0.01},
+        "PPO, shared (SuperSuit)", "learned", algorithm=_PPO, trainer="shared", algo_kwargs=_PPO_KWARGS
     ),
     "dqn": Method(
-        "DQN, shared (SuperSuit)",
+        "DQN, shared (SuperSuit)", "learned", algorithm=_DQN, trainer="shared", algo_kwargs=_DQN_KWARGS
+    ),
+    # The same learners behaviour-cloned first on the labels the MADDPG family imitates (guide or
+    # teacher), so that the table compares algorithms, not who got the guidance.
+    "ppo_bc": Method(
+        "PPO, shared, BC-pretrained",
         "learned",
-        algorithm="stable_baselines3:DQN",
+        algorithm=_PPO,
         trainer="shared",
-        algo_kwargs={
-            "buffer_size": 200_000,
-            "learning_starts": 1000,
-            "batch_size": 256,
-            "train_freq": 4,
-            "exploration_fraction": 0.2,
-            "target_update_interval": 1000,
-        },
+        algo_kwargs={**_PPO_KWARGS, **_RECIPE_PRETRAINING},
+        pretrained=True,
+    ),
+    "dqn_bc": Method(
+        "DQN, shared, BC-pretrained",
+        "learned",
+        algorithm=_DQN,
+        trainer="shared",
+        algo_kwargs={**_DQN_KWARGS, **_RECIPE_PRETRAINING},
+        pretrained=True,
     ),
     # Independent: exactly MADDPG / MATD3 except that each agent's critic sees only its own
     # observation and action, so the comparison is "central critic or not" and nothing else.

@@ -55,6 +55,8 @@ def test_every_registered_method_resolves():
         "random",
         "ppo",
         "dqn",
+        "ppo_bc",
+        "dqn_bc",
         "ddpg",
         "td3",
         "maddpg",
@@ -101,7 +103,8 @@ def test_derived_values():
     assert methods.algorithm_names() == ("maddpg", "matd3")
     assert set(methods.policy_names()) == {"MlpPolicy", "IndependentPolicy"}
     assert methods.method_names(methods.POLICY_KINDS) == ("astar", "yield", "random", "pibt", "lacam", "orca")
-    assert _algo_choices("evaluate") == ("ppo", "dqn", "ddpg", "td3", "maddpg", "maddpg_gumbel", "matd3")
+    learned = ("ppo", "dqn", "ppo_bc", "dqn_bc", "ddpg", "td3", "maddpg", "maddpg_gumbel", "matd3")
+    assert _algo_choices("evaluate") == learned
     assert _algo_choices("render") == _algo_choices("evaluate")
     model_help = next(a for a in _subparser("evaluate")._actions if a.dest == "model").help
     # yield is offered too (it was not before)
@@ -150,11 +153,11 @@ def test_a_planner_entry_is_imported_only_when_used(monkeypatch):
 
 def test_bad_names_are_clear_errors(capsys):
     with pytest.raises(
-        ValueError, match="unknown method 'sac'; allowed: astar, yield, random, ppo, dqn, ddpg"
+        ValueError, match="unknown method 'sac'; allowed: astar, yield, random, ppo, dqn, ppo_bc, dqn_bc"
     ):
         get_method("sac")
     with pytest.raises(
-        ValueError, match="unknown algorithm 'sac'; allowed: ppo, dqn, maddpg, matd3, ddpg, td3, maddpg_gumb"
+        ValueError, match="unknown algorithm 'sac'; allowed: ppo, dqn, maddpg, matd3, ppo_bc, dqn_bc, ddpg"
     ):
         algorithm_class("sac")
     with pytest.raises(ConfigError) as err:
@@ -172,7 +175,7 @@ def test_bad_names_are_clear_errors(capsys):
         main(["evaluate", "astar", "--algo", "sac"])
     # argparse quotes the choices or not, depending on the Python version
     assert (
-        "argument --algo: invalid choice: sac (choose from ppo, dqn, ddpg"
+        "argument --algo: invalid choice: sac (choose from ppo, dqn, ppo_bc, dqn_bc, ddpg"
         in capsys.readouterr().err.replace("'", "")
     )
     assert main(["evaluate", "sac"]) == 2

@@ -62,6 +62,9 @@ def algo_kwargs(algo: AlgoConfig) -> dict[str, Any]:
         kwargs["exploration_std"] = algo.exploration_std
     if algo.action_scheme is not None:
         kwargs["action_scheme"] = algo.action_scheme
+    for key in ("bc_pretrain_steps", "bc_source"):  # the MADDPG family's own; ppo_bc / dqn_bc read them too
+        if getattr(algo, key) is not None:
+            kwargs[key] = getattr(algo, key)
     policy_kwargs: dict[str, Any] = {}
     if algo.actor_net is not None or algo.critic_net is not None:
         policy_kwargs["net_arch"] = {"pi": algo.actor_net or [256, 256], "qf": algo.critic_net or [512] * 4}
