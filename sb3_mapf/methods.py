@@ -83,7 +83,8 @@ class Method:
     :param algorithm: learned: the SB3 algorithm class as ``"module:Class"`` (or the class)
     :param policy: learned: the policy alias passed to the algorithm (one of its ``policy_aliases``)
     :param algo_kwargs: learned: constructor arguments that make this method (``action_scheme`` of the
-        MADDPG family; budget-sized defaults of the shared SB3 learners), under the config's own
+        MADDPG family; budget-sized defaults of the shared SB3 learners, and a pretrained one's
+        pretraining budget when the config gives none), under the config's own
     :param trainer: learned: ``"config"`` (trained by :func:`sb3_mapf.training.train` from the
         config's ``algo`` section) or ``"shared"`` (a parameter-shared SB3 learner)
     :param deterministic: the policy does not depend on its seed, so the benchmark evaluates it once

@@ -11,7 +11,13 @@ import torch as th
 from stable_baselines3 import DQN, PPO
 
 from sb3_mapf import MADDPG, make_vec_env
-from sb3_mapf.benchmark.runner import build_shared_learner, method_config, run_benchmark, shared_pretraining
+from sb3_mapf.benchmark.runner import (
+    build_shared_learner,
+    method_config,
+    run_benchmark,
+    shared_pretraining,
+    unpretrained_method,
+)
 from sb3_mapf.config import AlgoConfig, ConfigError, load_config
 from sb3_mapf.maddpg.matd3 import BC_SOURCES
 from sb3_mapf.methods import METHODS, Method, get_method
@@ -263,3 +269,24 @@ def test_benchmark_pretrains_and_labels(tmp_path):
         in report.markdown
     )
     assert set(METHODS["ppo_bc"].algo_kwargs) >= {"bc_pretrain_steps", "warmup_expert_prob"}
+
+
+def test_a_pretrained_learner_is_its_base_learner_plus_pretraining():
+    """ppo_bc / dqn_bc take the benchmark's arguments of ppo / dqn: they differ in the pretraining only."""
+    assert (unpretrained_method("ppo_bc"), unpretrained_method("dqn_bc")) == ("ppo", "dqn")
+    assert unpretrained_method("ppo") is None and unpretrained_method("maddpg") is None
+    config = load_config(
+        overrides=[
+            "env.n_agents=2",
+            "algo.learning_starts=60",
+            "algo.batch_size=8",
+            "benchmark.method_kwargs={dqn: {learning_rate: 0.0005, target_update_interval: 2000}, "
+            "dqn_bc: {target_update_interval: 300, bc_pretrain_steps: 2}}",
+        ]
+    )
+    venv = make_vec_env("mapf_v0", n_envs=1, seed=0, **config.env.env_kwargs())
+    plain = build_shared_learner(method_config(config, "dqn", 0), venv, "dqn")
+    taught = build_shared_learner(method_config(config, "dqn_bc", 0), venv, "dqn_bc")
+    assert (plain.learning_rate, plain.target_update_interval) == (0.0005, 2000)
+    assert (taught.learning_rate, taught.target_update_interval) == (0.0005, 300)  # its own on top
+    assert taught.learning_starts == plain.learning_starts == 60

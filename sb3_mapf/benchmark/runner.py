@@ -36,6 +36,7 @@ __all__ = [
     "run_benchmark",
     "shared_pretraining",
     "train_method",
+    "unpretrained_method",
 ]
 
 # Chen et al. 2024, Tables 3-4 (4 agents): per map, the average time to reach the target of each
@@ -144,13 +145,29 @@ def shared_pretraining(config: ExperimentConfig, method: str) -> dict[str, Any] 
     return spec
 
 
+def unpretrained_method(method: str) -> str | None:
+    """The registry's shared learner that a pretrained one is pretrained from (``ppo_bc`` → ``ppo``).
+
+    Its ``benchmark.method_kwargs`` apply to the pretrained one too (under the pretrained one's own),
+    so that the two differ in the pretraining and nothing else.
+    """
+    entry = get_method(method)
+    if not entry.pretrained:
+        return None
+    for name, other in METHODS.items():
+        if other.trainer == "shared" and not other.pretrained and other.algorithm == entry.algorithm:
+            return name
+    return None
+
+
 def build_shared_learner(config: ExperimentConfig, venv: Any, method: str) -> Any:
     """An SB3 learner with parameter sharing on the training vec env: one network for all agents.
 
     The usual PettingZoo + SB3 recipe through SuperSuit (every vec-env slot is an agent, no central
     critic), with the MADDPG family's discount, network widths, warm-up and replay size where they
-    apply, the registry's arguments for the method, and ``benchmark.method_kwargs[method]`` on top.
-    A pretrained method is behaviour-cloned before it is returned (:func:`shared_pretraining`).
+    apply, the registry's arguments for the method, and ``benchmark.method_kwargs[method]`` on top
+    (for a pretrained method: those of :func:`unpretrained_method`, then its own). A pretrained method
+    is behaviour-cloned before it is returned (:func:`shared_pretraining`).
 
     :param config: the method's config (:func:`method_config`)
     :param venv: the training vec env
@@ -174,10 +191,12 @@ def build_shared_learner(config: ExperimentConfig, venv: Any, method: str) -> An
             shared["buffer_size"] = config.algo.buffer_size * config.env.n_agents
     else:
         net = {"pi": actor, "vf": config.algo.critic_net or actor}
+    base = unpretrained_method(method)
     kwargs = {
         **entry.algo_kwargs,
         **shared,
         "policy_kwargs": {"net_arch": net},
+        **(config.benchmark.method_kwargs.get(base, {}) if base is not None else {}),
         **config.benchmark.method_kwargs.get(method, {}),
     }
     kwargs = {key: value for key, value in kwargs.items() if key not in PRETRAIN_KEYS}
