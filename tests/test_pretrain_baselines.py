@@ -290,3 +290,12 @@ def test_a_pretrained_learner_is_its_base_learner_plus_pretraining():
     assert (plain.learning_rate, plain.target_update_interval) == (0.0005, 2000)
     assert (taught.learning_rate, taught.target_update_interval) == (0.0005, 300)  # its own on top
     assert taught.learning_starts == plain.learning_starts == 60
+
+
+def test_pretraining_is_reproducible(held_out):
+    """Same seed, same rollouts, same batches: the same network."""
+    first, second = _model("dqn", seed=4), _model("dqn", seed=4)
+    a, b = (bc_pretrain(m, 20, "guide", **PRETRAIN).losses for m in (first, second))
+    assert a == b
+    for p, q in zip(first.q_net.parameters(), second.q_net.parameters(), strict=True):
+        th.testing.assert_close(p, q, rtol=0, atol=0)
