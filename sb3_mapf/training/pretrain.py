@@ -247,7 +247,7 @@ def bc_pretrain(
     :param label_prob: share of the rollout actions that are the label (MATD3's ``warmup_expert_prob``)
     :param batch_size: agent-states per gradient step
     :param states: labelled states to train on instead of collecting them (``n_states``, ``label_prob``
-        and ``source`` then only are checked)
+        and ``source`` are then only checked)
     :return: the losses of the gradient steps and what was collected
     :raises ValueError: bad values (each named), a model or env the pretraining cannot serve
     """
