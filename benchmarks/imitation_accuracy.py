@@ -39,7 +39,6 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 import torch as th  # noqa: E402
-
 from pymapf.algorithms import pibt_step  # noqa: E402
 from pymapf.algorithms.search import distance_table  # noqa: E402
 
@@ -69,9 +68,11 @@ class LocalPIBT:
     The env's teachers track a grid plan synchronously: while any robot is off a cell centre they
     re-centre it and tell every centred robot to wait, so a robot's label depends on the alignment
     of robots it may never see. Here each robot is homed on a distinct cell (its own, or the
-    nearest free one when two share a cell: :func:`~sb3_mapf.planners.tracking.assign_homes`), one
-    PIBT step (priorities carried as in iterative PIBT) gives every robot its next cell, and its
-    label is the action that brings its centre closest to that cell's centre; the labels then go
+    nearest free one when two share a cell: :func:`~sb3_mapf.planners.tracking.assign_homes`; a robot
+    half-way along a straight move holds the cell it enters and is forced to go on), one PIBT step
+    (priorities carried as in iterative PIBT) gives every robot its next cell, and its
+    label is the action that brings its centre closest to that cell's centre without a wall
+    shortening it (beside a wall that is a re-centring move, not the straight one); the labels then go
     through the planners' safety filter (:func:`~sb3_mapf.planners.tracking.safe_actions`, higher
     priority moves first), so following them never collides.
 
@@ -92,20 +93,36 @@ class LocalPIBT:
         self.rng = random.Random(self.seed * 1_000_003 + episode_seed)
 
     def act(self, world) -> np.ndarray:
-        homes = assign_homes(world.pos, world.grid_map.blocked)
+        # A robot half-way along a straight move (one axis on a cell border, the other on a centre,
+        # last displacement along it) is in transit: it holds the cell it enters and must go on.
+        offset = world.pos - np.floor(world.pos)
+        on_border = np.isclose(offset, 0.0, atol=1e-6) | np.isclose(offset, 1.0, atol=1e-6)
+        on_centre = np.isclose(offset, 0.5, atol=1e-6)
+        moving = ~np.isclose(world.vel, 0.0, atol=1e-9)
+        transit = (on_border & on_centre[:, ::-1] & moving & ~moving[:, ::-1]).any(axis=1)
+        aim_pos = np.where(transit[:, None], world.pos + world.vel, world.pos)
+        homes = assign_homes(aim_pos, world.grid_map.blocked)
         positions = {name: (int(homes[i, 1]), int(homes[i, 0])) for i, name in enumerate(self.names)}
+        forced = {self.names[i]: positions[self.names[i]] for i in np.nonzero(transit)[0]}
 
         def distance(name: str, cell: tuple[int, int]) -> float:
             return self.tables[name].get(cell, float("inf"))
 
+        grid = pymapf_grid(world.grid_map)
         nxt = pibt_step(
-            pymapf_grid(world.grid_map), self.names, positions, self.goals, self.priorities, distance, rng=self.rng
+            grid, self.names, positions, self.goals, self.priorities, distance, forced=forced, rng=self.rng
         )
+        if nxt is None:  # the transit robots' cells cannot all hold: plan freely
+            nxt = pibt_step(grid, self.names, positions, self.goals, self.priorities, distance, rng=self.rng)
         if nxt is None:
             nxt = positions
         aim = np.array([(nxt[name][1] + 0.5, nxt[name][0] + 0.5) for name in self.names])
-        ends = world.pos[:, None, :] + world.moves[None, :, :]  # (N, actions, 2)
-        labels = np.argmin(np.hypot(*(ends - aim[:, None, :]).transpose(2, 0, 1)), axis=1)
+        n = len(self.names)
+        pos = np.repeat(world.pos, N_ACTIONS, axis=0)
+        ends, hit = world.resolve_walls(pos, np.tile(world.moves, (n, 1)))
+        gap = np.hypot(*(ends - np.repeat(aim, N_ACTIONS, axis=0)).T)
+        gap[hit] = np.inf  # a move a wall would shorten is a collision; stop never is
+        labels = np.argmin(gap.reshape(n, N_ACTIONS), axis=1)
         priority = np.array([self.priorities[name] for name in self.names])
         for name in self.names:
             at_goal = nxt[name] == self.goals[name]
@@ -161,7 +178,9 @@ class Samples:
         return sum(len(x) for x in self.label)
 
 
-def make_env(n: int, map_name: str, teacher: str | None, extras: tuple[str, ...], max_steps) -> mapf_v0.MAPFParallelEnv:
+def make_env(
+    n: int, map_name: str, teacher: str | None, extras: tuple[str, ...], max_steps
+) -> mapf_v0.MAPFParallelEnv:
     """The env of every run here: yield guide in the observation, the benchmark's start-target range."""
     kwargs = {"obs_extras": extras} if extras else {}
     return mapf_v0.parallel_env(
@@ -196,7 +215,8 @@ def collect(
     actor: SharedActor | None,
     out: Samples,
 ) -> None:
-    """Labelled states of ``episodes`` rollouts per team size, driven by the teacher (``actor=None``) or the actor."""
+    """Labelled states of ``episodes`` rollouts per team size, driven by the teacher (``actor=None``)
+    or by the actor."""
     for n, env in envs.items():
         for ep in range(episodes):
             seed = reset_seed + 1000 * n + ep
@@ -210,11 +230,17 @@ def collect(
                 guide = guide_actions(env, obs)
                 out.guide.append(np.array([guide[a] for a in agents], dtype=np.int64))
                 out.recentre.append(np.full(len(agents), recentring))
-                acts = dict(zip(agents, labels.tolist(), strict=True)) if actor is None else greedy(actor, obs, agents)
+                acts = (
+                    dict(zip(agents, labels.tolist(), strict=True))
+                    if actor is None
+                    else greedy(actor, obs, agents)
+                )
                 obs, _, _, _, infos = env.step(acts)
 
 
-def fit(actor: SharedActor, optimizer: th.optim.Optimizer, data: Samples, updates: int, batch: int, rng) -> float:
+def fit(
+    actor: SharedActor, optimizer: th.optim.Optimizer, data: Samples, updates: int, batch: int, rng
+) -> float:
     """``updates`` cross-entropy steps on minibatches of ``data``; :return: the mean loss of the last 100."""
     obs, label, _, _ = data.arrays()
     obs_t, label_t = th.as_tensor(obs), th.as_tensor(label)
@@ -230,7 +256,7 @@ def fit(actor: SharedActor, optimizer: th.optim.Optimizer, data: Samples, update
 
 
 def accuracy_row(actor: SharedActor, data: Samples) -> dict[str, float]:
-    """Held-out accuracies of the actor, the constant answers "guide" and "stop", and the re-centring share."""
+    """Held-out accuracies of the actor, of the constant answers "guide" and "stop", the re-centring share."""
     obs, label, guide, recentre = data.arrays()
     with th.no_grad():
         pred = actor(th.as_tensor(obs)).argmax(-1).numpy()
@@ -255,7 +281,9 @@ def accuracy_row(actor: SharedActor, data: Samples) -> dict[str, float]:
     }
 
 
-def evaluate(method: str, actor: SharedActor | None, teacher: str, n: int, episodes: int, extras, max_steps) -> tuple[float, float, float]:
+def evaluate(
+    method: str, actor: SharedActor | None, teacher: str, n: int, episodes: int, extras, max_steps
+) -> tuple[float, float, float]:
     """Success %, robots on target % and robots that collided % of ``method`` ("actor", "yield" or
     "teacher") on the seeded evaluation episodes (the actor's and the guide's envs have no teacher)."""
     labeller = Labeller(teacher)
@@ -288,7 +316,9 @@ def run(teacher: str, extras: tuple[str, ...], args: argparse.Namespace, seed: i
     rng = np.random.default_rng(seed)
     labeller = Labeller(teacher)
     envs = {
-        n: make_env(n, f"random-32-32-10-s{TRAIN_MAP_SEED}", labeller.env_teacher(teacher), extras, args.max_steps)
+        n: make_env(
+            n, f"random-32-32-10-s{TRAIN_MAP_SEED}", labeller.env_teacher(teacher), extras, args.max_steps
+        )
         for n in args.agents
     }
     obs_dim = next(iter(envs.values())).observation_space("agent_0").shape[0]
@@ -307,7 +337,15 @@ def run(teacher: str, extras: tuple[str, ...], args: argparse.Namespace, seed: i
         map_seed = TRAIN_MAP_SEED + r * args.episodes
         collect(envs, labeller, args.episodes, map_seed, 100_000 * (r + 1) + seed, driver, train)
         fresh = Samples()  # held-out states of this round's driver: the actor is judged where it goes
-        collect(envs, labeller, args.heldout_episodes, HELDOUT_MAP_SEED + r * args.heldout_episodes, 7_000_000 + 100_000 * r + seed, driver, fresh)
+        collect(
+            envs,
+            labeller,
+            args.heldout_episodes,
+            HELDOUT_MAP_SEED + r * args.heldout_episodes,
+            7_000_000 + 100_000 * r + seed,
+            driver,
+            fresh,
+        )
         for name in ("obs", "label", "guide", "recentre"):
             getattr(heldout, name).extend(getattr(fresh, name))
         loss = fit(actor, optimizer, train, args.updates, args.batch, rng)
@@ -320,13 +358,32 @@ def run(teacher: str, extras: tuple[str, ...], args: argparse.Namespace, seed: i
             f"   [{time.perf_counter() - started:.0f} s]",
             flush=True,
         )
+        if args.eval_every_round and r < args.rounds - 1:
+            figures = [
+                evaluate("actor", actor, teacher, n, args.eval_episodes, extras, args.max_steps)
+                for n in args.eval_agents
+            ]
+            print(
+                "      actor after this round, success / on target %: "
+                + ", ".join(
+                    f"K={n} {f[0]:.0f} / {f[1]:.1f}" for n, f in zip(args.eval_agents, figures, strict=True)
+                ),
+                flush=True,
+            )
     a = accuracy_row(actor, heldout)
     print(
-        f"all held-out rounds ({a['n']} states): accuracy {a['acc']:.1f} %, label!=guide {a['acc_ne_guide']:.1f} %,"
-        f" label!=stop {a['acc_ne_stop']:.1f} %, both {a['acc_hard']:.1f} % (always guide {a['guide_acc']:.1f} %)"
+        f"all held-out rounds ({a['n']} states): accuracy {a['acc']:.1f} %,"
+        f" label!=guide {a['acc_ne_guide']:.1f} %, label!=stop {a['acc_ne_stop']:.1f} %,"
+        f" both {a['acc_hard']:.1f} % (always guide {a['guide_acc']:.1f} %)"
     )
-    print(f"{EVAL_MAP}, {args.eval_episodes} episodes from reset seed {EVAL_SEED}, range {RANGE[0]:g}-{RANGE[1]:g} cells:")
-    print(f"{'K':>4s} " + " ".join(f"{m + ' success / on target / collided %':>36s}" for m in ("actor", "yield", teacher)))
+    print(
+        f"{EVAL_MAP}, {args.eval_episodes} episodes from reset seed {EVAL_SEED},"
+        f" range {RANGE[0]:g}-{RANGE[1]:g} cells:"
+    )
+    print(
+        f"{'K':>4s} "
+        + " ".join(f"{m + ' success / on target / collided %':>36s}" for m in ("actor", "yield", teacher))
+    )
     for n in args.eval_agents:
         cells = []
         for method in ("actor", "yield", "teacher"):
@@ -336,34 +393,49 @@ def run(teacher: str, extras: tuple[str, ...], args: argparse.Namespace, seed: i
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--teachers", nargs="+", default=list(TEACHERS), choices=TEACHERS)
-    parser.add_argument("--obs-extras", nargs="+", default=["none"], help="settings to compare: none, or comma-joined extras")
-    parser.add_argument("--agents", type=int, nargs="+", default=[8, 16, 32], help="team sizes of the collected rollouts")
+    parser.add_argument(
+        "--obs-extras", nargs="+", default=["none"], help="settings to compare: none, or comma-joined extras"
+    )
+    parser.add_argument(
+        "--agents", type=int, nargs="+", default=[8, 16, 32], help="team sizes of the collected rollouts"
+    )
     parser.add_argument("--eval-agents", type=int, nargs="+", default=[8, 16, 32])
     parser.add_argument("--rounds", type=int, default=3, help="DAgger rounds (round 0 teacher-driven)")
     parser.add_argument("--episodes", type=int, default=6, help="training episodes per team size and round")
-    parser.add_argument("--heldout-episodes", type=int, default=2, help="held-out episodes per team size and round")
+    parser.add_argument(
+        "--heldout-episodes", type=int, default=2, help="held-out episodes per team size and round"
+    )
     parser.add_argument("--updates", type=int, default=3000, help="cross-entropy steps per round")
     parser.add_argument("--batch", type=int, default=256)
     parser.add_argument("--lr", type=float, default=1e-3)
-    parser.add_argument("--net", type=int, nargs="+", default=[128, 128], help="hidden layers (the recipe's actor)")
+    parser.add_argument(
+        "--net", type=int, nargs="+", default=[128, 128], help="hidden layers (the recipe's actor)"
+    )
     parser.add_argument("--eval-episodes", type=int, default=20)
-    parser.add_argument("--max-steps", type=int, default=None, help="episode step limit (default: the env's auto)")
+    parser.add_argument(
+        "--eval-every-round", action="store_true", help="also evaluate the actor after each round"
+    )
+    parser.add_argument(
+        "--max-steps", type=int, default=None, help="episode step limit (default: the env's auto)"
+    )
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
     parser.add_argument("--smoke", action="store_true", help="a tiny run (seconds) that exercises every path")
     args = parser.parse_args(argv)
     if args.smoke:
         args.agents, args.eval_agents, args.rounds, args.episodes = [4], [4], 2, 1
         args.heldout_episodes, args.updates, args.eval_episodes, args.max_steps = 1, 20, 1, 20
-        args.net = [16]
+        args.net, args.eval_every_round = [16], True
     th.set_num_threads(1)
     settings = [tuple(x for x in s.split(",") if x and x != "none") for s in args.obs_extras]
     started = time.perf_counter()
     print(
         f"DAgger on generated random-32-32-10-s<seed> maps, K = {args.agents}, {args.rounds} rounds x "
-        f"{args.episodes} + {args.heldout_episodes} held-out episodes per K, {args.updates} updates per round, "
-        f"actor {args.net}"
+        f"{args.episodes} + {args.heldout_episodes} held-out episodes per K,"
+        f" {args.updates} updates per round, actor {args.net}"
     )
     for teacher in args.teachers:
         for extras in settings:

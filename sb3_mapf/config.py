@@ -154,6 +154,9 @@ class EnvConfig(_Strict):
     # whole world state, goes into info["teacher_action"], never into the observation. Evaluation
     # envs are built without it. Used by algo.kwargs bc_source: teacher / teacher_rollout_prob.
     teacher: Literal["pibt", "lacam"] | None = None
+    # Optional observation channels after the paper's 279 values (sb3_mapf.envs.layout.OBS_EXTRAS):
+    # cost_to_go, neighbour_motion. Empty: the paper's observation.
+    obs_extras: list[Literal["cost_to_go", "neighbour_motion"]] = Field(default_factory=list)
     reward: RewardConfig = Field(default_factory=RewardConfig)
 
     @field_validator("start_target_range")
@@ -183,6 +186,8 @@ class EnvConfig(_Strict):
         kwargs["guide"] = self.guide
         if self.teacher is not None:
             kwargs["teacher"] = self.teacher
+        if self.obs_extras:
+            kwargs["obs_extras"] = tuple(self.obs_extras)
         kwargs["reward_weights"] = RewardWeights(**self.reward.model_dump())
         kwargs.update(replace)
         return kwargs

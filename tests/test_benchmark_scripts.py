@@ -40,6 +40,7 @@ TINY_TRAINING = [
 SMOKED = {
     "discrete_relaxation",
     "eval_speed",
+    "imitation_accuracy",
     "learning_table",
     "map_components",
     "soak",
@@ -81,6 +82,22 @@ def test_eval_speed_smoke():
     out = run_script("eval_speed", "--agents", "4", "--episodes", "1", "--methods", "learned", "yield")
     for name in ("learned", "yield"):
         assert re.search(rf"^ *{name} +4 +\d+\.\d{{3}} +\d+ +[\d,]+ +\d+\.\d$", out, re.M), out
+
+
+def test_imitation_accuracy_smoke():
+    out = run_script("imitation_accuracy", "--smoke", "--obs-extras", "none", "cost_to_go,neighbour_motion")
+    cell = rf"{NUMBER} / +{NUMBER} / +{NUMBER}"
+    for teacher in ("pibt", "lacam", "pibt-local"):
+        for extras, size in (("none", 279), ("cost_to_go,neighbour_motion", 441)):
+            head = f"== teacher {teacher}, obs extras {extras} ({size} values), seed 0"
+            assert head in out, out
+            block = out.split(head)[1].split("== teacher")[0]
+            # round 0 teacher-driven, round 1 actor-driven; accuracies are percentages (or nan: no such state)
+            rounds = re.findall(rf"^ +(\d) (teacher|actor) +(\d+) +{NUMBER} \|(.*)$", block, re.M)
+            assert [(r[0], r[1]) for r in rounds] == [("0", "teacher"), ("1", "actor")], block
+            assert int(rounds[1][2]) > int(rounds[0][2]) > 0  # the data set grows
+            assert re.search(rf"^ +4 +{cell} +{cell} +{cell}$", block, re.M), block
+            assert "actor after this round" in block
 
 
 def test_map_components_smoke():

@@ -1,6 +1,8 @@
 """Where each value of a ``mapf_v0`` observation lives: the one home of the observation layout.
 
-An observation is the 36-value personal vector followed by three 9x9 lattice maps. Every part
+An observation is the 36-value personal vector followed by three 9x9 lattice maps (the paper's 279
+values), then the optional channels asked for with ``mapf_v0(obs_extras=...)`` (:data:`EXTRA_PARTS`,
+none by default; :func:`obs_layout` gives the layout with them). Every part
 is declared once below, in order, with its size, bounds and meaning; from that come the named
 slices of :data:`OBS_LAYOUT` (``OBS_LAYOUT.expert`` is the guide's one-hot, ...), the bounds of
 the env's observation space (:func:`observation_bounds`), the integer offsets the numba kernels
@@ -123,6 +125,33 @@ LATTICE_PARTS: tuple[Part, ...] = (
 )
 
 
+#: Scale (cells) of the ``cost_to_go`` channel: a path-length difference of this much reads 1.
+COST_TO_GO_SCALE = float(2 * WINDOW_RADIUS)
+
+#: Optional 9x9 channels, appended after the lattice in this order when asked for (never by default).
+#: Not part of ``lattice``: ``cost_to_go`` takes any value in [-1, 1], not multiples of 0.5.
+EXTRA_PARTS: tuple[Part, ...] = (
+    Part(
+        "cost_to_go",
+        WINDOW_CELLS,
+        -1.0,
+        1.0,
+        "own distance field at each window cell minus at the agent's cell, / "
+        f"{COST_TO_GO_SCALE:g} cells, clipped to [-1, 1]; blocked, unreachable or outside the map: 1",
+    ),
+    Part(
+        "neighbour_motion",
+        WINDOW_CELLS,
+        0.0,
+        1.0,
+        "cells that held the centre of another agent in view one step before (its position minus "
+        "its last displacement)",
+    ),
+)
+#: Names allowed in ``obs_extras``.
+OBS_EXTRAS: tuple[str, ...] = tuple(p.name for p in EXTRA_PARTS)
+
+
 def _offsets(parts: tuple[Part, ...], start: int) -> dict[str, slice]:
     out = {}
     for part in parts:
@@ -174,6 +203,10 @@ class ObsLayout(NamedTuple):
     :param lattice_agents:
     :param lattice_target:
     :param lattice_shape: ``(channels, rows, cols)`` for ``obs[lattice].reshape(lattice_shape)``
+    :param extras: all optional channels (:data:`EXTRA_PARTS`), ``None`` when there are none
+    :param cost_to_go: the ``cost_to_go`` channel (9 x 9, same cell order as the lattice), or ``None``
+    :param neighbour_motion: the ``neighbour_motion`` channel, or ``None``
+    :param size: values per observation
     """
 
     personal: slice
@@ -194,6 +227,10 @@ class ObsLayout(NamedTuple):
     lattice_agents: slice
     lattice_target: slice
     lattice_shape: tuple[int, int, int]
+    extras: slice | None = None
+    cost_to_go: slice | None = None
+    neighbour_motion: slice | None = None
+    size: int = OBS_SIZE
 
 
 OBS_LAYOUT = ObsLayout(
@@ -206,15 +243,68 @@ OBS_LAYOUT = ObsLayout(
 )
 
 
-def observation_bounds() -> tuple[np.ndarray, np.ndarray]:
-    """``(low, high)`` float32 ``(OBS_SIZE,)`` bounds of an observation, part by part."""
-    low = np.empty(OBS_SIZE, dtype=np.float32)
-    high = np.empty(OBS_SIZE, dtype=np.float32)
-    for part in PERSONAL_PARTS + LATTICE_PARTS:
-        where = getattr(OBS_LAYOUT, part.name)
-        low[where] = part.low
-        high[where] = part.high
+def check_extras(extras: object) -> tuple[str, ...]:
+    """The optional channels named in ``extras``, in :data:`EXTRA_PARTS` order.
+
+    :param extras: a sequence of names from :data:`OBS_EXTRAS` (``()`` or ``None``: none)
+    :raises ValueError: naming the bad value and the allowed names
+    """
+    if extras is None:
+        return ()
+    if isinstance(extras, str) or not all(isinstance(e, str) for e in _iter(extras)):
+        raise ValueError(f"obs_extras must be a list of names from {list(OBS_EXTRAS)}, got {extras!r}")
+    names = list(extras)
+    unknown = [e for e in names if e not in OBS_EXTRAS]
+    if unknown or len(set(names)) != len(names):
+        what = f"unknown {unknown}" if unknown else "a name twice"
+        raise ValueError(f"obs_extras {names!r} has {what}; allowed: {list(OBS_EXTRAS)}")
+    return tuple(e for e in OBS_EXTRAS if e in names)
+
+
+def _iter(value: object) -> list:
+    try:
+        return list(value)  # type: ignore[call-overload]
+    except TypeError:
+        return [None]  # not a sequence: fails the name check
+
+
+def obs_layout(extras: object = ()) -> ObsLayout:
+    """The layout with the optional channels ``extras`` after the lattice (:data:`OBS_LAYOUT` for none).
+
+    :param extras: names from :data:`OBS_EXTRAS` (see :func:`check_extras`)
+    """
+    names = check_extras(extras)
+    if not names:
+        return OBS_LAYOUT
+    parts = [p for p in EXTRA_PARTS if p.name in names]
+    slices = _offsets(tuple(parts), OBS_SIZE)
+    size = OBS_SIZE + sum(p.size for p in parts)
+    return OBS_LAYOUT._replace(extras=slice(OBS_SIZE, size), size=size, **slices)
+
+
+def observation_bounds(extras: object = ()) -> tuple[np.ndarray, np.ndarray]:
+    """``(low, high)`` float32 bounds of an observation with the optional channels ``extras``, by part."""
+    layout = obs_layout(extras)
+    low = np.empty(layout.size, dtype=np.float32)
+    high = np.empty(layout.size, dtype=np.float32)
+    for part in PERSONAL_PARTS + LATTICE_PARTS + EXTRA_PARTS:
+        where = getattr(layout, part.name)
+        if where is not None:
+            low[where] = part.low
+            high[where] = part.high
     return low, high
+
+
+def extras_table() -> str:
+    """The optional channels as a reStructuredText table (name, content)."""
+    rows = [(p.name, p.content) for p in EXTRA_PARTS]
+    widths = [max(len(row[k]) for row in (*rows, ("extra", "content"))) for k in range(2)]
+    rule = " ".join("=" * w for w in widths)
+
+    def line(cells: tuple[str, str]) -> str:
+        return " ".join(f"{c:<{w}}" for c, w in zip(cells, widths, strict=True)).rstrip()
+
+    return "\n".join([rule, line(("extra", "content")), rule, *map(line, rows), rule])
 
 
 def personal_table() -> str:

@@ -20,9 +20,10 @@ from pettingzoo.utils.conversions import parallel_to_aec, parallel_to_aec_wrappe
 
 from sb3_mapf.envs import _kernels as kernels
 from sb3_mapf.envs.actions import N_ACTIONS
-from sb3_mapf.envs.layout import OBS_LAYOUT, PERSONAL_SIZE, observation_bounds
+from sb3_mapf.envs.layout import OBS_LAYOUT, PERSONAL_SIZE, check_extras, obs_layout, observation_bounds
 from sb3_mapf.envs.maps import GridMap, get_map
 from sb3_mapf.envs.observation import build_observations
+from sb3_mapf.envs.observation_extras import extend_observations
 from sb3_mapf.envs.rendering import HumanViewer, Trajectory, render_rgb, save_trajectory_png
 from sb3_mapf.envs.rewards import EQ19_TERMS, REWARD_TERMS, RewardWeights, terminal_completion
 from sb3_mapf.envs.scenario import Scenario, check_capacity, place_random, resolve_scenario
@@ -48,9 +49,9 @@ def auto_max_steps(path_lengths: Sequence[float] | np.ndarray, max_speed: float)
     return max(AUTO_MIN_STEPS, math.ceil(AUTO_STEPS_PER_PATH * longest / max_speed))
 
 
-def _observation_bounds() -> tuple[np.ndarray, np.ndarray]:
+def _observation_bounds(extras: tuple[str, ...] = ()) -> tuple[np.ndarray, np.ndarray]:
     """The observation space's bounds, part by part from :func:`sb3_mapf.envs.layout.observation_bounds`."""
-    return observation_bounds()
+    return observation_bounds(extras)
 
 
 def _check_range(value: Any) -> tuple[float, float] | None:
@@ -109,6 +110,10 @@ class MAPFParallelEnv(ParallelEnv):
         plan, replanned when the world leaves it). After every reset and step its action for each
         agent, computed from the whole world state, is ``infos[agent]["teacher_action"]`` (an int).
         Nothing of it enters the observation. ``None`` (default): no teacher, no such info
+    :param obs_extras: optional 9x9 channels appended after the paper's 279 values, names from
+        :data:`~sb3_mapf.envs.layout.OBS_EXTRAS` (``"cost_to_go"``, ``"neighbour_motion"``, see
+        :mod:`sb3_mapf.envs.observation_extras`); ``env.obs_layout`` names their slices. ``()``
+        (default): the paper's observation
     :param render_mode: ``None``, ``"rgb_array"`` or ``"human"``
     """
 
@@ -136,6 +141,7 @@ class MAPFParallelEnv(ParallelEnv):
         success_discount: float | None = 0.95,
         guide: str = "astar",
         teacher: str | None = None,
+        obs_extras: Sequence[str] = (),
         render_mode: str | None = None,
     ) -> None:
         if isinstance(n_agents, bool) or not isinstance(n_agents, (int, np.integer)):
@@ -194,8 +200,9 @@ class MAPFParallelEnv(ParallelEnv):
         self.render_mode = render_mode
         self.possible_agents = [f"agent_{i}" for i in range(self.n_agents)]
         self.agents: list[str] = []
-        self.obs_layout = OBS_LAYOUT
-        low, high = _observation_bounds()
+        self.obs_extras = check_extras(obs_extras)
+        self.obs_layout = obs_layout(self.obs_extras)
+        low, high = _observation_bounds(self.obs_extras)
         self._obs_space = spaces.Box(low, high, dtype=np.float32)
         self._act_space = spaces.Discrete(N_ACTIONS)
         self._obs_spaces = {a: self._obs_space for a in self.possible_agents}
@@ -340,6 +347,8 @@ class MAPFParallelEnv(ParallelEnv):
         self._expert = self._guide_actions()
         self._history = [world.pos.copy()]
         obs, _ = build_observations(world, self._expert)
+        if self.obs_extras:
+            obs = extend_observations(world, obs, self.obs_layout)
         zero_terms = dict.fromkeys(REWARD_TERMS, 0.0)
         infos = self._infos([dict(zero_terms) for _ in range(n)])
         if self._teacher is not None:
@@ -439,6 +448,8 @@ class MAPFParallelEnv(ParallelEnv):
         self._t += 1
         self._expert = self._guide_actions()
         obs, min_gap = build_observations(world, self._expert)
+        if self.obs_extras:
+            obs = extend_observations(world, obs, self.obs_layout)
         self._history.append(world.pos)
         n = self.n_agents
         terms = np.empty((n, len(EQ19_TERMS)))
