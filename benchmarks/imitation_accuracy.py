@@ -15,8 +15,8 @@ Printed per teacher (and per ``--obs-extras`` setting, each a separate fit):
   answering the guide's action or "stop" scores on the same states, and the share of states the
   teacher labelled while re-centring the team (some robot off a cell centre: the others are told to
   wait, whatever they see);
-* success (all robots on target) and robots on target of the final actor, the yield guide and the
-  teacher on the same seeded episodes of the benchmark map ``random-32-32-10`` at each ``--eval-agents``.
+* success (all robots on target, no collision), robots on target and robots that collided, of the
+  final actor, the yield guide and the teacher on the same seeded episodes of the benchmark map ``random-32-32-10`` at each ``--eval-agents``.
 
 If accuracy is high where the label differs from the guide but success stays low, the actor
 could learn the teacher and something else got in the way; if accuracy there is low even on
@@ -285,7 +285,8 @@ def evaluate(
     method: str, actor: SharedActor | None, teacher: str, n: int, episodes: int, extras, max_steps
 ) -> tuple[float, float, float]:
     """Success %, robots on target % and robots that collided % of ``method`` ("actor", "yield" or
-    "teacher") on the seeded evaluation episodes (the actor's and the guide's envs have no teacher)."""
+    "teacher") on the seeded evaluation episodes (the actor's and the guide's envs have no teacher).
+    Success is the project's: every robot on target before the step limit and no collision."""
     labeller = Labeller(teacher)
     env_teacher = labeller.env_teacher(teacher) if method == "teacher" else None
     env = make_env(n, EVAL_MAP, env_teacher, extras, max_steps)
@@ -305,9 +306,10 @@ def evaluate(
                 acts = dict(zip(agents, labeller.labels(env, infos)[0].tolist(), strict=True))
             obs, _, term, _, infos = env.step(acts)
             terminated = all(term.values())
-        wins += terminated
+        collided = [infos[a]["collisions"] > 0 for a in env.possible_agents]
+        wins += terminated and not any(collided)
         on += float(np.mean([infos[a]["on_target"] for a in env.possible_agents]))
-        hit += float(np.mean([infos[a]["collisions"] > 0 for a in env.possible_agents]))
+        hit += float(np.mean(collided))
     return 100.0 * wins / episodes, 100.0 * on / episodes, 100.0 * hit / episodes
 
 
