@@ -16,7 +16,8 @@ Printed per teacher (and per ``--obs-extras`` setting, each a separate fit):
   teacher labelled while re-centring the team (some robot off a cell centre: the others are told to
   wait, whatever they see);
 * success (all robots on target, no collision), robots on target and robots that collided, of the
-  final actor, the yield guide and the teacher on the same seeded episodes of the benchmark map ``random-32-32-10`` at each ``--eval-agents``.
+  final actor, the yield guide and the teacher on the same seeded episodes of the benchmark map
+  ``random-32-32-10`` at each ``--eval-agents``.
 
 If accuracy is high where the label differs from the guide but success stays low, the actor
 could learn the teacher and something else got in the way; if accuracy there is low even on
