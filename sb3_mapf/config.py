@@ -32,6 +32,7 @@ from pydantic import (
 from pydantic_core import PydanticCustomError
 
 from sb3_mapf import methods
+from sb3_mapf.envs.dynamics import check_action_delay
 from sb3_mapf.envs.rewards import RewardWeights
 
 __all__ = [
@@ -154,7 +155,19 @@ class EnvConfig(_Strict):
     # whole world state, goes into info["teacher_action"], never into the observation. Evaluation
     # envs are built without it. Used by algo.kwargs bc_source: teacher / teacher_rollout_prob.
     teacher: Literal["pibt", "lacam"] | None = None
+    # Robot dynamics (sb3_mapf.envs.dynamics; null/0: the kinematic world): acceleration limit per
+    # axis in cells/step^2 (x cell_size / dt^2 = m/s^2), actuation delay in steps (an int or [lo, hi]
+    # drawn per agent and episode), std of the observed positions' noise in cells.
+    max_accel: float | None = Field(None, gt=0)
+    action_delay: Annotated[int, Field(ge=0)] | tuple[int, int] = 0
+    obs_noise: float = Field(0.0, ge=0, allow_inf_nan=False)
     reward: RewardConfig = Field(default_factory=RewardConfig)
+
+    @field_validator("action_delay")
+    @classmethod
+    def _valid_delay(cls, value: int | tuple[int, int]) -> int | tuple[int, int]:
+        check_action_delay(value)
+        return value
 
     @field_validator("start_target_range")
     @classmethod
@@ -181,6 +194,13 @@ class EnvConfig(_Strict):
                 kwargs[key] = tuple(value) if key == "start_target_range" else value
         kwargs["success_discount"] = self.success_discount
         kwargs["guide"] = self.guide
+        # only when set, so that configs without dynamics build the env they always built
+        if self.max_accel is not None:
+            kwargs["max_accel"] = self.max_accel
+        if self.action_delay != 0:
+            kwargs["action_delay"] = self.action_delay
+        if self.obs_noise != 0:
+            kwargs["obs_noise"] = self.obs_noise
         if self.teacher is not None:
             kwargs["teacher"] = self.teacher
         kwargs["reward_weights"] = RewardWeights(**self.reward.model_dump())

@@ -51,9 +51,17 @@ def test_mjcf_of_a_tiny_map_has_its_boxes_and_the_border():
     assert model.nu == 2 and model.geom("robot_0").size[0] == pytest.approx(0.03)
 
 
-def _open_world(n: int, dynamics: MujocoDynamics | None = None) -> MujocoWorld:
+def _open_world(n: int, dynamics: MujocoDynamics | None = None, **world_kwargs) -> MujocoWorld:
     return MujocoWorld(
-        GridMap(np.zeros((3, 14), dtype=bool), name="open"), n, 0.5, 0.3, 0.3, 0.1, 0.01, dynamics
+        GridMap(np.zeros((3, 14), dtype=bool), name="open"),
+        n,
+        0.5,
+        0.3,
+        0.3,
+        0.1,
+        0.01,
+        dynamics,
+        **world_kwargs,
     )
 
 
@@ -68,21 +76,35 @@ def test_robot_commanded_east_moves_k_times_v_less_the_acceleration_lag(k):
     # velocity loop (tau = 0.05 step) and floor friction cost a little more, and semi-implicit Euler at
     # 10 substeps (positions advance with the end-of-substep velocity) gains 0.025 back
     expected = k * v - 0.5 * v * MujocoDynamics.DEFAULT_ACCEL_STEPS
-    assert world.true_pos[0, 0] - 0.5 == pytest.approx(expected, abs=0.04)
-    assert world.true_pos[0, 1] == pytest.approx(1.5, abs=1e-9)
+    assert world.pos[0, 0] - 0.5 == pytest.approx(expected, abs=0.04)
+    assert world.pos[0, 1] == pytest.approx(1.5, abs=1e-9)
     assert world.vel[0, 0] == pytest.approx(v, abs=0.03)  # cruising at the commanded speed
     assert not world.wall_hit.any() and not world.agent_hit.any()
 
 
 def test_no_acceleration_limit_tracks_the_command_and_delay_holds_it_back():
-    world = _open_world(1, MujocoDynamics(max_accel=np.inf, delay=2))
+    world = _open_world(1, MujocoDynamics(max_accel=np.inf), action_delay=2)  # the env's delay
     world.reset(np.array([[0.5, 1.5]]), np.array([[13, 1]]))
     for _ in range(2):
         world.step(np.array([1]))
-        assert world.true_pos[0, 0] == pytest.approx(0.5)  # executing the initial stops
+        assert world.pos[0, 0] == pytest.approx(0.5)  # executing the initial stops
     for _ in range(4):
         world.step(np.array([1]))
-    assert world.true_pos[0, 0] - 0.5 == pytest.approx(4 * 0.5, abs=0.04)
+    assert world.pos[0, 0] - 0.5 == pytest.approx(4 * 0.5, abs=0.04)
+    # the drive's velocity, in cells per env step, is what the guide plans with
+    assert world.drive_vel[0] == pytest.approx([0.5, 0.0], abs=0.03)
+
+
+def test_the_robots_acceleration_follows_the_envs_limit_unless_given():
+    # 0.25 cells/step^2 on 0.1 m cells and 0.01 s steps: 250 m/s^2 (sb3_mapf.envs.dynamics.accel_si)
+    assert _open_world(1, max_accel=0.25).robot_model().max_accel == pytest.approx(250.0)
+    assert _open_world(1, MujocoDynamics(max_accel=40.0), max_accel=0.25).robot_model().max_accel == 40.0
+    assert _open_world(1).robot_model().max_accel == pytest.approx(1000.0)  # full speed in half a step
+    # and the robot then gains speed as the training world's drive does: 0.25 per step on an axis
+    world = _open_world(1, max_accel=0.25)
+    world.reset(np.array([[0.5, 1.5]]), np.array([[13, 1]]))
+    world.step(np.array([1]))
+    assert world.drive_vel[0, 0] == pytest.approx(0.25, abs=0.02)
 
 
 def test_robots_driven_into_each_other_and_into_the_border_register_contacts():
@@ -96,20 +118,22 @@ def test_robots_driven_into_each_other_and_into_the_border_register_contacts():
     assert hits_agents.tolist() == [True, True, False]
     assert hits_walls.tolist() == [False, False, True]
     # contact keeps the discs apart (up to the contact's softness) and robot 2 inside the map
-    assert world.true_pos[1, 0] - world.true_pos[0, 0] > 2 * 0.3 - 0.05
-    assert world.true_pos[2, 0] < 14 - 0.3 + 0.05
+    assert world.pos[1, 0] - world.pos[0, 0] > 2 * 0.3 - 0.05
+    assert world.pos[2, 0] < 14 - 0.3 + 0.05
 
 
 def test_wrapper_observations_have_the_env_layout_and_bounds():
     from sb3_mapf.envs import mapf_v0
 
     kwargs = dict(n_agents=3, map_name="env2", guide="yield")
-    env = MujocoMAPFEnv(MujocoDynamics(obs_noise=0.1), **kwargs)
-    train = mapf_v0.parallel_env(**kwargs)
+    env = MujocoMAPFEnv(obs_noise=0.1, action_delay=(0, 1), max_accel=1.0, **kwargs)
+    train = mapf_v0.parallel_env(obs_noise=0.1, action_delay=(0, 1), max_accel=1.0, **kwargs)
     obs, _ = env.reset(seed=3)
     ref, _ = train.reset(seed=3)
     for a in env.possible_agents:  # the same state at reset, so the same observation, bit for bit
         np.testing.assert_array_equal(obs[a], ref[a])
+    # the delays drawn are the env's, the same for the same seed in both engines
+    np.testing.assert_array_equal(env.world.delays, train.world.delays)
     rng = np.random.default_rng(0)
     space = env.observation_space("agent_0")
     for _ in range(40):
@@ -121,6 +145,7 @@ def test_wrapper_observations_have_the_env_layout_and_bounds():
         assert set(infos["agent_0"]) >= {"on_target", "collisions", "time_to_target"}
     traj = env.trajectory()
     assert traj.positions.shape[1:] == (3, 2)
+    np.testing.assert_array_equal(traj.positions[-1], env.world.pos)  # the truth, not the noisy view
 
 
 def test_validate_cli_runs_a_scripted_policy_and_writes_its_tables(tmp_path, capsys):
@@ -142,7 +167,8 @@ def test_validate_cli_runs_a_scripted_policy_and_writes_its_tables(tmp_path, cap
     [
         (["yield", "--engine", "bullet"], "unknown engine 'bullet'; allowed: mujoco"),
         (["no_such_model.zip"], "model 'no_such_model.zip' not found"),
-        (["yield", "--delay", "-1"], "delay must be an integer number of env steps >= 0, got -1"),
+        (["yield", "--delay", "-1"], "--delay must satisfy 0 <= lo <= hi (steps), got -1"),
+        (["yield", "--obs-noise", "-0.5"], "--obs-noise must be a finite number >= 0 (std, cells), got -0.5"),
         (["yield", "--max-accel", "0"], "--max-accel must be a positive number"),
     ],
 )
@@ -154,15 +180,15 @@ def test_bad_input_is_a_clear_one_line_error(argv, message, tmp_path, capsys):
 
 def test_noisy_estimates_stay_where_the_training_world_kernels_can_hold_them():
     grid = GridMap(np.pad(TINY, 1), name="tiny_padded")  # free ring around the tiny map's walls
-    world = MujocoWorld(grid, 2, 0.5, 0.3, 0.3, 0.1, 0.01, MujocoDynamics(obs_noise=1.0, seed=5))
+    world = MujocoWorld(grid, 2, 0.5, 0.3, 0.3, 0.1, 0.01, obs_noise=1.0)
     world.reset(np.array([[0.5, 0.5], [5.5, 4.5]]), np.array([[5, 0], [0, 4]]))
-    world.seed_noise(0)
+    world.noise_rng = np.random.default_rng(5)
     rng = np.random.default_rng(1)
     moved = 0.0
     for _ in range(40):
         world.step(rng.integers(0, 9, size=2))
-        moved += np.abs(world.pos - world.true_pos).sum()
-        for x, y in world.pos:  # the robot's square (half-side r) inside the map and off every wall
+        moved += np.abs(world.seen_pos - world.pos).sum()
+        for x, y in world.seen_pos:  # the robot's square (half-side r) inside the map and off every wall
             # a square stopped at a wall face touches it: 1e-9 of rounding on either side
             lo, hi = (
                 np.floor([x - 0.3 + 1e-9, y - 0.3 + 1e-9]).astype(int),

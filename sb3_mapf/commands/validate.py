@@ -44,9 +44,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--speed-limit", type=float, default=None, metavar="M/S", help="largest speed the driver accepts, m/s"
     )
-    parser.add_argument("--delay", type=int, default=0, metavar="STEPS", help="actuation delay, env steps")
     parser.add_argument(
-        "--obs-noise", type=float, default=0.0, metavar="CELLS", help="std of the observed positions, cells"
+        "--delay",
+        type=int,
+        default=None,
+        metavar="STEPS",
+        help="actuation delay, env steps, in both engines (default: the config's env.action_delay)",
+    )
+    parser.add_argument(
+        "--obs-noise",
+        type=float,
+        default=None,
+        metavar="CELLS",
+        help="std of the observed positions, cells, in both engines (default: the config's env.obs_noise)",
     )
     parser.add_argument("--substeps", type=int, default=10, help="MuJoCo steps per env step")
     parser.add_argument(
@@ -77,6 +87,7 @@ def _config(args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
+    from sb3_mapf.envs.dynamics import check_action_delay, check_obs_noise
     from sb3_mapf.validation.mujoco_world import MujocoDynamics, import_mujoco
     from sb3_mapf.validation.validate import ENGINES
 
@@ -98,15 +109,16 @@ def run(args: argparse.Namespace) -> int:
         return fail(f"--max-accel must be a positive number of m/s^2 (inf: no limit), got {args.max_accel}")
     try:
         dynamics = MujocoDynamics(
-            max_accel=args.max_accel,
-            speed_limit=args.speed_limit,
-            delay=args.delay,
-            obs_noise=args.obs_noise,
-            substeps=args.substeps,
-            seed=seed,
+            max_accel=args.max_accel, speed_limit=args.speed_limit, substeps=args.substeps
         )
+        # the delay and the noise are the env's (sb3_mapf.envs.dynamics): both engines get them
+        if args.delay is not None:
+            check_action_delay(args.delay)
+        if args.obs_noise is not None:
+            check_obs_noise(args.obs_noise)
     except ValueError as exc:
-        return fail(str(exc).replace("_", "-"))
+        message = str(exc).replace("action_delay", "--delay").replace("obs_noise", "--obs-noise")
+        return fail(message.replace("_", "-"))
     if args.out.exists() and not args.out.is_dir():
         return fail(f"--out {str(args.out)!r} is a file; give a directory for the tables")
     loaded = []
@@ -119,6 +131,10 @@ def run(args: argparse.Namespace) -> int:
     from sb3_mapf.validation.validate import comparison_markdown, evaluate_engine, save_episode_png
 
     env_kwargs = eval_env_kwargs(config)
+    if args.delay is not None:
+        env_kwargs["action_delay"] = args.delay
+    if args.obs_noise is not None:
+        env_kwargs["obs_noise"] = args.obs_noise
     common = dict(maps=maps, n_agents=agents, episodes=episodes, seed=seed, dynamics=dynamics, **env_kwargs)
     from sb3_mapf.validation.validate import make_engine_env
 
@@ -130,7 +146,7 @@ def run(args: argparse.Namespace) -> int:
     print(
         f"{args.engine}: command = direction x {probe.world.speed:.3g} m/s, acceleration limit "
         f"{'none' if math.isinf(robot.max_accel) else f'{robot.max_accel:.4g} m/s^2'}, delay "
-        f"{dynamics.delay} steps, position noise {dynamics.obs_noise} cells, {dynamics.substeps} substeps "
+        f"{probe.action_delay} steps, position noise {probe.obs_noise} cells, {dynamics.substeps} substeps "
         f"of {robot.timestep:.4g} s"
     )
     pairs = []

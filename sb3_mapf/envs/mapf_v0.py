@@ -109,6 +109,13 @@ class MAPFParallelEnv(ParallelEnv):
         plan, replanned when the world leaves it). After every reset and step its action for each
         agent, computed from the whole world state, is ``infos[agent]["teacher_action"]`` (an int).
         Nothing of it enters the observation. ``None`` (default): no teacher, no such info
+    :param max_accel: robot dynamics (:mod:`sb3_mapf.envs.dynamics`): acceleration limit per axis,
+        cells/step^2 (``a [m/s^2] = max_accel * cell_size / dt^2``); ``None`` or ``inf``: none (the
+        kinematic world)
+    :param action_delay: actuation delay, steps: an integer >= 0, or ``(lo, hi)`` to draw each
+        agent's delay per episode from ``lo ... hi`` with the env's seeded random stream
+    :param obs_noise: std (cells) of Gaussian noise on the positions the observations and the guide
+        see; the true positions drive the physics, rewards, infos and pictures
     :param render_mode: ``None``, ``"rgb_array"`` or ``"human"``
     """
 
@@ -136,6 +143,9 @@ class MAPFParallelEnv(ParallelEnv):
         success_discount: float | None = 0.95,
         guide: str = "astar",
         teacher: str | None = None,
+        max_accel: float | None = None,
+        action_delay: int | tuple[int, int] = 0,
+        obs_noise: float = 0.0,
         render_mode: str | None = None,
     ) -> None:
         if isinstance(n_agents, bool) or not isinstance(n_agents, (int, np.integer)):
@@ -205,7 +215,19 @@ class MAPFParallelEnv(ParallelEnv):
         grid_map = get_map(map_name)
         self._start_target_range = _check_range(start_target_range)
         check_capacity(grid_map, self.n_agents)
-        self.world = World(grid_map, self.n_agents, self.max_speed, self.agent_radius, self.goal_tolerance)
+        self.world = World(
+            grid_map,
+            self.n_agents,
+            self.max_speed,
+            self.agent_radius,
+            self.goal_tolerance,
+            max_accel=max_accel,
+            action_delay=action_delay,
+            obs_noise=obs_noise,
+        )
+        self.max_accel = self.world.max_accel
+        self.action_delay = self.world.action_delay
+        self.obs_noise = self.world.obs_noise
         self._set_scenario(scenario, scenario_offset, grid_map)
         if self._scenario is None:
             # fail now, not at reset: placement finds a team whenever one exists, so one seed tells
@@ -326,7 +348,12 @@ class MAPFParallelEnv(ParallelEnv):
                 self.world.grid_map, self.n_agents, self._start_target_range, self._rng
             )
         world = self.world
-        world.reset(start_cells + 0.5, target_cells)
+        # after the placement, so the episodes of a seed are the same with or without dynamics
+        lo, hi = self.action_delay
+        delays = self._rng.integers(lo, hi + 1, size=self.n_agents) if hi > lo else None
+        if self.obs_noise > 0:
+            world.noise_rng = np.random.default_rng(self._rng.integers(2**63))
+        world.reset(start_cells + 0.5, target_cells, delays)
         n = self.n_agents
         self.agents = list(self.possible_agents)
         self._t = 0
@@ -339,7 +366,7 @@ class MAPFParallelEnv(ParallelEnv):
             self.max_steps = auto_max_steps(self._shortest, self.max_speed)
         self._expert = self._guide_actions()
         self._history = [world.pos.copy()]
-        obs, _ = build_observations(world, self._expert)
+        obs, _ = self._observe()
         zero_terms = dict.fromkeys(REWARD_TERMS, 0.0)
         infos = self._infos([dict(zero_terms) for _ in range(n)])
         if self._teacher is not None:
@@ -361,6 +388,21 @@ class MAPFParallelEnv(ParallelEnv):
         if self.guide == "yield":
             return self.world.yield_actions(expert)
         return expert
+
+    def _observe(self) -> tuple[np.ndarray, np.ndarray]:
+        """Observations from the seen positions, clearances (the reward's) from the true ones."""
+        world = self.world
+        if world.seen_pos is world.pos:
+            return build_observations(world, self._expert)
+        # The observation code reads world.pos: show it the seen positions for the observations.
+        true_pos = world.pos
+        world.pos = world.seen_pos
+        try:
+            obs, _ = build_observations(world, self._expert)
+        finally:
+            world.pos = true_pos
+        _, min_gap = build_observations(world, self._expert)
+        return obs, min_gap
 
     def _infos(self, terms: list[dict]) -> dict[str, dict]:
         on = self.world.on_target.tolist()
@@ -438,7 +480,7 @@ class MAPFParallelEnv(ParallelEnv):
         world.step(acts)
         self._t += 1
         self._expert = self._guide_actions()
-        obs, min_gap = build_observations(world, self._expert)
+        obs, min_gap = self._observe()
         self._history.append(world.pos)
         n = self.n_agents
         terms = np.empty((n, len(EQ19_TERMS)))

@@ -18,6 +18,12 @@ O(N x neighbours), not O(N^2)):
    in an overlap goes back to where it started the step, repeated until no disc overlaps
    (start positions never overlap, so this ends within ``N`` rounds).
 
+With the robot dynamics of :mod:`sb3_mapf.envs.dynamics` (all off by default) step 1 changes: the
+executed action is the one chosen ``action_delay`` steps ago, and the displacement is that of an
+acceleration-limited drive (``max_accel``) starting from the velocity :attr:`World.drive_vel`; a
+wall stops the axis it shortens, an undone overlap stops the agent. ``obs_noise`` changes only
+what the observations and the guide see (:attr:`World.seen_pos`).
+
 Collisions, one per agent per step at most of each kind: ``wall`` when the agent's
 commanded move was shortened by a wall or the border (also when it pushes against a wall
 it already touches), ``agent`` when the agent was part of an overlap in step 3 (both the
@@ -27,10 +33,13 @@ overlaps a blocked cell or leaves the map, positions stay finite.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-from sb3_mapf.envs import _kernels
+from sb3_mapf.envs import _dynamics_kernels, _kernels
 from sb3_mapf.envs.actions import ACTION_DIRECTIONS, ACTION_OFFSETS
+from sb3_mapf.envs.dynamics import check_action_delay, check_max_accel, check_obs_noise
 from sb3_mapf.envs.expert import FIELD_CACHE, allowed_moves, cell_index, field_nbytes, move_mask
 from sb3_mapf.envs.layout import RAY_CAP, WINDOW_RADIUS
 from sb3_mapf.envs.maps import GridMap
@@ -107,18 +116,36 @@ class World:
     :param max_speed: cells per step, in (0, 1)
     :param agent_radius: disc radius in cells, in (0, 0.5)
     :param goal_tolerance: on target = centre within this many cells of the target centre
+    :param max_accel: acceleration limit per axis, cells/step^2 (``None``: none), see
+        :mod:`~sb3_mapf.envs.dynamics`
+    :param action_delay: ``(lo, hi)`` steps of actuation delay; each episode's per-agent delays are
+        given to :meth:`reset`
+    :param obs_noise: std (cells) of the noise on :attr:`seen_pos`, drawn from :attr:`noise_rng`
     """
 
     #: Largest team that compares all pairs instead of using the cell buckets (measured crossover).
     pairwise_max_agents: int = 32
 
     def __init__(
-        self, grid_map: GridMap, n_agents: int, max_speed: float, agent_radius: float, goal_tolerance: float
+        self,
+        grid_map: GridMap,
+        n_agents: int,
+        max_speed: float,
+        agent_radius: float,
+        goal_tolerance: float,
+        max_accel: float | None = None,
+        action_delay: int | tuple[int, int] = 0,
+        obs_noise: float = 0.0,
     ) -> None:
         self.n_agents = n_agents
         self.max_speed = float(max_speed)
         self.radius = float(agent_radius)
         self.goal_tolerance = float(goal_tolerance)
+        self.max_accel = check_max_accel(max_accel)
+        self.action_delay = check_action_delay(action_delay)
+        self.obs_noise = check_obs_noise(obs_noise)
+        #: the noise's random stream (the env reseeds it every episode from its own)
+        self.noise_rng = np.random.default_rng(0)
         self.moves = np.ascontiguousarray(ACTION_DIRECTIONS * self.max_speed)
         self._arange = np.arange(n_agents)
         self.set_map(grid_map)
@@ -135,12 +162,34 @@ class World:
         self.field_moves = None
         FIELD_CACHE.reserve(self, self.n_agents * field_nbytes(grid_map))
 
+    @property
+    def dynamic(self) -> bool:
+        """Whether the drives are acceleration-limited or delayed (then the guide plans with them)."""
+        return self.max_accel is not None or self.action_delay[1] > 0
+
+    @property
+    def horizon(self) -> int:
+        """Steps after which an agent that chooses ``stop`` from now on stands still: its queued
+        actions, the one it chooses now, then braking from at most ``max_speed`` per axis."""
+        brake = 0 if self.max_accel is None else math.ceil(self.max_speed / self.max_accel)
+        return self.action_delay[1] + 1 + brake
+
     # ------------------------------------------------------------------ reset
-    def reset(self, starts: np.ndarray, targets: np.ndarray) -> None:
-        """Place agents at ``starts`` (``(N, 2)`` positions) with target cells ``targets`` (``(N, 2)``)."""
+    def reset(self, starts: np.ndarray, targets: np.ndarray, delays: np.ndarray | None = None) -> None:
+        """Place agents at ``starts`` (``(N, 2)`` positions) with target cells ``targets`` (``(N, 2)``),
+        at rest, with ``delays`` ``(N,)`` steps of actuation delay (``None``: the lowest of
+        ``action_delay`` for all) and a queue of ``stop`` actions."""
         n = self.n_agents
         self.pos = np.array(starts, dtype=np.float64).reshape(n, 2)
+        self.seen_pos = self.pos  # starts are known exactly
         self.vel = np.zeros((n, 2))
+        self.drive_vel = np.zeros((n, 2))
+        lo, hi = self.action_delay
+        self.delays = np.full(n, lo, dtype=np.int64) if delays is None else np.asarray(delays, dtype=np.int64)
+        if self.delays.shape != (n,) or ((self.delays < lo) | (self.delays > hi)).any():
+            raise ValueError(f"delays must be {n} integers in [{lo}, {hi}], got {delays!r}")
+        self.queue = np.zeros((n, hi), dtype=np.int64)
+        self._futures = None
         self.last_action = np.zeros(n, dtype=np.int64)
         self.target_cells = np.array(targets, dtype=np.int64).reshape(n, 2)
         self.target_pos = self.target_cells + 0.5
@@ -187,15 +236,32 @@ class World:
         state["field_moves"] = None
         state.pop("tables", None)
         state.pop("buckets", None)  # scratch space, rebuilt for the map and team
+        state["_futures"] = None  # a cache of the current state's
         return state
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
+        self._upgrade()
         self.tables = map_tables(self.grid_map)
         FIELD_CACHE.reserve(self, self.n_agents * field_nbytes(self.grid_map))
         if "target_cells" in state:
             self._load_fields()
             self._make_buckets()
+
+    def _upgrade(self) -> None:
+        # Worlds pickled before the robot dynamics existed: the kinematic world they were.
+        d = self.__dict__
+        d.setdefault("max_accel", None)
+        d.setdefault("action_delay", (0, 0))
+        d.setdefault("obs_noise", 0.0)
+        d.setdefault("noise_rng", np.random.default_rng(0))
+        d.setdefault("_futures", None)
+        if "pos" in d and "seen_pos" not in d:
+            n = self.n_agents
+            self.seen_pos = self.pos
+            self.drive_vel = np.zeros((n, 2))
+            self.delays = np.zeros(n, dtype=np.int64)
+            self.queue = np.zeros((n, 0), dtype=np.int64)
 
     # ------------------------------------------------------------------ physics
 
@@ -212,8 +278,60 @@ class World:
         _kernels.resolve_walls(pos, delta, self.tables.padded, self.tables.pad, self.radius, out, hit)
         return out, hit
 
+    def executed_actions(self, actions: np.ndarray) -> np.ndarray:
+        """Queue the chosen ``actions`` ``(N,)`` and return those the drives execute this step: agent
+        ``i``'s choice of ``delays[i]`` steps ago (``stop`` before the episode had that many), its
+        own choice when its delay is 0. The one implementation of the delay (MuJoCo's uses it too)."""
+        if self.action_delay[1] == 0:
+            return actions
+        n = self.n_agents
+        # Row i: the queue, then the new choice at column delays[i]; the drive takes column 0 and the
+        # rest moves up. Columns past delays[i] are never read.
+        line = np.empty((n, self.action_delay[1] + 1), dtype=np.int64)
+        line[:, :-1] = self.queue
+        line[self._arange, self.delays] = actions
+        self.queue = line[:, 1:].copy()
+        return line[:, 0].copy()
+
+    def perceive(self) -> np.ndarray:
+        """The positions observations and the guide see: :attr:`pos` itself without noise, else ``pos``
+        plus Gaussian noise (``obs_noise`` cells per axis), kept where the kernels can hold them:
+        moved from the last seen positions by the wall rule (:meth:`resolve_walls`), as every kernel
+        assumes that no square overlaps a blocked cell. The one implementation of the noise."""
+        if self.obs_noise == 0.0:
+            return self.pos
+        return self.hold(self.pos + self.noise_rng.normal(0.0, self.obs_noise, size=self.pos.shape))
+
+    def hold(self, seen: np.ndarray) -> np.ndarray:
+        """``seen`` positions moved out of the walls: from the last :attr:`seen_pos` toward ``seen``
+        by the wall rule, so no square overlaps a blocked cell."""
+        # the wall rule is exact for moves under one cell per axis (module docstring)
+        held, _ = self.resolve_walls(self.seen_pos, np.clip(seen - self.seen_pos, -0.99, 0.99))
+        return held
+
     def step(self, actions: np.ndarray) -> None:
         """Advance one step with validated int64 actions ``(N,)``."""
+        executed = self.executed_actions(actions)
+        if self.max_accel is None:
+            self._physics(executed, self.moves)
+            if self.action_delay[1] > 0:
+                self.drive_vel = self.vel  # no lag: the drive's velocity is the step's
+        else:
+            n = self.n_agents
+            disp = np.empty((n, 2))
+            drive_vel = np.empty((n, 2))
+            commands = self.moves[executed]
+            _dynamics_kernels.drive_step(self.drive_vel, commands, self.max_accel, disp, drive_vel)
+            self._physics(self._arange, disp)  # agent i makes "move" i: its own displacement
+            # A wall stops the axis it shortened, an undone overlap the whole drive.
+            drive_vel[np.abs(self.vel - disp) > 1e-12] = 0.0
+            drive_vel[self.agent_hit] = 0.0
+            self.drive_vel = drive_vel
+        self.last_action = actions
+        self.seen_pos = self.perceive()
+        self._futures = None
+
+    def _physics(self, actions: np.ndarray, moves: np.ndarray) -> None:
         n = self.n_agents
         new = np.empty((n, 2))
         vel = np.empty((n, 2))
@@ -224,7 +342,7 @@ class World:
         _kernels.physics_step(
             self.pos,
             actions,
-            self.moves,
+            moves,
             tables.padded,
             tables.pad,
             self.radius,
@@ -243,7 +361,6 @@ class World:
         self.wall_hit = wall_hit
         self.agent_hit = agent_hit
         self.on_target = on_target
-        self.last_action = actions
 
     # ------------------------------------------------------------------ queries
     @property
@@ -251,8 +368,10 @@ class World:
         """``(N, 2)`` ``(col, row)`` cell of each agent's centre."""
         return np.floor(self.pos).astype(np.intp)
 
-    def expert_actions(self) -> np.ndarray:
-        """The expert's action for each agent at its current position.
+    def expert_actions(self, at: np.ndarray | None = None) -> np.ndarray:
+        """The expert's action for each agent where its choice will act (:meth:`acting_positions`:
+        where it is seen, :attr:`seen_pos`, unless its actions are delayed), or at ``at`` ``(N, 2)``
+        (on target judged there too).
 
         The grid expert's move from the agent's cell (``TargetField.action``) when the agent's
         square can make it. Otherwise (the square pokes into a neighbouring row or column
@@ -264,10 +383,19 @@ class World:
         """
         out = np.empty(self.n_agents, dtype=np.int64)
         tables = self.tables
+        on_target = self.on_target
+        if at is None and self.action_delay[1] > 0:
+            at = self.acting_positions()
+        if at is None:
+            at = self.seen_pos
+        else:
+            at = np.ascontiguousarray(at, dtype=np.float64)
+            d = self.target_pos - at
+            on_target = (d * d).sum(axis=1) <= self.goal_tolerance**2
         _kernels.expert_actions(
-            self.pos,
+            at,
             self.target_cells,
-            self.on_target,
+            on_target,
             self.field_moves,
             tables.cell_index,
             tables.move_mask,
@@ -300,6 +428,24 @@ class World:
         agent of priority within ``backoff_range`` cells, so that in a head-on meeting the lower
         one backs out of the way instead of both waiting for ever.
 
+        **With robot dynamics** (:attr:`dynamic`: an acceleration limit or a delay) a choice acts
+        late and a ``stop`` does not stop at once, so the rule compares futures instead of end
+        positions: the *future* of an action (:meth:`futures`) is the agent's positions at the ends
+        of the next :attr:`horizon` steps when it executes its queued actions, then the action, then
+        ``stop`` until it stands still; its *fallback* is the future of ``stop``. Of each pair, one
+        agent, the *carrier*, may choose an action only if its future keeps ``2 r`` from all 9
+        futures of the other at every step end; the other only if its future keeps ``2 r`` from the
+        carrier's fallback. The carrier is the lower agent while the higher one is under way (its
+        drive moves or its queue holds a move), else the higher one. No wall may shorten a
+        future. Invariant: no two fallbacks ever come within ``2 r`` (true at rest at the start),
+        and every allowed choice keeps it, so under the rule no two discs overlap and no wall is hit,
+        whatever the delays and the limit: the margin is the stopping distance
+        ``v^2 / (2 max_accel)`` and the delay's ``d * v`` of both agents, computed, not bounded. The
+        rule then reads, besides positions, the neighbours' drive velocities and queued commands
+        (what robots that broadcast their commands share). The expert move it starts from is the
+        one at the position where the choice will act (:meth:`acting_positions`), and the potential
+        is taken there too.
+
         :param expert: ``(N,)`` the expert actions at the current positions (:meth:`expert_actions`)
         :param backoff: weight of the back-off term (0 turns it off)
         :param backoff_range: cells within which an agent of priority counts for the back-off term
@@ -307,11 +453,41 @@ class World:
         """
         out = np.empty(self.n_agents, dtype=np.int64)
         tables = self.tables
+        expert = np.ascontiguousarray(expert, dtype=np.int64)
+        if self.dynamic:
+            fut, wall = self.futures()
+            busy = (self.drive_vel != 0.0).any(axis=1) | (
+                (self.queue != 0) & (np.arange(self.queue.shape[1]) < self.delays[:, None])
+            ).any(axis=1)
+            # two futures can meet only within 2 r + both agents' travel (at most sqrt 2 s per step)
+            reach = 2.0 * self.radius + 2.0 * math.sqrt(2.0) * self.max_speed * self.horizon
+            _dynamics_kernels.yield_actions_dynamic(
+                self.seen_pos,
+                busy,
+                self.on_target,
+                expert,
+                fut,
+                wall,
+                self.delays,
+                self.field_moves,
+                tables.cell_index,
+                tables.move_mask,
+                ACTION_OFFSETS,
+                self.radius,
+                reach,
+                float(backoff),
+                float(backoff_range),
+                *self.buckets,
+                self.grid_map.width,
+                self.pairwise,
+                out,
+            )
+            return out
         _kernels.yield_actions(
-            self.pos,
+            self.seen_pos,
             self.vel,
             self.on_target,
-            np.ascontiguousarray(expert, dtype=np.int64),
+            expert,
             self.field_moves,
             tables.cell_index,
             tables.move_mask,
@@ -328,6 +504,44 @@ class World:
             out,
         )
         return out
+
+    def futures(self) -> tuple[np.ndarray, np.ndarray]:
+        """Each agent's future for each action (see :meth:`yield_actions`), from where it is seen, its
+        drive velocity and its queue: ``(N, 9, horizon, 2)`` step-end positions and an ``(N, 9)`` mask
+        of futures a wall shortens. Computed once per state."""
+        if self._futures is None:
+            n = self.n_agents
+            fut = np.empty((n, len(self.moves), self.horizon, 2))
+            wall = np.empty((n, len(self.moves)), dtype=bool)
+            accel = math.inf if self.max_accel is None else self.max_accel
+            tables = self.tables
+            _dynamics_kernels.futures(
+                np.ascontiguousarray(self.seen_pos),
+                np.ascontiguousarray(self.drive_vel, dtype=np.float64),
+                self.queue,
+                self.delays,
+                self.moves,
+                accel,
+                tables.padded,
+                tables.pad,
+                self.radius,
+                self.horizon,
+                fut,
+                wall,
+            )
+            self._futures = fut, wall
+        return self._futures
+
+    def acting_positions(self) -> np.ndarray:
+        """``(N, 2)``: where each agent will be when the action it chooses now starts to act (after
+        its queued actions), as seen; :attr:`seen_pos` without a delay."""
+        if self.action_delay[1] == 0:
+            return self.seen_pos
+        fut, _ = self.futures()
+        at = self.seen_pos.copy()
+        late = self.delays > 0
+        at[late] = fut[late, 0, self.delays[late] - 1]
+        return at
 
     def grid_moves(self) -> np.ndarray:
         """``(N,)`` int64: the first move of each agent's shortest path from the cell its centre is in

@@ -3,19 +3,17 @@
 :class:`MujocoMAPFEnv` is a :class:`~sb3_mapf.envs.mapf_v0.MAPFParallelEnv` whose world is a
 :class:`~sb3_mapf.validation.mujoco_world.MujocoWorld`: the env calls ``world.step`` as always and
 reads back positions, displacements, contacts and arrivals, so targets, episode limits, rewards,
-infos and the 279-value observations are exactly the training env's code. Every policy runs on it
-unchanged, planners included (they read ``env.unwrapped.world``, which then holds what the robots
-perceive). ``trajectory()`` gives the true MuJoCo positions.
+infos, the 279-value observations, the actuation delay and the observation noise
+(``action_delay``, ``obs_noise``) are exactly the training env's code. Every policy runs on it
+unchanged, planners included (they read ``env.unwrapped.world``). ``trajectory()`` gives the true
+MuJoCo positions.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
-
 from sb3_mapf.envs.mapf_v0 import MAPFParallelEnv
-from sb3_mapf.envs.rendering import Trajectory
 from sb3_mapf.validation.mujoco_world import MujocoDynamics, MujocoWorld
 
 __all__ = ["MujocoMAPFEnv"]
@@ -24,9 +22,10 @@ __all__ = ["MujocoMAPFEnv"]
 class MujocoMAPFEnv(MAPFParallelEnv):
     """The MAPF ParallelEnv simulated by MuJoCo.
 
-    :param dynamics: the robots' dynamics, actuation delay and observation noise
+    :param dynamics: the robots' dynamics (mass, friction, acceleration and speed limits)
     :param env_kwargs: the ``mapf_v0`` arguments (map, team size, speed, radius, ``dt``, ``cell_size``,
-        ...); ``dt`` is the simulated duration of one env step and ``cell_size`` the metres per cell
+        ``max_accel``, ``action_delay``, ``obs_noise``, ...); ``dt`` is the simulated duration of one
+        env step and ``cell_size`` the metres per cell
     """
 
     metadata = {**MAPFParallelEnv.metadata, "name": "mapf_v0_mujoco"}
@@ -43,21 +42,7 @@ class MujocoMAPFEnv(MAPFParallelEnv):
             cell_size=self.cell_size,
             dt=self.dt,
             dynamics=self.dynamics,
-        )
-
-    def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
-        out = super().reset(seed=seed, options=options)
-        self.world.seed_noise(seed)
-        return out
-
-    def trajectory(self) -> Trajectory:
-        """The true MuJoCo positions since the last reset (not the noisy estimates)."""
-        if not hasattr(self.world, "true_history"):
-            raise RuntimeError("mapf_v0_mujoco: no episode yet; call reset()")
-        return Trajectory(
-            self.world.grid_map,
-            np.stack(self.world.true_history),
-            self.world.target_pos.copy(),
-            self.agent_radius,
-            self.goal_tolerance,
+            max_accel=self.max_accel,
+            action_delay=self.action_delay,
+            obs_noise=self.obs_noise,
         )
