@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from pettingzoo.test import parallel_api_test, parallel_seed_test
 
 from sb3_mapf.benchmark.scripted import ExpertPolicy
-from sb3_mapf.config import ConfigError, EnvConfig
+from sb3_mapf.config import ConfigError, EnvConfig, load_config, save_config
 from sb3_mapf.envs import mapf_v0
 from sb3_mapf.envs.dynamics import accel_cells, accel_si
 from sb3_mapf.envs.layout import OBS_LAYOUT
@@ -191,13 +191,22 @@ def test_bad_dynamics_name_the_value_and_what_is_allowed(kwargs, message):
     assert message in str(err.value)
 
 
-def test_config_passes_the_options_and_refuses_bad_ones():
+def test_config_passes_the_options_and_refuses_bad_ones(tmp_path):
     cfg = EnvConfig(max_accel=1.0, action_delay=(0, 1), obs_noise=0.05)
     kwargs = cfg.env_kwargs()
     assert (kwargs["max_accel"], kwargs["action_delay"], kwargs["obs_noise"]) == (1.0, (0, 1), 0.05)
     assert not {"max_accel", "action_delay", "obs_noise"} & set(EnvConfig().env_kwargs())
     env = mapf_v0.parallel_env(**kwargs)
     assert (env.max_accel, env.action_delay, env.obs_noise) == (1.0, (0, 1), 0.05)
+    # a run's config.yaml keeps them
+    saved = tmp_path / "config.yaml"
+    save_config(
+        load_config(None, ["env.max_accel=1.0", "env.action_delay=[0, 1]", "env.obs_noise=0.05"]), saved
+    )
+    assert (
+        load_config(saved).env
+        == load_config(None, ["env.max_accel=1.0", "env.action_delay=[0, 1]", "env.obs_noise=0.05"]).env
+    )
     for bad in (dict(max_accel=0), dict(action_delay=(1, 0)), dict(action_delay=-2), dict(obs_noise=-1)):
         with pytest.raises((ConfigError, ValueError)):
             EnvConfig(**bad)
