@@ -146,8 +146,8 @@ def run(args: argparse.Namespace) -> int:
     print(
         f"{args.engine}: command = direction x {probe.world.speed:.3g} m/s, acceleration limit "
         f"{'none' if math.isinf(robot.max_accel) else f'{robot.max_accel:.4g} m/s^2'}, delay "
-        f"{probe.action_delay} steps, position noise {probe.obs_noise} cells, {dynamics.substeps} substeps "
-        f"of {robot.timestep:.4g} s"
+        f"{delay_text(probe.action_delay)} steps, position noise {probe.obs_noise} cells, "
+        f"{dynamics.substeps} substeps of {robot.timestep:.4g} s"
     )
     pairs = []
     args.out.mkdir(parents=True, exist_ok=True)
@@ -176,3 +176,9 @@ def run(args: argparse.Namespace) -> int:
 def common_png(common: dict) -> dict:
     """The episode arguments of the picture: everything but the per-map loop's."""
     return {k: v for k, v in common.items() if k not in ("maps", "n_agents", "episodes", "seed")}
+
+
+def delay_text(delay: tuple[int, int]) -> str:
+    """``(lo, hi)`` steps as the user wrote it: one number when fixed."""
+    lo, hi = delay
+    return str(lo) if lo == hi else f"{lo}-{hi}"
