@@ -48,6 +48,7 @@ SMOKED = {
 }
 # scripts whose smoke run sits beside the tests of what they measure (named there as "<stem>")
 OWN_SMOKE_TEST = {"env_throughput", "planner_speed", "memory", "critic_update_cost", "teacher_cost"}
+OWN_SMOKE_TEST |= {"dynamics_cost"}  # tests/test_env_dynamics.py
 
 
 def run_script(name: str, *args: str, timeout: float = 120) -> str:

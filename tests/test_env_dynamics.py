@@ -4,7 +4,11 @@ observation noise, and the yield guide that stays collision-free under them."""
 from __future__ import annotations
 
 import math
+import os
 import pickle
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -286,3 +290,19 @@ def test_following_the_yield_guide_under_dynamics_never_collides_on_random_maps(
     )
     infos = run(env, seed)
     assert all(i["collisions"] == 0 for i in infos.values())
+
+
+def test_dynamics_cost_benchmark_smoke():
+    root = Path(__file__).resolve().parents[1]
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(root)}
+    done = subprocess.run(
+        [sys.executable, str(root / "benchmarks" / "dynamics_cost.py"), "--quick"],
+        cwd=root,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr
+    lines = [line for line in done.stdout.splitlines() if "steps/s" in line]
+    assert len(lines) == 4 and "1.00 x the kinematic world" in lines[0]
