@@ -306,3 +306,19 @@ def test_dynamics_cost_benchmark_smoke():
     assert done.returncode == 0, done.stderr
     lines = [line for line in done.stdout.splitlines() if "steps/s" in line]
     assert len(lines) == 4 and "1.00 x the kinematic world" in lines[0]
+
+
+def test_an_env_pickled_before_the_dynamics_existed_still_runs():
+    env = mapf_v0.parallel_env(n_agents=3, map_name="env2", guide="yield")
+    env.reset(seed=1)
+    ref = pickle.loads(pickle.dumps(env))
+    for key in ("max_accel", "action_delay", "obs_noise"):  # what such a pickle lacks
+        del env.__dict__[key]
+    for key in ("max_accel", "action_delay", "obs_noise", "noise_rng", "_futures", "seen_pos", "drive_vel"):
+        del env.world.__dict__[key]
+    for key in ("delays", "queue"):
+        del env.world.__dict__[key]
+    old = pickle.loads(pickle.dumps(env))
+    for _ in range(5):
+        o1, o2 = old.step({a: 1 for a in old.agents})[0], ref.step({a: 1 for a in ref.agents})[0]
+        assert all(np.array_equal(o1[a], o2[a]) for a in o1)

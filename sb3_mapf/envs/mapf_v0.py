@@ -115,7 +115,8 @@ class MAPFParallelEnv(ParallelEnv):
     :param action_delay: actuation delay, steps: an integer >= 0, or ``(lo, hi)`` to draw each
         agent's delay per episode from ``lo ... hi`` with the env's seeded random stream
     :param obs_noise: std (cells) of Gaussian noise on the positions the observations and the guide
-        see; the true positions drive the physics, rewards, infos and pictures
+        see; the true positions drive the physics, the reward's goal and collision terms, infos and
+        pictures (its expert-direction term refers to the guide shown)
     :param render_mode: ``None``, ``"rgb_array"`` or ``"human"``
     """
 
@@ -125,6 +126,10 @@ class MAPFParallelEnv(ParallelEnv):
         "render_fps": 10,
         "is_parallelizable": True,
     }
+    # Robot dynamics (set by __init__); here too for envs pickled before they existed.
+    max_accel: float | None = None
+    action_delay: tuple[int, int] = (0, 0)
+    obs_noise: float = 0.0
 
     def __init__(
         self,
