@@ -154,3 +154,27 @@ def test_the_config_passes_extras_through() -> None:
 def test_the_extras_table_lists_every_extra() -> None:
     table = L.extras_table()
     assert [line.split()[0] for line in table.splitlines()[3:-1]] == list(L.OBS_EXTRAS)
+
+
+def test_extras_with_robot_dynamics_follow_the_seen_positions():
+    # with position noise the extra channels are built from the positions the robot sees, like the
+    # paper's values: the observation is the same as that of a noise-free env placed at those positions
+    kwargs = dict(n_agents=3, map_name="env3", obs_extras=("cost_to_go", "neighbour_motion"))
+    env = mapf_v0.parallel_env(**kwargs, max_accel=1.0, action_delay=(0, 1), obs_noise=0.6)
+    parallel_api_test(env, num_cycles=30)
+    env.reset(seed=3)
+    obs = env.step({a: 0 for a in env.agents})[0]
+    world = env.world
+    assert not np.array_equal(world.seen_pos, world.pos)
+    true_pos = world.pos
+    world.pos = world.seen_pos
+    try:
+        expected = env._extend(np.stack([obs[a][: OBS_LAYOUT.size] for a in env.agents]))
+    finally:
+        world.pos = true_pos
+    got = np.stack([obs[a] for a in env.agents])
+    np.testing.assert_array_equal(got, expected)
+    # 0.6 cells of noise moves some robot to another cell: from the true positions they would differ
+    assert not np.array_equal(
+        got[:, OBS_LAYOUT.size :], env._extend(got[:, : OBS_LAYOUT.size])[:, OBS_LAYOUT.size :]
+    )
