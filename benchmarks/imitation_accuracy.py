@@ -17,7 +17,11 @@ Printed per teacher (and per ``--obs-extras`` setting, each a separate fit):
   wait, whatever they see);
 * success (all robots on target, no collision), robots on target and robots that collided, of the
   final actor, the yield guide and the teacher on the same seeded episodes of the benchmark map
-  ``random-32-32-10`` at each ``--eval-agents``.
+  ``random-32-32-10`` at each ``--eval-agents``; with ``--shield`` also of the actor and the teacher
+  behind the yield rule as a safety shield (their actions passed through
+  :meth:`~sb3_mapf.envs.world.World.yield_actions` as its proposed moves: each robot keeps its own
+  move when the rule allows it, from what its 9x9 window shows, else takes the allowed move of least
+  potential; still decentralized at execution, and collision-free when every robot follows it).
 
 If accuracy is high where the label differs from the guide but success stays low, the actor
 could learn the teacher and something else got in the way; if accuracy there is low even on
@@ -25,7 +29,8 @@ teacher-driven states, the observation does not hold what the labels depend on.
 
     python benchmarks/imitation_accuracy.py                       # pibt and lacam, K = 8..32
     python benchmarks/imitation_accuracy.py --obs-extras none cost_to_go
-    python benchmarks/imitation_accuracy.py --smoke               # a few seconds
+    python benchmarks/imitation_accuracy.py --teachers pibt-local --shield
+    python benchmarks/imitation_accuracy.py --smoke --shield      # a few seconds
 """
 
 from __future__ import annotations
@@ -282,12 +287,19 @@ def accuracy_row(actor: SharedActor, data: Samples) -> dict[str, float]:
     }
 
 
+#: Evaluated methods: "+shield" passes the method's actions through the yield rule.
+METHODS = ("actor", "yield", "teacher", "actor+shield", "teacher+shield")
+
+
 def evaluate(
     method: str, actor: SharedActor | None, teacher: str, n: int, episodes: int, extras, max_steps
 ) -> tuple[float, float, float]:
-    """Success %, robots on target % and robots that collided % of ``method`` ("actor", "yield" or
-    "teacher") on the seeded evaluation episodes (the actor's and the guide's envs have no teacher).
-    Success is the project's: every robot on target before the step limit and no collision."""
+    """Success %, robots on target % and robots that collided % of ``method`` (one of
+    :data:`METHODS`) on the seeded evaluation episodes (the actor's and the guide's envs have no
+    teacher). Success is the project's: every robot on target before the step limit and no collision.
+    A shielded method's actions are the proposals of :meth:`~sb3_mapf.envs.world.World.yield_actions`
+    (the yield rule with the method's moves in place of the guide's expert moves)."""
+    method, shielded = method.removesuffix("+shield"), method.endswith("+shield")
     labeller = Labeller(teacher)
     env_teacher = labeller.env_teacher(teacher) if method == "teacher" else None
     env = make_env(n, EVAL_MAP, env_teacher, extras, max_steps)
@@ -305,6 +317,9 @@ def evaluate(
                 acts = guide_actions(env, obs)
             else:
                 acts = dict(zip(agents, labeller.labels(env, infos)[0].tolist(), strict=True))
+            if shielded:  # every agent is in the episode until its end, in the world's order
+                proposed = np.array([acts[a] for a in env.possible_agents], dtype=np.int64)
+                acts = dict(zip(env.possible_agents, env.world.yield_actions(proposed).tolist(), strict=True))
             obs, _, term, _, infos = env.step(acts)
             terminated = all(term.values())
         collided = [infos[a]["collisions"] > 0 for a in env.possible_agents]
@@ -383,16 +398,19 @@ def run(teacher: str, extras: tuple[str, ...], args: argparse.Namespace, seed: i
         f"{EVAL_MAP}, {args.eval_episodes} episodes from reset seed {EVAL_SEED},"
         f" range {RANGE[0]:g}-{RANGE[1]:g} cells:"
     )
+    methods = METHODS if args.shield else METHODS[:3]
     print(
         f"{'K':>4s} "
-        + " ".join(f"{m + ' success / on target / collided %':>36s}" for m in ("actor", "yield", teacher))
+        + " ".join(
+            f"{m.replace('teacher', teacher) + ' success / on target / collided %':>46s}" for m in methods
+        )
     )
     for n in args.eval_agents:
         cells = []
-        for method in ("actor", "yield", "teacher"):
+        for method in methods:
             success, on, hit = evaluate(method, actor, teacher, n, args.eval_episodes, extras, args.max_steps)
             cells.append(f"{success:5.0f} / {on:5.1f} / {hit:5.1f}")
-        print(f"{n:4d} " + " ".join(f"{c:>36s}" for c in cells), flush=True)
+        print(f"{n:4d} " + " ".join(f"{c:>46s}" for c in cells), flush=True)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -424,6 +442,11 @@ def main(argv: list[str] | None = None) -> None:
     )
     parser.add_argument(
         "--max-steps", type=int, default=None, help="episode step limit (default: the env's auto)"
+    )
+    parser.add_argument(
+        "--shield",
+        action="store_true",
+        help="also evaluate the actor and the teacher behind the yield rule (World.yield_actions)",
     )
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
     parser.add_argument("--smoke", action="store_true", help="a tiny run (seconds) that exercises every path")

@@ -85,7 +85,9 @@ def test_eval_speed_smoke():
 
 
 def test_imitation_accuracy_smoke():
-    out = run_script("imitation_accuracy", "--smoke", "--obs-extras", "none", "cost_to_go,neighbour_motion")
+    out = run_script(
+        "imitation_accuracy", "--smoke", "--shield", "--obs-extras", "none", "cost_to_go,neighbour_motion"
+    )
     cell = rf"{NUMBER} / +{NUMBER} / +{NUMBER}"
     for teacher in ("pibt", "lacam", "pibt-local"):
         for extras, size in (("none", 279), ("cost_to_go,neighbour_motion", 441)):
@@ -96,7 +98,11 @@ def test_imitation_accuracy_smoke():
             rounds = re.findall(rf"^ +(\d) (teacher|actor) +(\d+) +{NUMBER} \|(.*)$", block, re.M)
             assert [(r[0], r[1]) for r in rounds] == [("0", "teacher"), ("1", "actor")], block
             assert int(rounds[1][2]) > int(rounds[0][2]) > 0  # the data set grows
-            assert re.search(rf"^ +4 +{cell} +{cell} +{cell}$", block, re.M), block
+            # actor, yield, teacher, then the actor and the teacher behind the shield: no collision there
+            row = re.search(rf"^ +4 +{cell} +{cell} +{cell} +({cell}) +({cell})$", block, re.M)
+            assert row, block
+            for shielded in row.groups():
+                assert float(shielded.split("/")[2]) == 0.0, row.group(0)
             assert "actor after this round" in block
 
 
