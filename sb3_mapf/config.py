@@ -157,6 +157,9 @@ class EnvConfig(_Strict):
     # Optional observation channels after the paper's 279 values (sb3_mapf.envs.layout.OBS_EXTRAS):
     # cost_to_go, neighbour_motion. Empty: the paper's observation.
     obs_extras: list[Literal["cost_to_go", "neighbour_motion"]] = Field(default_factory=list)
+    # A safety shield (sb3_mapf.envs.mapf_v0 SHIELDS): "yield" executes the actions made safe by
+    # the yield rule (decentralized, so evaluation keeps it); info["executed_action"]. Null: none.
+    shield: Literal["yield"] | None = None
     reward: RewardConfig = Field(default_factory=RewardConfig)
 
     @field_validator("start_target_range")
@@ -188,6 +191,8 @@ class EnvConfig(_Strict):
             kwargs["teacher"] = self.teacher
         if self.obs_extras:
             kwargs["obs_extras"] = tuple(self.obs_extras)
+        if self.shield is not None:
+            kwargs["shield"] = self.shield
         kwargs["reward_weights"] = RewardWeights(**self.reward.model_dump())
         kwargs.update(replace)
         return kwargs

@@ -31,6 +31,8 @@ from sb3_mapf.envs.world import World
 
 #: Values of the ``guide`` argument (what the observation's expert one-hot shows).
 GUIDES = ("astar", "yield")
+#: Safety shields understood by ``mapf_v0(shield=...)``.
+SHIELDS = ("yield",)
 #: Reset options understood by ``reset(options=...)``.
 RESET_OPTIONS = ("map_name", "start_target_range", "scenario", "scenario_offset")
 #: ``max_steps="auto"``: the step limit is ``max(AUTO_MIN_STEPS, ceil(AUTO_STEPS_PER_PATH * L / max_speed))``
@@ -114,6 +116,12 @@ class MAPFParallelEnv(ParallelEnv):
         :data:`~sb3_mapf.envs.layout.OBS_EXTRAS` (``"cost_to_go"``, ``"neighbour_motion"``, see
         :mod:`sb3_mapf.envs.observation_extras`); ``env.obs_layout`` names their slices. ``()``
         (default): the paper's observation
+    :param shield: ``"yield"``: the env executes the given actions made safe by the yield rule
+        (:meth:`~sb3_mapf.envs.world.World.yield_actions` with them as the proposed moves: an agent
+        keeps its action when the rule, from what its 9x9 window shows, allows it, else takes the
+        allowed move of least potential), so no collision happens, still decentralized; the executed
+        action of each agent is ``infos[agent]["executed_action"]`` (an int) after every step, and
+        the reward is that of the executed action. ``None`` (default): the actions as given
     :param render_mode: ``None``, ``"rgb_array"`` or ``"human"``
     """
 
@@ -142,6 +150,7 @@ class MAPFParallelEnv(ParallelEnv):
         guide: str = "astar",
         teacher: str | None = None,
         obs_extras: Sequence[str] = (),
+        shield: str | None = None,
         render_mode: str | None = None,
     ) -> None:
         if isinstance(n_agents, bool) or not isinstance(n_agents, (int, np.integer)):
@@ -181,6 +190,9 @@ class MAPFParallelEnv(ParallelEnv):
         if guide not in GUIDES:
             raise ValueError(f"guide must be one of {list(GUIDES)}, got {guide!r}")
         self.guide = guide
+        if shield is not None and shield not in SHIELDS:
+            raise ValueError(f"shield must be None or one of {list(SHIELDS)}, got {shield!r}")
+        self.shield = shield
         self.teacher = teacher
         self._teacher = None
         if teacher is not None:
@@ -442,6 +454,8 @@ class MAPFParallelEnv(ParallelEnv):
             raise RuntimeError("mapf_v0: the episode is over (or reset() was never called); call reset()")
         acts = self._parse_actions(actions)
         world = self.world
+        if self.shield is not None:  # from the state before the move, as the agents saw it
+            acts = world.yield_actions(acts)
         on_before = world.on_target
         expert_before = self._expert
         world.step(acts)
@@ -496,6 +510,9 @@ class MAPFParallelEnv(ParallelEnv):
         term_d = dict.fromkeys(agents, terminated)
         trunc_d = dict.fromkeys(agents, truncated)
         infos = self._infos(term_rows)
+        if self.shield is not None:
+            for a, executed in zip(self.possible_agents, acts.tolist(), strict=True):
+                infos[a]["executed_action"] = executed
         if self._teacher is not None:
             self._label(infos)
         if terminated or truncated:
@@ -557,6 +574,7 @@ __all__ = [
     "AUTO_MIN_STEPS",
     "AUTO_STEPS_PER_PATH",
     "GUIDES",
+    "SHIELDS",
     "MAPFParallelEnv",
     "auto_max_steps",
     "parallel_env",
