@@ -164,6 +164,9 @@ class EnvConfig(_Strict):
     max_accel: float | None = Field(None, gt=0)
     action_delay: Annotated[int, Field(ge=0)] | tuple[int, int] = 0
     obs_noise: float = Field(0.0, ge=0, allow_inf_nan=False)
+    # A safety shield (sb3_mapf.envs.mapf_v0 SHIELDS): "yield" executes the actions made safe by
+    # the yield rule (decentralized, so evaluation keeps it); info["executed_action"]. Null: none.
+    shield: Literal["yield"] | None = None
     reward: RewardConfig = Field(default_factory=RewardConfig)
 
     @field_validator("action_delay")
@@ -208,6 +211,8 @@ class EnvConfig(_Strict):
             kwargs["teacher"] = self.teacher
         if self.obs_extras:
             kwargs["obs_extras"] = tuple(self.obs_extras)
+        if self.shield is not None:
+            kwargs["shield"] = self.shield
         kwargs["reward_weights"] = RewardWeights(**self.reward.model_dump())
         kwargs.update(replace)
         return kwargs
