@@ -238,8 +238,13 @@ def algorithm_names() -> tuple[str, ...]:
 
 
 def policy_names() -> tuple[str, ...]:
-    """The values of ``algo.policy``: the policy aliases the config-trained methods use."""
-    return tuple(dict.fromkeys(m.policy for m in _config_trained()))
+    """The values of ``algo.policy``: the policy aliases of the algorithms that train from the config
+    (``MlpPolicy``, ``IndependentPolicy``, ``KNearestPolicy``, ...), the methods' own first."""
+    trained = _config_trained()
+    names = [m.policy for m in trained]
+    for method in trained:  # the classes' aliases are the one list of what they accept
+        names.extend(method.algorithm_class().policy_aliases)
+    return tuple(dict.fromkeys(names))
 
 
 def algorithm_class(name: str) -> type:

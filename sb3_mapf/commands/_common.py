@@ -33,7 +33,11 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
     """The positional ``model``, ``--algo`` with the choices the method registry allows, and the config
     options (a model is evaluated with its run's config unless ``--config`` says otherwise)."""
     policies = methods.method_names(methods.POLICY_KINDS)
-    parser.add_argument("model", help=f"model .zip, run directory, or a policy method: {', '.join(policies)}")
+    parser.add_argument(
+        "model",
+        help=f"model .zip, run directory, a shipped model ({shipped_models_help()}), or a policy method: "
+        f"{', '.join(policies)}",
+    )
     parser.add_argument(
         "--algo",
         choices=methods.method_names(["learned"]),
@@ -113,15 +117,40 @@ def config_from_args(args: argparse.Namespace) -> ExperimentConfig:
     return load_config(args.config, args.overrides)
 
 
-def config_for_model(args: argparse.Namespace) -> ExperimentConfig:
-    """``--config`` if given, else the ``config.yaml`` of the model's run directory, else the defaults.
+def shipped_models_help() -> str:
+    """``pretrained:NAME`` choices for help texts (:mod:`sb3_mapf.models`)."""
+    from sb3_mapf import models
 
-    Evaluating a model with its own env settings (max_steps, reward weights, ...) is the safe default.
+    return ", ".join(models.PREFIX + name for name in models.names())
+
+
+def model_config_file(spec: str) -> Path | None:
+    """The config a model was trained with: the shipped model's for ``pretrained:NAME``, else the
+    ``config.yaml`` of the model's run directory; ``None`` for a policy method or when there is none
+    (an unknown ``pretrained:NAME`` included: loading it reports the names there are).
     """
-    if args.config is None and args.model not in methods.method_names(methods.POLICY_KINDS):
-        model = Path(args.model)
-        resolved = (model if model.is_dir() else model.parent) / "config.yaml"
-        if resolved.is_file():
+    from sb3_mapf import models
+
+    if models.is_pretrained(spec):
+        name = spec[len(models.PREFIX) :]
+        return models.config_path(name) if name in models.names() else None
+    if spec in methods.method_names(methods.POLICY_KINDS):
+        return None
+    model = Path(spec)
+    resolved = (model if model.is_dir() else model.parent) / "config.yaml"
+    return resolved if resolved.is_file() else None
+
+
+def config_for_model(args: argparse.Namespace) -> ExperimentConfig:
+    """``--config`` if given, else the config the model was trained with (:func:`model_config_file`),
+    else the defaults.
+
+    Evaluating a model with its own env settings (max_steps, reward weights, guide, ...) is the safe
+    default.
+    """
+    if args.config is None:
+        resolved = model_config_file(args.model)
+        if resolved is not None:
             return load_config(resolved, args.overrides)
     return config_from_args(args)
 
@@ -142,17 +171,25 @@ def fail(message: str, code: int = 2) -> int:
 
 def load_policy(spec: str, seed: int = 0, algo: str | None = None, **load_kwargs: Any) -> tuple[Any, str]:
     """A policy from the command line: a scripted or planner method by name, or a model file
-    (``.zip``) / run directory loaded through :func:`sb3_mapf.training.model_io.load_model`.
+    (``.zip``) / run directory / shipped model (``pretrained:NAME``) loaded through
+    :func:`sb3_mapf.training.model_io.load_model`.
 
     The algorithm class of a model comes from ``algo`` (a learned method's name), else from the run's
-    ``config.yaml`` beside the model, else MADDPG.
+    ``config.yaml`` beside the model (the registry's for a shipped model), else MADDPG.
 
     :param load_kwargs: passed on to the loader
     :return: the policy (or model) and a label for tables
     """
+    from sb3_mapf import models
+
     policies = methods.method_names(methods.POLICY_KINDS)
     if spec in policies:
         return methods.get_method(spec).make_policy(seed), spec
+    if models.is_pretrained(spec):
+        from sb3_mapf.training.model_io import load_model
+
+        cls = methods.algorithm_class(algo) if algo is not None else None
+        return load_model(spec, algo=cls, **load_kwargs), spec
     path = Path(spec)
     if path.is_dir():
         path = path / "model.zip"
@@ -160,7 +197,8 @@ def load_policy(spec: str, seed: int = 0, algo: str | None = None, **load_kwargs
         path = path.with_suffix(".zip")
     if not path.is_file():
         raise FileNotFoundError(
-            f"model {spec!r} not found; give a .zip, a run directory, or one of {', '.join(policies)}"
+            f"model {spec!r} not found; give a .zip, a run directory, a shipped model "
+            f"({shipped_models_help()}) or one of {', '.join(policies)}"
         )
     from sb3_mapf.training.model_io import load_model
 

@@ -86,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
     elif Path(args.model).is_file():
         out_dir = Path(args.model).parent
     else:
-        out_dir = Path("runs") / f"eval_{label}"
+        out_dir = Path("runs") / f"eval_{label.replace(':', '-')}"  # pretrained:NAME: no ':' in paths
     for kind, path in result.write(out_dir, stem=free_stem(out_dir, "eval")).items():
         print(f"{kind}: {path}")
     return 0

@@ -14,6 +14,8 @@ from sb3_mapf.commands._common import (
     eval_selection,
     fail,
     load_policy,
+    model_config_file,
+    shipped_models_help,
 )
 from sb3_mapf.config import ConfigError
 
@@ -30,7 +32,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "models",
         nargs="+",
         metavar="MODEL",
-        help=f"model .zip, run directory, or a policy: {', '.join(policies)}",
+        help=f"model .zip, run directory, a shipped model ({shipped_models_help()}), or a policy: "
+        f"{', '.join(policies)}",
     )
     parser.add_argument("--engine", default="mujoco", help="physics engine (allowed: mujoco)")
     add_eval_selection_arguments(parser)
@@ -69,9 +72,8 @@ def _config(args: argparse.Namespace):
 
     if args.config is None:
         for spec in args.models:
-            path = Path(spec)
-            run_config = (path if path.is_dir() else path.parent) / "config.yaml"
-            if spec not in methods.method_names(methods.POLICY_KINDS) and run_config.is_file():
+            run_config = model_config_file(spec)
+            if run_config is not None:
                 return load_config(run_config, args.overrides)
     return load_config(args.config, args.overrides)
 

@@ -6,6 +6,9 @@ cause. :func:`load_model` checks the file first (a readable zip, intact members,
 model has) and, given an env, that the model was trained for the env's observation and action
 spaces, and raises :class:`ModelFileError` naming the file and what is wrong.
 
+``pretrained:NAME`` in place of a path is a model shipped in the package (:mod:`sb3_mapf.models`),
+whose SHA-256 is checked first; :func:`resolve_model_path` is that lookup for callers that need the path.
+
 Nothing here unpickles unless the caller passes ``trust_pickle=True``: the pickled entries of the
 zip's ``data`` are rebuilt from the plain description the project's ``save`` writes beside them
 (:mod:`sb3_mapf.maddpg.model_file`); a file without one raises :class:`PickleRequiredError`.
@@ -29,10 +32,21 @@ from sb3_mapf.maddpg.model_file import (
     read_plain_member,
 )
 
-__all__ = ["ModelFileError", "PickleRequiredError", "check_model_file", "load_model"]
+__all__ = ["ModelFileError", "PickleRequiredError", "check_model_file", "load_model", "resolve_model_path"]
 
 #: Members every SB3 model zip has.
 REQUIRED_MEMBERS = ("data", "policy.pth")
+
+
+def resolve_model_path(path: str | Path) -> Path:
+    """``path`` as a ``Path``; ``"pretrained:NAME"`` becomes the shipped file, after its SHA-256 check.
+
+    :raises UnknownModelError: (a ValueError) no shipped model of that name; the message lists them
+    :raises ModelFileError: the shipped file fails its SHA-256 check
+    """
+    from sb3_mapf import models
+
+    return models.resolve(path) if models.is_pretrained(path) else Path(path)
 
 
 def check_model_file(path: str | Path, trust_pickle: bool = False) -> dict[str, Any]:
@@ -46,7 +60,7 @@ def check_model_file(path: str | Path, trust_pickle: bool = False) -> dict[str, 
         match (corrupted), missing members, data that cannot be read, a model of another library
     :raises PickleRequiredError: (a ModelFileError) the data can only be read by unpickling
     """
-    path = Path(path)
+    path = resolve_model_path(path)
     if not path.is_file():
         raise FileNotFoundError(f"model file {str(path)!r} does not exist")
     if not zipfile.is_zipfile(path):
@@ -100,7 +114,8 @@ def load_model(
 ) -> BaseAlgorithm:
     """Load a MADDPG/MATD3 model after checking the file (and, with ``env``, that it fits the env).
 
-    :param path: the ``.zip`` written by ``model.save``
+    :param path: the ``.zip`` written by ``model.save``, or ``"pretrained:NAME"`` for a model shipped in
+        the package (:mod:`sb3_mapf.models`; its algorithm is the registry's unless ``algo`` says otherwise)
     :param env: optional vec env to attach (spaces and team size are checked)
     :param algo: ``"maddpg"``, ``"matd3"`` or a class; default: the class the file names, else MADDPG (a
         MATD3 file loads with its own hyperparameters either way, as MADDPG is MATD3 configured)
@@ -108,12 +123,16 @@ def load_model(
     :param trust_pickle: allow unpickling what the file does not describe as plain data (files of older
         versions; unpickling can run arbitrary code, so only for files you trust)
     :raises FileNotFoundError: no such file
-    :raises ModelFileError: a damaged file, not a model, or a model for other spaces
+    :raises UnknownModelError: (a ValueError) ``pretrained:NAME`` with an unknown name, listing the names
+    :raises ModelFileError: a damaged file (or a shipped one failing its SHA-256), not a model, or a
+        model for other spaces
     :raises PickleRequiredError: (a ModelFileError) the file needs unpickling and ``trust_pickle`` is off
     """
-    from sb3_mapf import MADDPG, methods
+    from sb3_mapf import MADDPG, methods, models
 
-    path = Path(path)
+    if algo is None and models.is_pretrained(path):
+        algo = models.get(str(path)[len(models.PREFIX) :]).algo
+    path = resolve_model_path(path)
     data = check_model_file(path, trust_pickle=trust_pickle)
     names = methods.algorithm_names()  # the registry's algorithms (maddpg, matd3)
     if algo is None:
