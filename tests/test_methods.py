@@ -99,7 +99,7 @@ def test_every_method_named_in_the_configs_resolves(path):
 
 def test_derived_values():
     assert methods.algorithm_names() == ("maddpg", "matd3")
-    assert set(methods.policy_names()) == {"MlpPolicy", "IndependentPolicy"}
+    assert set(methods.policy_names()) == {"MlpPolicy", "IndependentPolicy", "KNearestPolicy"}
     assert methods.method_names(methods.POLICY_KINDS) == ("astar", "yield", "random", "pibt", "lacam", "orca")
     assert _algo_choices("evaluate") == ("ppo", "dqn", "ddpg", "td3", "maddpg", "maddpg_gumbel", "matd3")
     assert _algo_choices("render") == _algo_choices("evaluate")
@@ -160,7 +160,8 @@ def test_bad_names_are_clear_errors(capsys):
     with pytest.raises(ConfigError) as err:
         load_config(overrides=["algo.policy=CnnPolicy", "benchmark.methods=[astar, sac]"])
     message = str(err.value)
-    assert "algo.policy = 'CnnPolicy': Input should be 'IndependentPolicy' or 'MlpPolicy'" in message
+    allowed = "'IndependentPolicy', 'MlpPolicy' or 'KNearestPolicy'"
+    assert f"algo.policy = 'CnnPolicy': Input should be {allowed}" in message
     assert "benchmark.methods.1 = 'sac': Input should be 'astar', 'yield', 'random', 'ppo'" in message
     with pytest.raises(
         ConfigError, match=r"\['astar'\] take no arguments; method_kwargs is for learned methods"

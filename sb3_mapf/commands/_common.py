@@ -197,8 +197,8 @@ def load_policy(spec: str, seed: int = 0, algo: str | None = None, **load_kwargs
         path = path.with_suffix(".zip")
     if not path.is_file():
         raise FileNotFoundError(
-            f"model {spec!r} not found; give a .zip, a run directory, a shipped model "
-            f"({shipped_models_help()}) or one of {', '.join(policies)}"
+            f"model {spec!r} not found; give a .zip, a run directory, or one of {', '.join(policies)}, "
+            f"or a shipped model: {shipped_models_help()}"
         )
     from sb3_mapf.training.model_io import load_model
 
