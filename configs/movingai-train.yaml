@@ -57,7 +57,14 @@ curriculum:
     - {map_name: warehouse-32-32-4-s1, episodes: 40, range_begin: [4, 16], range_end: [4, 24]}
     - {map_name: random-32-32-10-s2, episodes: 40, range_begin: [4, 24], range_end: [4, 40]}
     - {map_name: random-32-32-20-s3, episodes: 40, range_begin: [4, 40], range_end: [4, 40]}
+# not run after training (eval.enabled false); the defaults of `sb3-mapf evaluate pretrained:movingai`:
+# the first K agents of the benchmark scenario, then seeded random instances, as configs/movingai.yaml
 eval:
   enabled: false
+  maps: [random-32-32-10]
+  scenarios: {random-32-32-10: random-32-32-10-random-1}
+  agents: [8, 16, 32]
+  episodes: 30
+  seed: 20000
 render:
   enabled: false

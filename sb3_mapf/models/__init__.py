@@ -96,7 +96,7 @@ MODELS: dict[str, PretrainedModel] = {
                 "critic; its observation needs env guide='yield'. It reproduces the yield guide "
                 "(docs/PRETRAINED.md has its figures): it is no better than the guide."
             ),
-            sha256="97c8cfbd7cfd69eeaaa91deb9293776f17bddbd66777549f866bfc2d615fd8ec",
+            sha256="f412bf8f20233e822e53147960acef5365c5fd1391a094d6c6c92b6ff523f658",
         ),
     )
 }

@@ -115,18 +115,17 @@ curriculum:
 eval:
   enabled: false
   maps:
-  - env1
-  - env2
-  - env3
-  - env4
-  - env5
+  - random-32-32-10
   agents:
-  - 3
-  episodes: 100
-  seed: 12345
+  - 8
+  - 16
+  - 32
+  episodes: 30
+  seed: 20000
   start_target_range: null
   deterministic: true
-  scenarios: {}
+  scenarios:
+    random-32-32-10: random-32-32-10-random-1
 render:
   enabled: false
   map_name: env1
