@@ -127,6 +127,9 @@ def test_cli_evaluates_the_shipped_model(tmp_path, capsys):
     data = json.loads((out / "eval.json").read_text())
     assert [(m["map_name"], m["n_agents"]) for m in data["metrics"]] == [("random-32-32-10", 8)]
     assert len(data["episodes"]) == 2
+    png = tmp_path / "episode.png"
+    assert main(["render", "pretrained:movingai", "--map", "env3", "--agents", "4", "--out", str(png)]) == 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_the_training_config_never_saw_the_evaluation_maps():

@@ -164,6 +164,12 @@ def add_trust_pickle_argument(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def file_stem(label: str) -> str:
+    """``label`` as part of a file name (``pretrained:movingai`` -> ``pretrained-movingai``: no ':' in
+    paths, which Windows refuses)."""
+    return label.replace(":", "-")
+
+
 def fail(message: str, code: int = 2) -> int:
     print(f"sb3-mapf: error: {message}", file=sys.stderr)
     return code

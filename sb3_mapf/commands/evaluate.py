@@ -13,6 +13,7 @@ from sb3_mapf.commands._common import (
     config_for_model,
     eval_selection,
     fail,
+    file_stem,
     load_policy,
     scenarios_from_args,
 )
@@ -86,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
     elif Path(args.model).is_file():
         out_dir = Path(args.model).parent
     else:
-        out_dir = Path("runs") / f"eval_{label.replace(':', '-')}"  # pretrained:NAME: no ':' in paths
+        out_dir = Path("runs") / f"eval_{file_stem(label)}"
     for kind, path in result.write(out_dir, stem=free_stem(out_dir, "eval")).items():
         print(f"{kind}: {path}")
     return 0

@@ -13,6 +13,7 @@ from sb3_mapf.commands._common import (
     add_trust_pickle_argument,
     eval_selection,
     fail,
+    file_stem,
     load_policy,
     model_config_file,
     shipped_models_help,
@@ -143,13 +144,13 @@ def run(args: argparse.Namespace) -> int:
             # a fresh policy for the second engine: planners keep state between calls
             policy, _ = load_policy(spec, seed=seed, algo=args.algo, trust_pickle=args.trust_pickle)
             other = evaluate_engine(policy, args.engine, method=label, **common)
-            png = args.out / f"validate_{label}_{args.engine}.png"
+            png = args.out / f"validate_{file_stem(label)}_{args.engine}.png"
             save_episode_png(policy, args.engine, maps[0], agents[0], seed, png, **common_png(common))
         except ValueError as exc:  # a map or team size the env cannot use: it says which
             return fail(str(exc))
         pairs.append((train, other))
         for kind, result in (("train", train), (args.engine, other)):
-            for name, path in result.write(args.out, stem=f"validate_{label}_{kind}").items():
+            for name, path in result.write(args.out, stem=f"validate_{file_stem(label)}_{kind}").items():
                 print(f"{label} {kind} {name}: {path}")
         print(f"{label} trajectory: {png}")
     table = comparison_markdown(pairs, args.engine)
