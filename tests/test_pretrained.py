@@ -174,3 +174,17 @@ def test_ship_writes_a_smaller_copy_that_acts_the_same(tmp_path):
             assert t.data_ptr() != p.data_ptr()  # loaded as separate tensors: training it further works
             assert bool((t == p).all())
     assert all(not opt.state for opt in (copy.actor.optimizer, copy.critic.optimizer))
+
+
+def test_the_models_command(tmp_path, capsys):
+    from sb3_mapf.models.__main__ import main as models_main
+
+    assert models_main(["list"]) == 0
+    listed = capsys.readouterr().out
+    assert "pretrained:movingai" in listed and models.get("movingai").command in listed
+    assert models_main(["check"]) == 0
+    assert "pretrained:movingai" in capsys.readouterr().out
+    assert models_main(["ship", str(tmp_path), "movingai", "--out-dir", str(tmp_path / "o")]) == 2
+    assert f"{tmp_path / 'model.zip'} does not exist" in capsys.readouterr().err
+    assert models_main(["ship", str(tmp_path), "nope"]) == 2
+    assert "available: pretrained:movingai" in capsys.readouterr().err
