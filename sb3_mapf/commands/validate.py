@@ -13,7 +13,10 @@ from sb3_mapf.commands._common import (
     add_trust_pickle_argument,
     eval_selection,
     fail,
+    file_stem,
     load_policy,
+    model_config_file,
+    shipped_models_help,
 )
 from sb3_mapf.config import ConfigError
 
@@ -30,7 +33,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "models",
         nargs="+",
         metavar="MODEL",
-        help=f"model .zip, run directory, or a policy: {', '.join(policies)}",
+        help=f"model .zip, run directory, a shipped model ({shipped_models_help()}), or a policy: "
+        f"{', '.join(policies)}",
     )
     parser.add_argument("--engine", default="mujoco", help="physics engine (allowed: mujoco)")
     add_eval_selection_arguments(parser)
@@ -79,9 +83,8 @@ def _config(args: argparse.Namespace):
 
     if args.config is None:
         for spec in args.models:
-            path = Path(spec)
-            run_config = (path if path.is_dir() else path.parent) / "config.yaml"
-            if spec not in methods.method_names(methods.POLICY_KINDS) and run_config.is_file():
+            run_config = model_config_file(spec)
+            if run_config is not None:
                 return load_config(run_config, args.overrides)
     return load_config(args.config, args.overrides)
 
@@ -157,13 +160,13 @@ def run(args: argparse.Namespace) -> int:
             # a fresh policy for the second engine: planners keep state between calls
             policy, _ = load_policy(spec, seed=seed, algo=args.algo, trust_pickle=args.trust_pickle)
             other = evaluate_engine(policy, args.engine, method=label, **common)
-            png = args.out / f"validate_{label}_{args.engine}.png"
+            png = args.out / f"validate_{file_stem(label)}_{args.engine}.png"
             save_episode_png(policy, args.engine, maps[0], agents[0], seed, png, **common_png(common))
         except ValueError as exc:  # a map or team size the env cannot use: it says which
             return fail(str(exc))
         pairs.append((train, other))
         for kind, result in (("train", train), (args.engine, other)):
-            for name, path in result.write(args.out, stem=f"validate_{label}_{kind}").items():
+            for name, path in result.write(args.out, stem=f"validate_{file_stem(label)}_{kind}").items():
                 print(f"{label} {kind} {name}: {path}")
         print(f"{label} trajectory: {png}")
     table = comparison_markdown(pairs, args.engine)
