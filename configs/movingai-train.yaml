@@ -2,7 +2,8 @@
 # yield-guided recipe of configs/recipe.yaml scaled to the field's setting of configs/movingai.yaml,
 # teams of 8 on 32 x 32 maps.
 #
-#   python -m sb3_mapf.models build movingai        # trains with this file, then writes the model
+#   sb3-mapf train --config configs/movingai-train.yaml --run-dir runs/movingai-train
+#   python -m sb3_mapf.models ship runs/movingai-train movingai   # the inference copy, registry entry
 #
 # Only generated maps, seeds 1-3 of each family (sb3_mapf.envs.maps.MAP_FAMILIES): never the
 # evaluation maps of configs/movingai.yaml (the shipped random-32-32-10 / -20 / empty-32-32 files,
@@ -12,7 +13,7 @@
 # What keeps the file small: actor [128, 128]; the k-nearest central critic (KNearestPolicy, each
 # agent's critic sees itself and its 4 nearest agents within 8 cells, docs/CRITIC.md) with [64, 64],
 # whose input does not grow with the team; the shipped copy drops the optimizer state and stores
-# the target networks once (sb3_mapf.models.build).
+# the target networks once (sb3_mapf.models.shipping).
 name: movingai-train
 env:
   n_agents: 8

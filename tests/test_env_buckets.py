@@ -25,16 +25,17 @@ from sb3_mapf.envs.world import YIELD_BACKOFF, YIELD_BACKOFF_RANGE, World
 class ReferenceWorld(World):
     """A world whose physics and yield guide are the all-pairs reference kernels."""
 
-    def step(self, actions: np.ndarray) -> None:
+    def _physics(self, actions: np.ndarray, moves: np.ndarray) -> None:
+        # World.step keeps its bookkeeping (executed actions, seen positions); only the kernel differs
         n = self.n_agents
         new, vel = np.empty((n, 2)), np.empty((n, 2))
         wall_hit, agent_hit, on_target = (np.empty(n, dtype=bool) for _ in range(3))
         t = self.tables
         ref.physics_step(
-            self.pos, actions, self.moves, t.padded, t.pad, self.radius, self.target_cells,
+            self.pos, actions, moves, t.padded, t.pad, self.radius, self.target_cells,
             self.goal_tolerance, new, vel, wall_hit, agent_hit, on_target,
         )  # fmt: skip
-        self.pos, self.vel, self.last_action = new, vel, actions
+        self.pos, self.vel = new, vel
         self.wall_hit, self.agent_hit, self.on_target = wall_hit, agent_hit, on_target
 
     def yield_actions(self, expert, backoff=YIELD_BACKOFF, backoff_range=YIELD_BACKOFF_RANGE):

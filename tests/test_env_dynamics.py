@@ -314,7 +314,7 @@ def test_an_env_pickled_before_the_dynamics_existed_still_runs():
     ref = pickle.loads(pickle.dumps(env))
     for key in ("max_accel", "action_delay", "obs_noise"):  # what such a pickle lacks
         del env.__dict__[key]
-    for key in ("max_accel", "action_delay", "obs_noise", "noise_rng", "_futures", "seen_pos", "drive_vel"):
+    for key in ("max_accel", "action_delay", "obs_noise", "noise_rng", "_futures", "_seen_pos", "drive_vel"):
         del env.world.__dict__[key]
     for key in ("delays", "queue"):
         del env.world.__dict__[key]

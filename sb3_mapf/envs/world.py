@@ -256,7 +256,7 @@ class World:
         d.setdefault("obs_noise", 0.0)
         d.setdefault("noise_rng", np.random.default_rng(0))
         d.setdefault("_futures", None)
-        if "pos" in d and "seen_pos" not in d:
+        if "pos" in d and "_seen_pos" not in d:
             n = self.n_agents
             self.seen_pos = self.pos
             self.drive_vel = np.zeros((n, 2))
@@ -292,6 +292,17 @@ class World:
         line[self._arange, self.delays] = actions
         self.queue = line[:, 1:].copy()
         return line[:, 0].copy()
+
+    @property
+    def seen_pos(self) -> np.ndarray:
+        """``(N, 2)`` the positions observations and the guide see: :attr:`pos` itself without
+        ``obs_noise`` (so code that sets ``pos`` moves what is seen too), else the last
+        :meth:`perceive` result."""
+        return self.pos if self.obs_noise == 0.0 else self._seen_pos
+
+    @seen_pos.setter
+    def seen_pos(self, value: np.ndarray) -> None:
+        self._seen_pos = value
 
     def perceive(self) -> np.ndarray:
         """The positions observations and the guide see: :attr:`pos` itself without noise, else ``pos``
