@@ -139,9 +139,11 @@ def test_the_training_config_never_saw_the_evaluation_maps():
     stages = [s.map_name for s in trained.curriculum.stages] + [trained.env.map_name]
     assert all(re.fullmatch(r"[a-z]+-\d+-\d+-\d+-s[1-9]\d*", name) for name in stages), stages
     assert not set(stages) & set(benchmark.eval.maps)
-    # the shipped config is the one in configs/ that the registry's command names, as the run resolved it
+    # the shipped config is the one in configs/ that the registry's command names, as the run resolved
+    # it; what does not shape training (evaluation, picture, the benchmark's method list) may differ
     source = load_config(ROOT / "configs" / "movingai-train.yaml")
-    assert source.model_dump(exclude={"eval", "render"}) == trained.model_dump(exclude={"eval", "render"})
+    after_training = {"eval", "render", "benchmark"}
+    assert source.model_dump(exclude=after_training) == trained.model_dump(exclude=after_training)
 
 
 def test_docs_quote_the_registry():
