@@ -124,8 +124,10 @@ def main() -> None:
         print(json.dumps(run_case(spec, n, resets, args.maps_dir)))
         return
     names = args.cases if args.cases else list(table)
-    print(f"{'case':12} {'map':16} {'free':>7} {'K':>5} {'resets':>6} {'map s':>6} {'env s':>6} "
-          f"{'reset s':>7} {'RSS MB':>7} {'peak MB':>7}  target | before")
+    print(
+        f"{'case':12} {'map':16} {'free':>7} {'K':>5} {'resets':>6} {'map s':>6} {'env s':>6} "
+        f"{'reset s':>7} {'RSS MB':>7} {'peak MB':>7}  target | before"
+    )
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     for name in names:
         spec, n, resets, target, old = {**CASES, **QUICK}[name]
@@ -138,8 +140,10 @@ def main() -> None:
             continue
         r = json.loads(proc.stdout.strip().splitlines()[-1])
         rss = f"{r['rss']:7.0f}" if resets == 1 else f"{r['rss_first']:.0f}->{r['rss']:.0f}"
-        print(f"{name:12} {spec:16} {r['free']:7d} {n:5d} {resets:6d} {r['map_s']:6.2f} {r['env_s']:6.2f} "
-              f"{r['reset_s']:7.2f} {rss:>7} {r['peak']:7.0f}  {target} | {old}")
+        print(
+            f"{name:12} {spec:16} {r['free']:7d} {n:5d} {resets:6d} {r['map_s']:6.2f} {r['env_s']:6.2f} "
+            f"{r['reset_s']:7.2f} {rss:>7} {r['peak']:7.0f}  {target} | {old}"
+        )
     print(f"numpy {np.__version__}, one process per case, OMP_NUM_THREADS=1")
 
 

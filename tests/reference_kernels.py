@@ -30,6 +30,7 @@ def potential_one(i, x, y, field_nbr, offsets):
                 phi = v
     return phi
 
+
 EPS = 1e-9
 SQRT2 = math.sqrt(2.0)
 _PERSONAL = 36

@@ -88,6 +88,8 @@ def test_map_file_that_is_not_text(tmp_path):
 # --------------------------------------------------------------------------- configs
 
 SECTIONS = {name: field.annotation for name, field in ExperimentConfig.model_fields.items()}
+
+
 def _numeric_text(text: str) -> bool:
     # PyYAML reads `1e-3` as the string "1e-3" (YAML 1.1 wants a dot), so numeric strings are numbers
     # to the config on purpose; only non-numeric text is a wrong value.

@@ -134,9 +134,7 @@ def _reference_components(blocked: np.ndarray) -> np.ndarray:
 
 
 @settings(max_examples=100, deadline=None)
-@given(
-    h=st.integers(1, 15), w=st.integers(1, 15), density=st.floats(0.0, 0.9), seed=st.integers(0, 2**31)
-)
+@given(h=st.integers(1, 15), w=st.integers(1, 15), density=st.floats(0.0, 0.9), seed=st.integers(0, 2**31))
 def test_components_equal_the_reference_bfs(h, w, density, seed):
     blocked = np.random.default_rng(seed).random((h, w)) < density
     assert np.array_equal(GridMap(blocked).components(), _reference_components(blocked))

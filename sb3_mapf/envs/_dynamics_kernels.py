@@ -11,7 +11,7 @@ import math
 import numpy as np
 from numba import njit
 
-from sb3_mapf.envs._kernels import EPS, fill_buckets, gather, potential_one, resolve_walls_one
+from sb3_mapf.envs._kernels import EPS, backoff_term, fill_buckets, gather, potential_one, resolve_walls_one
 
 
 @njit(cache=True, inline="always")
@@ -166,19 +166,7 @@ def yield_actions_dynamic(
             y1 = fut[i, b, k, 1]
             cost = potential_one(i, x1, y1, fields, cell_index, move_mask, offsets)
             if back:
-                nearest = np.inf
-                for q in range(m):
-                    j = near[q]
-                    dx = pos[j, 0] - x
-                    dy = pos[j, 1] - y
-                    if math.hypot(dx, dy) >= backoff_range:
-                        continue
-                    if dx > 0.0 or (dx == 0.0 and dy > 0.0):
-                        d = math.hypot(x1 - pos[j, 0], y1 - pos[j, 1])
-                        if d < nearest:
-                            nearest = d
-                if nearest < np.inf:
-                    cost -= backoff * nearest
+                cost -= backoff_term(x, y, x1, y1, pos, near, m, backoff, backoff_range)
             if cost < best - 1e-12:
                 best = cost
                 best_a = b

@@ -326,6 +326,24 @@ def yield_move_safe(i, x1, y1, pos, moving, r, speed, near, m):
     return True
 
 
+@njit(cache=True, inline="always")  # once per candidate move: a call would cost more than the loop
+def backoff_term(x, y, x1, y1, pos, near, m, backoff, backoff_range):
+    """The yield rule's back-off: ``backoff`` x the distance from ``(x1, y1)`` to the nearest agent of
+    priority (further right, then further up) within ``backoff_range`` cells of ``(x, y)``; 0 if none."""
+    nearest = np.inf
+    for q in range(m):
+        j = near[q]
+        dx = pos[j, 0] - x
+        dy = pos[j, 1] - y
+        if math.hypot(dx, dy) >= backoff_range:
+            continue
+        if dx > 0.0 or (dx == 0.0 and dy > 0.0):
+            d = math.hypot(x1 - pos[j, 0], y1 - pos[j, 1])
+            if d < nearest:
+                nearest = d
+    return backoff * nearest if nearest < np.inf else 0.0
+
+
 @njit(cache=True)
 def yield_actions(
     pos,
@@ -392,19 +410,7 @@ def yield_actions(
                 continue
             cost = potential_one(i, x1, y1, fields, cell_index, move_mask, offsets)
             if back:
-                nearest = np.inf
-                for q in range(m):
-                    j = near[q]
-                    dx = pos[j, 0] - x
-                    dy = pos[j, 1] - y
-                    if math.hypot(dx, dy) >= backoff_range:
-                        continue
-                    if dx > 0.0 or (dx == 0.0 and dy > 0.0):
-                        d = math.hypot(x1 - pos[j, 0], y1 - pos[j, 1])
-                        if d < nearest:
-                            nearest = d
-                if nearest < np.inf:
-                    cost -= backoff * nearest
+                cost -= backoff_term(x, y, x1, y1, pos, near, m, backoff, backoff_range)
             if cost < best - 1e-12:
                 best = cost
                 best_a = b

@@ -49,6 +49,7 @@ from sb3_mapf.envs.memory_budget import check_map_fits
 YIELD_BACKOFF = 0.8
 YIELD_BACKOFF_RANGE = 2.5
 
+
 class MapTables:
     """Per-map lookup tables (built once per map and shared by every world on it).
 

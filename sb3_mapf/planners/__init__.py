@@ -31,6 +31,7 @@ __all__ = [
     "solve",
 ]
 
+
 def pibt_policy(seed: int = 0, **kwargs: Any) -> PlannerPolicy:
     """The ``pibt`` method: PIBT plans, the robots track them (:class:`PlannerPolicy`)."""
     return PlannerPolicy("pibt", seed=seed, **kwargs)
