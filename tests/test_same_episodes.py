@@ -1,0 +1,50 @@
+"""benchmarks/same_episodes.py: counting the episodes two evaluations played alike."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from bench_scripts import load
+
+same_episodes = load("same_episodes")
+
+
+def _episode(map_name: str, seed: int, times: list[float | None], collisions: list[int]) -> dict:
+    return {
+        "map_name": map_name,
+        "seed": seed,
+        "steps": 10,
+        "time_limit": 20.0,
+        "time_to_target": times,
+        "on_target": [t is not None for t in times],
+        "collisions": collisions,
+        "lower_bound": [1.0] * len(times),
+        "path_length": [1.0] * len(times),
+    }
+
+
+def test_identical_counts_by_hand(tmp_path):
+    a = [
+        _episode("m", 0, [1.0, 2.0], [0, 0]),
+        _episode("m", 1, [1.0, None], [0, 0]),
+        _episode("m", 0, [1.0, 2.0, 3.0], [0, 0, 0]),
+    ]
+    # seed 1 differs in one agent's collisions; the K = 3 episode is the same
+    b = [
+        _episode("m", 1, [1.0, None], [0, 1]),
+        _episode("m", 0, [1.0, 2.0], [0, 0]),
+        _episode("m", 0, [1.0, 2.0, 3.0], [0, 0, 0]),
+    ]
+    assert same_episodes.identical_counts(a, b) == {("m", 2): (1, 2), ("m", 3): (1, 1)}
+    path = tmp_path / "eval.json"
+    path.write_text(json.dumps({"episodes": a}))
+    assert same_episodes.load_episodes(str(tmp_path)) == a
+
+
+def test_different_episodes_refused():
+    a = [_episode("m", 0, [1.0], [0])]
+    with pytest.raises(SystemExit, match="same"):
+        same_episodes.identical_counts(a, [_episode("m", 5, [1.0], [0])])
+    with pytest.raises(SystemExit, match="no eval.json"):
+        same_episodes.load_episodes("/nonexistent/dir")
