@@ -50,6 +50,7 @@ SMOKED = {
 # scripts whose smoke run sits beside the tests of what they measure (named there as "<stem>")
 OWN_SMOKE_TEST = {"env_throughput", "planner_speed", "memory", "critic_update_cost", "teacher_cost"}
 OWN_SMOKE_TEST |= {"dynamics_cost"}  # tests/test_env_dynamics.py
+OWN_SMOKE_TEST |= {"same_episodes"}  # tests/test_same_episodes.py
 
 
 def run_script(name: str, *args: str, timeout: float = 120) -> str:

@@ -48,3 +48,32 @@ def test_different_episodes_refused():
         same_episodes.identical_counts(a, [_episode("m", 5, [1.0], [0])])
     with pytest.raises(SystemExit, match="no eval.json"):
         same_episodes.load_episodes("/nonexistent/dir")
+
+
+def test_the_script_prints_the_counts(tmp_path):
+    # the command line as docs/LEARNING.md runs it, on two hand-made evaluations of the same episodes
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    a = [_episode("m", 0, [1.0, 2.0], [0, 0]), _episode("m", 1, [1.0, None], [0, 0])]
+    b = [_episode("m", 0, [1.0, 2.0], [0, 0]), _episode("m", 1, [1.0, None], [1, 0])]
+    for name, episodes in (("a", a), ("b", b)):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "eval.json").write_text(json.dumps({"episodes": episodes}))
+    root = Path(__file__).resolve().parent.parent
+    out = subprocess.run(
+        [
+            sys.executable,
+            str(root / "benchmarks" / "same_episodes.py"),
+            str(tmp_path / "a"),
+            str(tmp_path / "b"),
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+        env={**os.environ, "PYTHONPATH": str(root)},
+        timeout=60,
+    ).stdout
+    assert "| `m` | 2 | 1 / 2 |" in out.splitlines()
