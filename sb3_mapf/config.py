@@ -246,7 +246,7 @@ class AlgoConfig(_Strict):
         description="behaviour-cloning gradient steps on the bc_source's labels before RL (the MADDPG "
         "family: on its warm-up buffer; the benchmark's ppo_bc / dqn_bc: the same; training/pretrain.py)",
     )
-    # the values of sb3_mapf.maddpg.matd3.BC_SOURCES (spelled out: this module does not import torch)
+    # the values of sb3_mapf.maddpg.labels.BC_SOURCES (spelled out: this module does not import torch)
     bc_source: Literal["guide", "teacher"] | None = Field(
         None, description="what behaviour cloning imitates: the observation's guide one-hot or env.teacher"
     )

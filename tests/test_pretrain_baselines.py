@@ -19,7 +19,7 @@ from sb3_mapf.benchmark.runner import (
     unpretrained_method,
 )
 from sb3_mapf.config import AlgoConfig, ConfigError, load_config
-from sb3_mapf.maddpg.matd3 import BC_SOURCES
+from sb3_mapf.maddpg.labels import BC_SOURCES
 from sb3_mapf.methods import METHODS, Method, get_method
 from sb3_mapf.training.pretrain import (
     DQFD_MARGIN,

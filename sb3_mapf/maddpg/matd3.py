@@ -32,6 +32,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_mapf.maddpg.action_schemes import ActionScheme
 from sb3_mapf.maddpg.buffers import JointReplayBuffer, ObsSegment
+from sb3_mapf.maddpg.labels import BC_SOURCES, check_teacher_options, reset_infos, teacher_from_infos
 from sb3_mapf.maddpg.policies import IndependentPolicy, KNearestPolicy, MATD3Policy, MlpPolicy
 from sb3_mapf.vec_env import get_n_agents
 
@@ -40,7 +41,6 @@ SelfMATD3 = TypeVar("SelfMATD3", bound="MATD3")
 __all__ = ["BC_SOURCES", "MATD3", "auto_obs_segments", "obs_layout_slice"]
 
 #: Values of ``bc_source``: the observation's guide slice, or the env's centralized teacher labels.
-BC_SOURCES = ("guide", "teacher")
 
 
 def obs_layout_slice(env: VecEnv | None, name: str) -> slice | None:
@@ -76,26 +76,6 @@ def auto_obs_segments(env: VecEnv | None, obs_dim: int) -> list[ObsSegment] | No
     if stop < obs_dim:
         segments.append(ObsSegment(stop, obs_dim, "float32", 1.0))
     return segments
-
-
-def _check_teacher_options(bc_source: str, teacher_rollout_prob: Any) -> None:
-    """Validate ``bc_source`` and ``teacher_rollout_prob`` (a probability, a pair or a schedule)."""
-    if bc_source not in BC_SOURCES:
-        raise ValueError(f"bc_source must be one of {list(BC_SOURCES)}, got {bc_source!r}")
-    if callable(teacher_rollout_prob):
-        return
-    values = teacher_rollout_prob
-    if not isinstance(values, list | tuple):
-        values = [values]
-    try:
-        ok = len(values) in (1, 2) and all(0.0 <= float(v) <= 1.0 for v in values)
-    except (TypeError, ValueError):
-        ok = False
-    if not ok or any(isinstance(v, bool) for v in values):
-        raise ValueError(
-            "teacher_rollout_prob must be a probability in [0, 1], a pair (start, end) of them (linear "
-            f"over training) or a schedule progress_remaining -> probability, got {teacher_rollout_prob!r}"
-        )
 
 
 def _check_guide_options(warmup_expert_prob: float, bc_pretrain_steps: int, bc_coef: float) -> None:
@@ -232,7 +212,7 @@ class MATD3(OffPolicyAlgorithm):
         if exploration_std < 0:
             raise ValueError(f"exploration_std must be >= 0, got {exploration_std!r}")
         _check_guide_options(warmup_expert_prob, bc_pretrain_steps, bc_coef)
-        _check_teacher_options(bc_source, teacher_rollout_prob)
+        check_teacher_options(bc_source, teacher_rollout_prob)
         super().__init__(
             policy,
             env,  # type: ignore[arg-type]
@@ -442,7 +422,7 @@ class MATD3(OffPolicyAlgorithm):
         labels = self._last_teacher_actions
         if labels is None and self.env is not None:
             # the first state of learn(): the reset's infos
-            labels = _teacher_from_infos(_reset_infos(self.env), n)
+            labels = teacher_from_infos(reset_infos(self.env), n)
             self._last_teacher_actions = labels
         if labels is None or not (labels >= 0).any():
             raise ValueError(
@@ -463,7 +443,7 @@ class MATD3(OffPolicyAlgorithm):
     ) -> None:
         # keep the teacher's labels of the new current state (after an episode end SuperSuit's infos
         # carry the reset's, which label the new episode's first observation, i.e. new_obs)
-        self._last_teacher_actions = _teacher_from_infos(infos, len(infos))
+        self._last_teacher_actions = teacher_from_infos(infos, len(infos))
         super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
 
     def _setup_learn(
@@ -695,24 +675,6 @@ class MATD3(OffPolicyAlgorithm):
             force_reset=force_reset,
             **kwargs,
         )
-
-
-def _reset_infos(env: Any) -> list[dict[str, Any]]:
-    """The infos of the last reset: SB3 wrappers such as ``VecMonitor`` keep their own, never-filled
-    ``reset_infos``, so the first wrapped env down the chain that has a teacher label is asked."""
-    while env is not None:
-        infos = getattr(env, "reset_infos", None) or []
-        if any("teacher_action" in info for info in infos):
-            return list(infos)
-        env = getattr(env, "venv", None)
-    return []
-
-
-def _teacher_from_infos(infos: list[dict[str, Any]], n: int) -> np.ndarray:
-    """``info["teacher_action"]`` per slot (-1 where an info has none)."""
-    if len(infos) != n:
-        infos = [{}] * n
-    return np.array([int(info.get("teacher_action", -1)) for info in infos], dtype=np.int64)
 
 
 def _buffer_file(path: Any) -> Any:

@@ -38,8 +38,9 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.vec_env import VecEnv
 
-# The label sources, their names and checks are MATD3's: one meaning of bc_source / bc_pretrain_steps.
-from sb3_mapf.maddpg.matd3 import _check_teacher_options, _reset_infos, _teacher_from_infos, obs_layout_slice
+# The label sources, their names and checks are the MADDPG family's: one meaning of bc_source.
+from sb3_mapf.maddpg.labels import check_teacher_options, reset_infos, teacher_from_infos
+from sb3_mapf.maddpg.matd3 import obs_layout_slice
 
 __all__ = [
     "DQFD_MARGIN",
@@ -145,7 +146,7 @@ def collect_labeled_states(
     :raises ValueError: bad values, an action space that is not Discrete, a source the env cannot give
     """
     _check_count("n_states", n_states)
-    _check_teacher_options(source, 0.0)
+    check_teacher_options(source, 0.0)
     _check_prob(label_prob)
     if not isinstance(venv.action_space, spaces.Discrete):
         raise ValueError(_NOT_DISCRETE.format(venv.action_space))
@@ -154,13 +155,13 @@ def collect_labeled_states(
     guide = _guide_slice(venv, n_actions, obs_dim) if source == "guide" else None
     rng = np.random.default_rng(seed)
     obs = np.asarray(venv.reset(), dtype=np.float32).reshape(slots, obs_dim)
-    infos = _reset_infos(venv)
+    infos = reset_infos(venv)
     observations, labels, steps = [], [], 0
     while steps < n_states:
         if guide is not None:
             label = obs[:, guide].argmax(-1)
         else:
-            label = _teacher_from_infos(infos, slots)
+            label = teacher_from_infos(infos, slots)
             if steps == 0 and not (label >= 0).any():
                 raise ValueError(_NO_TEACHER)
         known = label >= 0
@@ -252,7 +253,7 @@ def bc_pretrain(
     :raises ValueError: bad values (each named), a model or env the pretraining cannot serve
     """
     _check_count("steps (bc_pretrain_steps)", steps, least=0)
-    _check_teacher_options(source, 0.0)
+    check_teacher_options(source, 0.0)
     _check_prob(label_prob)
     _check_count("batch_size", batch_size)
     _check_count("n_states", n_states)
