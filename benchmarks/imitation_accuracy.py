@@ -37,7 +37,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import random
 import time
 from dataclasses import dataclass, field
 
@@ -45,14 +44,11 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 import torch as th  # noqa: E402
-from pymapf.algorithms import pibt_step  # noqa: E402
-from pymapf.algorithms.search import distance_table  # noqa: E402
 
 from sb3_mapf.envs import mapf_v0  # noqa: E402
 from sb3_mapf.envs.actions import N_ACTIONS  # noqa: E402
 from sb3_mapf.maddpg.policies import SharedActor  # noqa: E402
-from sb3_mapf.planners.solvers import pymapf_grid  # noqa: E402
-from sb3_mapf.planners.tracking import assign_homes, safe_actions  # noqa: E402
+from sb3_mapf.planners.teacher import TEACHERS  # noqa: E402
 
 STOP = 0
 #: Map seeds: training episodes use 1 ..., held-out episodes 1001 ...; the evaluation map is the
@@ -64,102 +60,19 @@ EVAL_SEED = 12345
 RANGE = (4.0, 14.0)
 
 
-#: Teachers compared: the env's (``mapf_v0(teacher=...)``) and :class:`LocalPIBT` (this script's).
-TEACHERS = ("pibt", "lacam", "pibt-local")
-
-
-class LocalPIBT:
-    """Per-robot labels: one PIBT step from each robot's own cell at every env step, no team re-centring.
-
-    The env's teachers track a grid plan synchronously: while any robot is off a cell centre they
-    re-centre it and tell every centred robot to wait, so a robot's label depends on the alignment
-    of robots it may never see. Here each robot is homed on a distinct cell (its own, or the
-    nearest free one when two share a cell: :func:`~sb3_mapf.planners.tracking.assign_homes`; a robot
-    half-way along a straight move holds the cell it enters and is forced to go on), one PIBT step
-    (priorities carried as in iterative PIBT) gives every robot its next cell, and its
-    label is the action that brings its centre closest to that cell's centre without a wall
-    shortening it (beside a wall that is a re-centring move, not the straight one); the labels then go
-    through the planners' safety filter (:func:`~sb3_mapf.planners.tracking.safe_actions`, higher
-    priority moves first), so following them never collides.
-
-    :param seed: PIBT's tie-breaking seed (combined with the episode seed)
-    """
-
-    def __init__(self, seed: int = 0) -> None:
-        self.seed = seed
-
-    def reset(self, world, episode_seed: int) -> None:
-        n = world.n_agents
-        self.names = [str(i) for i in range(n)]
-        self.base = {name: i / (n + 1) for i, name in enumerate(self.names)}
-        self.priorities = dict(self.base)
-        self.goals = {str(i): (int(t[1]), int(t[0])) for i, t in enumerate(world.target_cells)}
-        grid = pymapf_grid(world.grid_map)
-        self.tables = {name: distance_table(grid, goal) for name, goal in self.goals.items()}
-        self.rng = random.Random(self.seed * 1_000_003 + episode_seed)
-
-    def act(self, world) -> np.ndarray:
-        # A robot half-way along a straight move (one axis on a cell border, the other on a centre,
-        # last displacement along it) is in transit: it holds the cell it enters and must go on.
-        offset = world.pos - np.floor(world.pos)
-        on_border = np.isclose(offset, 0.0, atol=1e-6) | np.isclose(offset, 1.0, atol=1e-6)
-        on_centre = np.isclose(offset, 0.5, atol=1e-6)
-        moving = ~np.isclose(world.vel, 0.0, atol=1e-9)
-        transit = (on_border & on_centre[:, ::-1] & moving & ~moving[:, ::-1]).any(axis=1)
-        aim_pos = np.where(transit[:, None], world.pos + world.vel, world.pos)
-        homes = assign_homes(aim_pos, world.grid_map.blocked)
-        positions = {name: (int(homes[i, 1]), int(homes[i, 0])) for i, name in enumerate(self.names)}
-        forced = {self.names[i]: positions[self.names[i]] for i in np.nonzero(transit)[0]}
-
-        def distance(name: str, cell: tuple[int, int]) -> float:
-            return self.tables[name].get(cell, float("inf"))
-
-        grid = pymapf_grid(world.grid_map)
-        nxt = pibt_step(
-            grid, self.names, positions, self.goals, self.priorities, distance, forced=forced, rng=self.rng
-        )
-        if nxt is None:  # the transit robots' cells cannot all hold: plan freely
-            nxt = pibt_step(grid, self.names, positions, self.goals, self.priorities, distance, rng=self.rng)
-        if nxt is None:
-            nxt = positions
-        aim = np.array([(nxt[name][1] + 0.5, nxt[name][0] + 0.5) for name in self.names])
-        n = len(self.names)
-        pos = np.repeat(world.pos, N_ACTIONS, axis=0)
-        ends, hit = world.resolve_walls(pos, np.tile(world.moves, (n, 1)))
-        gap = np.hypot(*(ends - np.repeat(aim, N_ACTIONS, axis=0)).T)
-        gap[hit] = np.inf  # a move a wall would shorten is a collision; stop never is
-        labels = np.argmin(gap.reshape(n, N_ACTIONS), axis=1)
-        priority = np.array([self.priorities[name] for name in self.names])
-        for name in self.names:
-            at_goal = nxt[name] == self.goals[name]
-            self.priorities[name] = self.base[name] if at_goal else self.priorities[name] + 1
-        return safe_actions(world, labels, priority)[0]
-
-
 class Labeller:
-    """The teacher's label of every agent at the current state, and whether it was a re-centring label.
+    """The env teacher's label of every agent at the current state, and whether it was a re-centring
+    label (the teacher's ``recentre_steps`` counter moved; ``pibt-local`` never re-centres)."""
 
-    :param teacher: one of :data:`TEACHERS`
-    """
-
-    def __init__(self, teacher: str) -> None:
-        self.local = LocalPIBT() if teacher == "pibt-local" else None
+    def __init__(self) -> None:
         self._count = 0
 
-    def env_teacher(self, teacher: str) -> str | None:
-        return None if self.local is not None else teacher
-
-    def reset(self, env, seed: int) -> None:
-        """After ``env.reset(seed=seed)``."""
-        if self.local is not None:
-            self.local.reset(env.world, seed)
-        else:
-            self._count = env._teacher.recentre_steps
+    def reset(self, env) -> None:
+        """After ``env.reset``."""
+        self._count = env._teacher.recentre_steps
 
     def labels(self, env, infos: dict) -> tuple[np.ndarray, bool]:
-        if self.local is not None:
-            return self.local.act(env.world), False
-        count, self._count = self._count, env._teacher.recentre_steps  # its re-centring counter
+        count, self._count = self._count, env._teacher.recentre_steps
         return np.array([infos[a]["teacher_action"] for a in env.possible_agents]), self._count > count
 
 
@@ -227,7 +140,7 @@ def collect(
         for ep in range(episodes):
             seed = reset_seed + 1000 * n + ep
             obs, infos = env.reset(seed=seed, options={"map_name": f"random-32-32-10-s{map_seed + ep}"})
-            labeller.reset(env, seed)
+            labeller.reset(env)
             while env.agents:
                 agents = env.agents
                 labels, recentring = labeller.labels(env, infos)
@@ -300,14 +213,13 @@ def evaluate(
     A shielded method's actions are the proposals of :meth:`~sb3_mapf.envs.world.World.yield_actions`
     (the yield rule with the method's moves in place of the guide's expert moves)."""
     method, shielded = method.removesuffix("+shield"), method.endswith("+shield")
-    labeller = Labeller(teacher)
-    env_teacher = labeller.env_teacher(teacher) if method == "teacher" else None
-    env = make_env(n, EVAL_MAP, env_teacher, extras, max_steps)
+    labeller = Labeller()
+    env = make_env(n, EVAL_MAP, teacher if method == "teacher" else None, extras, max_steps)
     wins, on, hit = 0, 0.0, 0.0
     for ep in range(episodes):
         obs, infos = env.reset(seed=EVAL_SEED + ep)
         if method == "teacher":
-            labeller.reset(env, EVAL_SEED + ep)
+            labeller.reset(env)
         terminated = False
         while env.agents:
             agents = env.agents
@@ -332,11 +244,9 @@ def evaluate(
 def run(teacher: str, extras: tuple[str, ...], args: argparse.Namespace, seed: int) -> None:
     th.manual_seed(seed)
     rng = np.random.default_rng(seed)
-    labeller = Labeller(teacher)
+    labeller = Labeller()
     envs = {
-        n: make_env(
-            n, f"random-32-32-10-s{TRAIN_MAP_SEED}", labeller.env_teacher(teacher), extras, args.max_steps
-        )
+        n: make_env(n, f"random-32-32-10-s{TRAIN_MAP_SEED}", teacher, extras, args.max_steps)
         for n in args.agents
     }
     obs_dim = next(iter(envs.values())).observation_space("agent_0").shape[0]

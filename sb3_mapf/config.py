@@ -34,6 +34,7 @@ from pydantic_core import PydanticCustomError
 from sb3_mapf import methods
 from sb3_mapf.envs.dynamics import check_action_delay
 from sb3_mapf.envs.rewards import RewardWeights
+from sb3_mapf.planners.teacher import TEACHERS
 
 __all__ = [
     "AlgoConfig",
@@ -154,7 +155,8 @@ class EnvConfig(_Strict):
     # A centralized teacher for training (sb3_mapf.planners.teacher): its action per agent, from the
     # whole world state, goes into info["teacher_action"], never into the observation. Evaluation
     # envs are built without it. Used by algo.kwargs bc_source: teacher / teacher_rollout_prob.
-    teacher: Literal["pibt", "lacam"] | None = None
+    # The names are sb3_mapf.planners.teacher.TEACHERS.
+    teacher: Literal[TEACHERS] | None = None  # type: ignore[valid-type]
     # Optional observation channels after the paper's 279 values (sb3_mapf.envs.layout.OBS_EXTRAS):
     # cost_to_go, neighbour_motion. Empty: the paper's observation.
     obs_extras: list[Literal["cost_to_go", "neighbour_motion"]] = Field(default_factory=list)

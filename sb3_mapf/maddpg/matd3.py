@@ -34,6 +34,7 @@ from sb3_mapf.maddpg.action_schemes import ActionScheme
 from sb3_mapf.maddpg.buffers import JointReplayBuffer, ObsSegment
 from sb3_mapf.maddpg.labels import BC_SOURCES, check_teacher_options, reset_infos, teacher_from_infos
 from sb3_mapf.maddpg.policies import IndependentPolicy, KNearestPolicy, MATD3Policy, MlpPolicy
+from sb3_mapf.planners.teacher import TEACHERS
 from sb3_mapf.vec_env import get_n_agents
 
 SelfMATD3 = TypeVar("SelfMATD3", bound="MATD3")
@@ -427,8 +428,8 @@ class MATD3(OffPolicyAlgorithm):
         if labels is None or not (labels >= 0).any():
             raise ValueError(
                 "bc_source='teacher' and teacher_rollout_prob need an env with a centralized teacher "
-                "(mapf_v0 teacher='pibt' or 'lacam'; config env.teacher); this env gives no "
-                "info['teacher_action']"
+                f"(mapf_v0 teacher= one of {', '.join(map(repr, TEACHERS))}; config env.teacher); this "
+                "env gives no info['teacher_action']"
             )
         return labels
 

@@ -10,28 +10,52 @@ its action to ``infos[agent]["teacher_action"]``; nothing of it reaches the obse
   costs one PIBT step per grid step, not a complete solve.
 * ``"lacam"``: :class:`~sb3_mapf.planners.policy.PlannerPolicy` with LaCAM, which makes a complete
   plan and replans whenever the world leaves it (dearer while the learner deviates).
+* ``"pibt-local"``: :class:`LocalPIBT`, one PIBT step at every env step from each robot's own cell,
+  each robot's label the move towards its next cell from where it is.
 
-Both track their plan with the env's actions and first re-centre robots that are off a cell centre
-(:mod:`sb3_mapf.planners.tracking`). Figures: ``benchmarks/teacher_cost.py``.
+``"pibt"`` and ``"lacam"`` track their plan synchronously with the env's actions: while some robot is
+off a cell centre they re-centre it and tell every centred robot to wait (under DAgger almost all
+their labels are such waits, see ``docs/LEARNING.md``). ``"pibt-local"`` never re-centres the team,
+so a robot's label depends on its own position and the planner's view, not on other robots'
+alignment. Figures: ``benchmarks/teacher_cost.py``.
 """
 
 from __future__ import annotations
 
 import random
 import time
+from typing import Any, Protocol
 
 import numpy as np
 from pymapf.algorithms import pibt_step
 from pymapf.algorithms.search import distance_table
 
+from sb3_mapf.envs.actions import N_ACTIONS
 from sb3_mapf.planners.policy import PlannerPolicy
 from sb3_mapf.planners.solvers import GridPlan, pymapf_grid
-from sb3_mapf.planners.tracking import plan_actions, steps_per_cell
+from sb3_mapf.planners.tracking import (
+    assign_homes,
+    check_geometry,
+    plan_actions,
+    safe_actions,
+    steps_per_cell,
+)
 
-__all__ = ["TEACHERS", "OneStepPIBT", "make_teacher"]
+__all__ = ["TEACHERS", "LocalPIBT", "OneStepPIBT", "Teacher", "make_teacher"]
 
-#: Values of ``mapf_v0``'s ``teacher`` argument (besides ``None``).
-TEACHERS = ("pibt", "lacam")
+#: Values of ``mapf_v0``'s ``teacher`` argument (besides ``None``); the one list of them.
+TEACHERS = ("pibt", "lacam", "pibt-local")
+
+
+class Teacher(Protocol):
+    """What ``mapf_v0`` asks of a teacher: ``reset`` after every env reset, then ``act`` at every state."""
+
+    #: Labels given while re-centring the team (some robot off a cell centre, the others told to wait).
+    recentre_steps: int
+
+    def reset(self, env: Any, seed: int) -> None: ...
+
+    def act(self, world: Any) -> np.ndarray: ...
 
 # (map key, goal (row, col)) -> BFS distances; the same targets recur across episodes on small maps
 _DISTANCES: dict[tuple[str, tuple[int, int]], dict] = {}
@@ -106,7 +130,120 @@ class OneStepPIBT(PlannerPolicy):
         self._expected = expected
 
 
-def make_teacher(name: str, seed: int = 0) -> PlannerPolicy:
+class LocalPIBT:
+    """Per-robot labels: one PIBT step from each robot's own cell at every env step, no team re-centring.
+
+    The tracking teachers (:class:`OneStepPIBT`, LaCAM) follow a grid plan synchronously: while any
+    robot is off a cell centre they re-centre it and tell every centred robot to wait, so a robot's
+    label depends on the alignment of robots it may never see. Here each robot is homed on a
+    distinct cell (its own, or the nearest free one when two share a cell:
+    :func:`~sb3_mapf.planners.tracking.assign_homes`; a robot half-way along a straight move holds
+    the cell it enters and is forced to go on), one PIBT step (priorities carried as in iterative
+    PIBT: +1 per step away from the target, back to the base rank on it) gives every robot its next
+    cell, and its label is the action that brings its centre closest to that cell's centre without a
+    wall shortening it (beside a wall that is a re-centring move, not the straight one). The labels
+    then go through the planners' safety filter (:func:`~sb3_mapf.planners.tracking.safe_actions`,
+    higher PIBT priority moves first), so a team that follows them never collides.
+
+    Each call plans a fresh step and advances the priorities and the tie-breaking stream, so it is
+    asked once per state (as ``mapf_v0`` does after every reset and step).
+
+    :param seed: PIBT's tie-breaking seed (combined with the episode seed at ``reset``)
+    """
+
+    def __init__(self, seed: int = 0) -> None:
+        self.seed = int(seed)
+        self.name = "pibt-local"
+        self.world: Any = None
+        self.agents: list[str] = []
+        self.names: list[str] = []
+        #: Always 0: this teacher never re-centres the team (kept for the tracking teachers' readers).
+        self.recentre_steps = 0
+        #: PIBT steps planned, wall time spent in them, safety-filter interventions (this episode).
+        self.n_plans = 0
+        self.plan_seconds = 0.0
+        self.filter_waits = 0
+
+    def reset(self, env: Any, seed: int) -> None:
+        """Bind the env's world (after ``env.reset``): targets, base priorities, the episode's stream."""
+        raw = env.unwrapped if hasattr(env, "unwrapped") else env
+        world = getattr(raw, "world", None)
+        if world is None:
+            raise TypeError(f"pibt-local needs a mapf_v0 env (with .world), got {type(raw).__name__}")
+        check_geometry(world.radius, world.max_speed, world.goal_tolerance)
+        n = world.n_agents
+        self.world = world
+        self.agents = list(raw.possible_agents)
+        self.names = [str(i) for i in range(n)]
+        # distinct fractional ranks break priority ties; the +1 per step keeps them distinct
+        self.base = {name: i / (n + 1) for i, name in enumerate(self.names)}
+        self.priorities = dict(self.base)
+        self.goals = {str(i): (int(t[1]), int(t[0])) for i, t in enumerate(world.target_cells)}
+        self.tables = {name: _distance_table(world.grid_map, goal) for name, goal in self.goals.items()}
+        self.rng = random.Random(self.seed * 1_000_003 + int(seed))
+        self.recentre_steps = self.n_plans = self.filter_waits = 0
+        self.plan_seconds = 0.0
+
+    def __call__(self, obs: dict[str, np.ndarray]) -> dict[str, int]:
+        """The labels as a policy: the actions of the agents in ``obs``."""
+        if self.world is None:
+            raise RuntimeError("pibt-local: call reset(env, seed) after env.reset() first")
+        actions = self.act(self.world)
+        return {a: int(actions[i]) for i, a in enumerate(self.agents) if a in obs}
+
+    def act(self, world: Any) -> np.ndarray:
+        """Every robot's label ``(N,)`` at the world's current state (int64, safe under the physics).
+
+        :param world: the :class:`~sb3_mapf.envs.world.World` of the episode ``reset`` was given
+        """
+        if len(self.names) != world.n_agents:
+            raise RuntimeError(
+                f"pibt-local was reset for {len(self.names)} agents, asked about {world.n_agents}; "
+                "call reset(env, seed) after env.reset()"
+            )
+        started = time.perf_counter()
+        # A robot half-way along a straight move (one axis on a cell border, the other on a centre,
+        # last displacement along it) is in transit: it holds the cell it enters and must go on.
+        offset = world.pos - np.floor(world.pos)
+        on_border = np.isclose(offset, 0.0, atol=1e-6) | np.isclose(offset, 1.0, atol=1e-6)
+        on_centre = np.isclose(offset, 0.5, atol=1e-6)
+        moving = ~np.isclose(world.vel, 0.0, atol=1e-9)
+        transit = (on_border & on_centre[:, ::-1] & moving & ~moving[:, ::-1]).any(axis=1)
+        aim_pos = np.where(transit[:, None], world.pos + world.vel, world.pos)
+        homes = assign_homes(aim_pos, world.grid_map.blocked)
+        positions = {name: (int(homes[i, 1]), int(homes[i, 0])) for i, name in enumerate(self.names)}
+        forced = {self.names[i]: positions[self.names[i]] for i in np.nonzero(transit)[0]}
+
+        def distance(name: str, cell: tuple[int, int]) -> float:
+            return self.tables[name].get(cell, float("inf"))
+
+        grid = pymapf_grid(world.grid_map)
+        nxt = pibt_step(
+            grid, self.names, positions, self.goals, self.priorities, distance, forced=forced, rng=self.rng
+        )
+        if nxt is None:  # the transit robots' cells cannot all hold: plan freely
+            nxt = pibt_step(grid, self.names, positions, self.goals, self.priorities, distance, rng=self.rng)
+        if nxt is None:
+            nxt = positions
+        aim = np.array([(nxt[name][1] + 0.5, nxt[name][0] + 0.5) for name in self.names])
+        n = len(self.names)
+        pos = np.repeat(world.pos, N_ACTIONS, axis=0)
+        ends, hit = world.resolve_walls(pos, np.tile(world.moves, (n, 1)))
+        gap = np.hypot(*(ends - np.repeat(aim, N_ACTIONS, axis=0)).T)
+        gap[hit] = np.inf  # a move a wall would shorten is a collision; stop never is
+        labels = np.argmin(gap.reshape(n, N_ACTIONS), axis=1)
+        priority = np.array([self.priorities[name] for name in self.names])
+        for name in self.names:
+            at_goal = nxt[name] == self.goals[name]
+            self.priorities[name] = self.base[name] if at_goal else self.priorities[name] + 1
+        safe, waits = safe_actions(world, labels, priority)
+        self.n_plans += 1
+        self.filter_waits += waits
+        self.plan_seconds += time.perf_counter() - started
+        return safe
+
+
+def make_teacher(name: str, seed: int = 0) -> Teacher:
     """The teacher ``name`` (one of :data:`TEACHERS`).
 
     :raises ValueError: naming the allowed teachers
@@ -115,4 +252,6 @@ def make_teacher(name: str, seed: int = 0) -> PlannerPolicy:
         return OneStepPIBT(seed=seed)
     if name == "lacam":
         return PlannerPolicy("lacam", seed=seed, time_limit=1.0)
+    if name == "pibt-local":
+        return LocalPIBT(seed=seed)
     raise ValueError(f"unknown teacher {name!r}; allowed: None, {', '.join(map(repr, TEACHERS))}")

@@ -41,6 +41,7 @@ from stable_baselines3.common.vec_env import VecEnv
 # The label sources, their names and checks are the MADDPG family's: one meaning of bc_source.
 from sb3_mapf.maddpg.labels import check_teacher_options, reset_infos, teacher_from_infos
 from sb3_mapf.maddpg.matd3 import obs_layout_slice
+from sb3_mapf.planners.teacher import TEACHERS
 
 __all__ = [
     "DQFD_MARGIN",
@@ -58,8 +59,8 @@ DQFD_MARGIN = 0.8
 
 _NOT_DISCRETE = "behaviour-cloning pretraining needs a Discrete action space, got {}"
 _NO_TEACHER = (
-    "bc_source='teacher' needs an env with a centralized teacher (mapf_v0 teacher='pibt' or 'lacam'; "
-    "config env.teacher); this env gives no info['teacher_action']"
+    "bc_source='teacher' needs an env with a centralized teacher (mapf_v0 teacher= one of "
+    f"{', '.join(map(repr, TEACHERS))}; config env.teacher); this env gives no info['teacher_action']"
 )
 
 
