@@ -21,6 +21,7 @@ from sb3_mapf.benchmark.runner import (
 from sb3_mapf.config import AlgoConfig, ConfigError, load_config
 from sb3_mapf.maddpg.labels import BC_SOURCES
 from sb3_mapf.methods import METHODS, Method, get_method
+from sb3_mapf.planners.teacher import TEACHERS
 from sb3_mapf.training.pretrain import (
     DQFD_MARGIN,
     LabeledStates,
@@ -77,9 +78,10 @@ def test_collected_guide_labels_are_the_observations_one_hot():
     assert len(collect_labeled_states(venv, 61, "guide", 1.0)) == 66  # rounded up to whole vec steps
 
 
-def test_teacher_pretraining_imitates_the_teacher():
+@pytest.mark.parametrize("teacher", TEACHERS)
+def test_teacher_pretraining_imitates_the_teacher(teacher):
     """The teacher sees the whole team, the actor one window: cloning is imperfect, and still learns."""
-    venv_kwargs = dict(teacher="pibt")
+    venv_kwargs = dict(teacher=teacher)
     train = collect_labeled_states(
         make_vec_env("mapf_v0", n_envs=2, seed=5, **ENV, **venv_kwargs), 900, "teacher"
     )

@@ -16,14 +16,14 @@ from sb3_mapf.envs.actions import N_ACTIONS
 from sb3_mapf.evaluation import evaluate
 from sb3_mapf.evaluation.evaluation import make_eval_env
 from sb3_mapf.maddpg.buffers import JointReplayBuffer
-from sb3_mapf.planners.policy import PlannerPolicy
+from sb3_mapf.planners.teacher import TEACHERS, make_teacher
 from sb3_mapf.training.train import eval_env_kwargs
 
 N_COPIES, N_AGENTS, OBS_DIM = 2, 3, 4
 OBS_SPACE = spaces.Box(-1e3, 1e3, (OBS_DIM,), np.float32)
 
 
-@pytest.mark.parametrize("teacher", ["pibt", "lacam"])
+@pytest.mark.parametrize("teacher", TEACHERS)
 @pytest.mark.parametrize(("map_name", "n"), [("env1", 4), ("random-32-32-10", 8)])
 def test_teacher_labels_are_a_planner(teacher, map_name, n):
     """Every agent following its label reaches its target, with no collision."""
@@ -58,16 +58,17 @@ def test_teacher_is_not_in_the_observation():
             assert rew_a == rew_b
 
 
-def test_evaluation_builds_no_teacher(monkeypatch):
+@pytest.mark.parametrize("teacher", TEACHERS)
+def test_evaluation_builds_no_teacher(monkeypatch, teacher):
     def refuse(self, world):
         raise AssertionError("the planner was asked during evaluation")
 
-    monkeypatch.setattr(PlannerPolicy, "act", refuse)
+    monkeypatch.setattr(type(make_teacher(teacher)), "act", refuse)
     with pytest.raises(AssertionError, match="asked during evaluation"):  # the patch is effective
-        mapf_v0.parallel_env(n_agents=3, teacher="pibt").reset(seed=0)
-    config = ExperimentConfig.model_validate({"env": {"teacher": "pibt"}})
+        mapf_v0.parallel_env(n_agents=3, teacher=teacher).reset(seed=0)
+    config = ExperimentConfig.model_validate({"env": {"teacher": teacher}})
     kwargs = eval_env_kwargs(config)
-    assert kwargs["teacher"] == "pibt"  # the training env's arguments, teacher included ...
+    assert kwargs["teacher"] == teacher  # the training env's arguments, teacher included ...
     assert make_eval_env("env1", 3, **kwargs).teacher is None  # ... and the eval env drops it
     result = evaluate(lambda obs: dict.fromkeys(obs, 0), ["env1"], 3, episodes=2, **kwargs)
     assert len(result.episodes) == 2
@@ -130,8 +131,8 @@ def test_buffer_without_teacher_is_unchanged(tmp_path):
     assert not JointReplayBuffer.load(tmp_path / "plain.npz").teacher
 
 
-def _taught_model(**kwargs) -> MADDPG:
-    venv = make_vec_env("mapf_v0", n_envs=2, seed=0, n_agents=3, map_name="env1", teacher="pibt")
+def _taught_model(teacher: str = "pibt", **kwargs) -> MADDPG:
+    venv = make_vec_env("mapf_v0", n_envs=2, seed=0, n_agents=3, map_name="env1", teacher=teacher)
     options = dict(learning_starts=10**6, batch_size=64, bc_source="teacher", seed=0, device="cpu")
     return MADDPG("MlpPolicy", venv, **{**options, **kwargs})
 
@@ -147,8 +148,9 @@ def _agreement(model: MADDPG) -> float:
     return float((greedy == buf.teacher_actions[:rows].reshape(-1)[keep]).mean())
 
 
-def test_pretraining_on_teacher_labels_imitates_the_teacher():
-    model = _taught_model(warmup_expert_prob=1.0)  # the teacher drives the whole warm-up
+@pytest.mark.parametrize("teacher", TEACHERS)
+def test_pretraining_on_teacher_labels_imitates_the_teacher(teacher):
+    model = _taught_model(teacher, warmup_expert_prob=1.0)  # the teacher drives the whole warm-up
     model.learn(900)
     assert model.replay_buffer.teacher_mask[: model.replay_buffer.pos].mean() > 0.9
     before = _agreement(model)
@@ -170,9 +172,10 @@ def test_teacher_rollouts_execute_the_labels():
     np.testing.assert_array_equal(executed[keep], previous[keep])
 
 
-def test_learn_with_teacher_bc_and_schedule():
+@pytest.mark.parametrize("teacher", ["pibt", "pibt-local"])  # lacam labels through the same path, dearer
+def test_learn_with_teacher_bc_and_schedule(teacher):
     model = _taught_model(
-        learning_starts=300, bc_pretrain_steps=20, bc_coef=1.0, teacher_rollout_prob=(1.0, 0.0),
+        teacher, learning_starts=300, bc_pretrain_steps=20, bc_coef=1.0, teacher_rollout_prob=(1.0, 0.0),
         warmup_expert_prob=0.5,
     )  # fmt: skip
     model.learn(900)
