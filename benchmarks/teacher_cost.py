@@ -3,10 +3,11 @@
 The teacher (``mapf_v0(teacher=...)``) labels every state after every reset and step. Its cost
 depends on how often the world leaves its plan, so the learner here follows the label with
 probability ``--follow`` and takes a uniformly random action otherwise (a learner early in
-training). Printed per map and team size: milliseconds per env step for no teacher, the one-step
-PIBT teacher (``"pibt"``), LaCAM (``"lacam"``, complete plan replanned on deviation) and a
-complete PIBT solve replanned on deviation (``PlannerPolicy("pibt")``, the alternative to the
-one-step teacher), with the ratio to no teacher.
+training). Printed per map and team size: milliseconds per env step for no teacher, every env
+teacher (:data:`~sb3_mapf.planners.teacher.TEACHERS`: the one-step PIBT teacher ``"pibt"``, LaCAM
+``"lacam"``, complete plan replanned on deviation, and the per-robot ``"pibt-local"``, one PIBT step
+at every env step) and a complete PIBT solve replanned on deviation (``PlannerPolicy("pibt")``, the
+alternative to the one-step teacher), with the ratio to no teacher.
 
     python benchmarks/teacher_cost.py            # env1 K=4, random-32-32-10 K=8, 32
     python benchmarks/teacher_cost.py --quick    # one case, a few seconds
@@ -24,8 +25,9 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 from sb3_mapf.envs import mapf_v0  # noqa: E402
 from sb3_mapf.planners.policy import PlannerPolicy  # noqa: E402
+from sb3_mapf.planners.teacher import TEACHERS as ENV_TEACHERS  # noqa: E402
 
-TEACHERS = (None, "pibt", "lacam", "pibt-complete")
+TEACHERS = (None, *ENV_TEACHERS, "pibt-complete")
 
 
 def make_env(map_name: str, n: int, teacher: str | None) -> mapf_v0.MAPFParallelEnv:

@@ -201,4 +201,4 @@ def test_teacher_options_errors():
 def test_teacher_cost_quick_runs(capsys):
     load("teacher_cost").main(["--quick", "--episodes", "1"])
     out = capsys.readouterr().out
-    assert "random-32-32-10" in out and "pibt-complete" in out
+    assert "random-32-32-10" in out and "pibt-complete" in out and "pibt-local" in out

@@ -110,9 +110,9 @@ class MAPFParallelEnv(ParallelEnv):
     :param teacher: a centralized teacher for training (:mod:`sb3_mapf.planners.teacher`): ``"pibt"``
         (one PIBT step from the agents' cells, cheap at every step), ``"lacam"`` (a complete LaCAM
         plan, replanned when the world leaves it) or ``"pibt-local"`` (one PIBT step from each
-        robot's own cell at every step, no team re-centring). After every reset and step its action for each
-        agent, computed from the whole world state, is ``infos[agent]["teacher_action"]`` (an int).
-        Nothing of it enters the observation. ``None`` (default): no teacher, no such info
+        robot's own cell at every step, no team re-centring). After every reset and step its action
+        for each agent, computed from the whole world state, is ``infos[agent]["teacher_action"]``
+        (an int). Nothing of it enters the observation. ``None`` (default): no teacher, no such info
     :param obs_extras: optional 9x9 channels appended after the paper's 279 values, names from
         :data:`~sb3_mapf.envs.layout.OBS_EXTRAS` (``"cost_to_go"``, ``"neighbour_motion"``, see
         :mod:`sb3_mapf.envs.observation_extras`); ``env.obs_layout`` names their slices. ``()``
