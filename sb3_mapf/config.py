@@ -294,6 +294,15 @@ class CurriculumStage(_Strict):
     episodes: int = Field(ge=1, description="episodes (per env copy, summed over copies) spent on this stage")
     range_begin: tuple[float, float] | None = Field(None, description="start–target range at stage start")
     range_end: tuple[float, float] | None = Field(None, description="range at stage end (default: begin)")
+    # strict: 2.5 or "8" agents is a mistake to name, not a value to round (pydantic would take 8.0)
+    n_agents: int | None = Field(
+        None,
+        ge=1,
+        le=MAX_AGENTS,
+        strict=True,
+        description="agents per env copy in this stage (default: env.n_agents); a change of team size ends "
+        "learn() at the stage boundary and goes on with a new vec env (needs a critic that fits any N)",
+    )
 
     @field_validator("range_begin", "range_end")
     @classmethod
@@ -447,6 +456,30 @@ class ExperimentConfig(_Strict):
     render: RenderConfig = Field(default_factory=RenderConfig)
     benchmark: BenchmarkConfig = Field(default_factory=BenchmarkConfig)
 
+    def team_sizes(self) -> list[int]:
+        """Agents per env copy in each curriculum stage (``env.n_agents`` where a stage gives none);
+        ``[env.n_agents]`` without a curriculum."""
+        if not self.curriculum.enabled:
+            return [self.env.n_agents]
+        return [s.n_agents if s.n_agents is not None else self.env.n_agents for s in self.curriculum.stages]
+
+    @model_validator(mode="after")
+    def _team_change_needs_a_critic_for_any_n(self) -> ExperimentConfig:
+        sizes = list(dict.fromkeys(self.team_sizes()))
+        if len(sizes) < 2:
+            return self
+        aliases = methods.algorithm_class(self.algo.name).policy_aliases
+        fits_any = [name for name, cls in aliases.items() if _critic_fits_any_team(cls)]
+        if not _critic_fits_any_team(aliases[self.algo.policy]):
+            raise ValueError(
+                f"curriculum.stages change the team size ({' -> '.join(map(str, sizes))} agents per env "
+                f"copy), but algo.policy {self.algo.policy!r} has a critic whose input is N * (obs + "
+                f"action), fixed by N; for a growing team use a policy whose critic fits any N: "
+                f"{', '.join(fits_any)} "
+                "(or give every stage the same n_agents)"
+            )
+        return self
+
     @field_validator("name")
     @classmethod
     def _plain_name(cls, value: str) -> str:
@@ -456,6 +489,11 @@ class ExperimentConfig(_Strict):
                 f"must be a plain directory name (no '/', '\\', '..' or surrounding spaces), got {value!r}"
             )
         return value
+
+
+def _critic_fits_any_team(policy_class: type) -> bool:
+    """Whether a policy class's critic has weights that fit any number of agents (``any_team_size``)."""
+    return bool(getattr(getattr(policy_class, "critic_class", None), "any_team_size", False))
 
 
 # --------------------------------------------------------------------------- errors

@@ -19,7 +19,7 @@ scheme's: :mod:`sb3_mapf.maddpg.action_schemes`.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import torch as th
@@ -86,6 +86,9 @@ class CentralCritic(nn.Module):
     :param n_critics: number of independent critics (2 for MATD3's clipped double Q)
     """
 
+    #: Whether the weights fit any N (a growing-team curriculum needs it): not the full stack's N blocks.
+    any_team_size: ClassVar[bool] = False
+
     def __init__(
         self,
         obs_dim: int,
@@ -106,9 +109,26 @@ class CentralCritic(nn.Module):
         self.q_networks = nn.ModuleList(
             [nn.Sequential(*create_mlp(in_dim, 1, net_arch, activation_fn)) for _ in range(n_critics)]
         )
+        self._set_rotation(n_agents)
+
+    def _set_rotation(self, n_agents: int) -> None:
         # rotation[i, k] = (i + k) mod N: block k of agent i's input comes from agent (i + k) mod N
-        idx = th.arange(n_agents)
+        device = self.rotation.device if hasattr(self, "rotation") else None  # kept where .to() moved it
+        idx = th.arange(n_agents, device=device)
         self.register_buffer("rotation", (idx[:, None] + idx[None, :]) % n_agents, persistent=False)
+
+    def set_n_agents(self, n_agents: int) -> None:
+        """Train on teams of ``n_agents`` from now on (critics whose weights fit any N only).
+
+        :raises ValueError: for a critic whose input size is fixed by N (the full stack)
+        """
+        if not self.any_team_size:
+            raise ValueError(
+                f"{type(self).__name__} takes N * (obs + action) inputs, fixed at N = {self.n_agents}; "
+                f"it cannot train with {n_agents} agents"
+            )
+        self.n_agents = int(n_agents)
+        self._set_rotation(self.n_agents)
 
     def n_input_blocks(self) -> int:
         """How many agents' ``(observation, action)`` blocks one critic input holds: all N."""
@@ -250,6 +270,15 @@ class MATD3Policy(BasePolicy):
         """Keyword arguments of :attr:`critic_class` beyond the common ones (none for the full critic)."""
         return {}
 
+    def set_n_agents(self, n_agents: int) -> None:
+        """Train on teams of ``n_agents`` from now on: the critics and their targets keep their weights.
+
+        :raises ValueError: when :attr:`critic_class` cannot (``any_team_size`` False: the full stack)
+        """
+        for critic in (self.critic, self.critic_target):
+            critic.set_n_agents(n_agents)
+        self.n_agents = int(n_agents)
+
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
         data.update(
@@ -286,6 +315,8 @@ class IndependentCritic(CentralCritic):
     Drop-in for :class:`CentralCritic` (same call signature and ``(B, N)`` outputs), so the MADDPG/MATD3
     update runs unchanged: that is what makes the comparison "central critic vs. not" and nothing else.
     """
+
+    any_team_size = True
 
     def n_input_blocks(self) -> int:
         """One block: the agent's own observation and action."""
@@ -374,6 +405,8 @@ class KNearestCritic(CentralCritic):
         self.radius = None if radius is None else float(radius)
         self.position_slice = _position_slice(position_slice, obs_dim)
         super().__init__(obs_dim, action_dim, n_agents, net_arch, activation_fn, n_critics)
+
+    any_team_size = True
 
     def n_input_blocks(self) -> int:
         """The agent itself and its ``k`` neighbour slots."""

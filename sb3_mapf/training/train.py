@@ -15,10 +15,20 @@ A run directory holds::
     model.zip              the final model
     curriculum.json        the final curriculum state
     eval.md, eval_*.csv, eval.json, trajectory.png   (run_experiment, when the config asks)
+
+**Growing teams.** When the curriculum reaches a stage with another ``n_agents`` (agents per env
+copy), the callback ends ``learn()``; :func:`train` closes the vec env, builds the stage's (seeded
+with ``train.seed + num_timesteps``, so a resumed run builds the same one), moves the model onto it
+with an empty replay buffer (:mod:`sb3_mapf.training.team_change`) and calls ``learn()`` again with
+``reset_num_timesteps=False``, until ``train.total_timesteps`` or the curriculum's end
+(``stop_at_end``). ``total_timesteps`` counts agent-steps over all stages (one vec step of a stage
+adds ``n_envs * n_agents``), so a bigger team spends the budget faster in vec steps. A resumed run
+builds the env of the team its checkpoint holds (the curriculum state's ``n_agents``).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 import time
@@ -33,12 +43,21 @@ from stable_baselines3.common.logger import configure
 
 from sb3_mapf.config import AlgoConfig, ExperimentConfig, load_config, save_config
 from sb3_mapf.methods import algorithm_class
-from sb3_mapf.training.checkpoints import CheckpointCallback, resume_model
-from sb3_mapf.training.curriculum import CurriculumCallback, CurriculumSchedule
+from sb3_mapf.training.checkpoints import CheckpointCallback, latest_checkpoint, resume_model
+from sb3_mapf.training.curriculum import CurriculumCallback, CurriculumSchedule, CurriculumSetting
 from sb3_mapf.training.resume_config import apply_resume_settings, check_resume_config
 from sb3_mapf.training.run_dir import hold_run_dir
+from sb3_mapf.training.team_change import change_team
+from sb3_mapf.vec_env import get_n_agents
 
-__all__ = ["algo_kwargs", "build_model", "make_training_env", "run_experiment", "train"]
+__all__ = [
+    "algo_kwargs",
+    "build_model",
+    "curriculum_schedule",
+    "make_training_env",
+    "run_experiment",
+    "train",
+]
 
 
 def algo_kwargs(algo: AlgoConfig) -> dict[str, Any]:
@@ -76,16 +95,31 @@ def algo_kwargs(algo: AlgoConfig) -> dict[str, Any]:
     return kwargs
 
 
-def make_training_env(config: ExperimentConfig, seed: int | None = None) -> Any:
-    """The parameter-shared training vec env (starting on the curriculum's first stage if enabled)."""
+def curriculum_schedule(config: ExperimentConfig) -> CurriculumSchedule:
+    """The config's curriculum, stages without ``n_agents`` playing ``env.n_agents``."""
+    return CurriculumSchedule.from_config(config.curriculum, n_agents=config.env.n_agents)
+
+
+def make_training_env(
+    config: ExperimentConfig, seed: int | None = None, setting: CurriculumSetting | None = None
+) -> Any:
+    """The parameter-shared training vec env.
+
+    :param seed: seed of the copies (default ``train.seed``)
+    :param setting: the curriculum setting to start on (map, range, team); default: the curriculum's
+        first stage if enabled, else the env section as it is
+    """
     from sb3_mapf import make_vec_env
 
     replace: dict[str, Any] = {}
-    if config.curriculum.enabled:
-        first = CurriculumSchedule.from_config(config.curriculum).setting(0)
-        replace["map_name"] = first.map_name
-        if first.start_target_range is not None:
-            replace["start_target_range"] = first.start_target_range
+    if setting is None and config.curriculum.enabled:
+        setting = curriculum_schedule(config).setting(0)
+    if setting is not None:
+        replace["map_name"] = setting.map_name
+        if setting.start_target_range is not None:
+            replace["start_target_range"] = setting.start_target_range
+        if setting.n_agents is not None:
+            replace["n_agents"] = setting.n_agents
     return make_vec_env(
         "mapf_v0",
         n_envs=config.train.n_envs,
@@ -148,7 +182,9 @@ def train(
         threads = th.get_num_threads()
         if config.train.torch_threads is not None:
             th.set_num_threads(config.train.torch_threads)
-        venv = make_training_env(config)
+        venv = make_training_env(
+            config, setting=_resumed_setting(config, run_dir, trust_pickle) if resume else None
+        )
         try:
             restored = None
             if resume:
@@ -163,7 +199,11 @@ def train(
             ours: list[BaseCallback] = []
             curriculum = None
             if config.curriculum.enabled:
-                curriculum = CurriculumCallback(config.curriculum, verbose=config.train.verbose)
+                curriculum = CurriculumCallback(
+                    curriculum_schedule(config),
+                    verbose=config.train.verbose,
+                    stop_at_end=config.curriculum.stop_at_end,
+                )
                 ours.append(curriculum)
             stateful = {"curriculum": curriculum} if curriculum is not None else {}
             if restored is not None:
@@ -174,14 +214,22 @@ def train(
             )
             ours.append(checkpoints)
             start = time.perf_counter()
+            callback = CallbackList(ours + list(callbacks or []))
+            first = True
             try:
-                model.learn(
-                    total_timesteps=max(config.train.total_timesteps - model.num_timesteps, 0),
-                    callback=CallbackList(ours + list(callbacks or [])),
-                    log_interval=config.train.log_interval,
-                    progress_bar=config.train.progress_bar,
-                    reset_num_timesteps=restored is None,
-                )
+                while True:
+                    if curriculum is not None:  # a team change: the stage's env, after learn() or a resume
+                        venv = _team_for_stage(config, model, venv, curriculum.setting())
+                    model.learn(
+                        total_timesteps=max(config.train.total_timesteps - model.num_timesteps, 0),
+                        callback=callback,
+                        log_interval=config.train.log_interval,
+                        progress_bar=config.train.progress_bar,
+                        reset_num_timesteps=first and restored is None,
+                    )
+                    first = False
+                    if curriculum is None or not curriculum.team_change:
+                        break
             except Exception:
                 # a crash (a bug, a full disk, a bad map mid-curriculum) keeps what was learned: resume
                 # continues from here (SIGINT/SIGTERM are KeyboardInterrupts and save on their own)
@@ -202,6 +250,31 @@ def train(
             venv.close()
             th.set_num_threads(threads)
     return model
+
+
+def _resumed_setting(config: ExperimentConfig, run_dir: Path, trust_pickle: bool) -> CurriculumSetting | None:
+    """The curriculum setting of a run's newest checkpoint, with the team its env and buffer hold (which
+    differs from the schedule's when it was written at a team change, before the new env was built)."""
+    checkpoint = latest_checkpoint(run_dir / "checkpoints", verbose=0)
+    if checkpoint is None or not config.curriculum.enabled:
+        return None  # resume_model says what is missing
+    saved = checkpoint.load_state(trust_pickle)["callbacks"].get("curriculum", {})
+    setting = curriculum_schedule(config).setting(int(saved.get("episodes", 0)))
+    n_agents = saved.get("n_agents", setting.n_agents)  # absent in checkpoints of one team
+    return dataclasses.replace(setting, n_agents=n_agents)
+
+
+def _team_for_stage(
+    config: ExperimentConfig, model: BaseAlgorithm, venv: Any, setting: CurriculumSetting
+) -> Any:
+    """``venv``, or, when the stage plays another team size, the stage's new vec env with the model on it."""
+    if setting.n_agents is None or setting.n_agents == get_n_agents(venv):
+        return venv
+    venv.close()
+    # seeded by the step count: a resumed run that reaches the change builds the same env
+    new = make_training_env(config, seed=config.train.seed + int(model.num_timesteps), setting=setting)
+    change_team(model, new)
+    return new
 
 
 def eval_env_kwargs(config: ExperimentConfig) -> dict[str, Any]:
