@@ -39,7 +39,12 @@ def change_team(model: Any, venv: Any) -> None:
         the policy
     """
     n_agents = get_n_agents(venv)
-    critic_class = type(model.policy).critic_class
+    critic_class = getattr(type(getattr(model, "policy", None)), "critic_class", None)
+    if critic_class is None:
+        raise ValueError(
+            f"a {type(model).__name__} model cannot change its team size during training; a growing-team "
+            "curriculum (curriculum.stages[].n_agents) trains the MADDPG family (algo.name maddpg, matd3)"
+        )
     if not critic_class.any_team_size:
         raise ValueError(
             f"{type(model.policy).__name__} ({critic_class.__name__}) cannot train with {n_agents} agents "
