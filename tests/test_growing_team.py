@@ -219,6 +219,16 @@ def test_change_team_refuses_the_full_stack_critic():
         model.get_env().close()
 
 
+def test_a_learner_outside_the_maddpg_family_is_refused_before_training(tmp_path):
+    # the benchmark trains PPO/DQN from the same config through train(build=...): they cannot change N
+    def build_dqn(config, venv):
+        return DQN("MlpPolicy", venv, learning_starts=10**9, buffer_size=1000, seed=0, device="cpu")
+
+    with pytest.raises(ValueError, match="a DQN model cannot change its team size during training"):
+        train(_grow(), tmp_path / "run", build=build_dqn)
+    assert not (tmp_path / "run" / "progress.csv").exists()  # refused before any step
+
+
 # --------------------------------------------------------------------------- whole runs
 
 

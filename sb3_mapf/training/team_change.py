@@ -23,7 +23,30 @@ from stable_baselines3.common.noise import VectorizedActionNoise
 
 from sb3_mapf.vec_env import get_n_agents
 
-__all__ = ["change_team"]
+__all__ = ["change_team", "check_team_change"]
+
+
+def check_team_change(model: Any, n_agents: int | None = None) -> None:
+    """Raise unless ``model`` can go on with another number of agents per env copy.
+
+    :param model: the model a growing-team curriculum trains
+    :param n_agents: the new team size (only for the message)
+    :raises ValueError: for a model outside the MADDPG family, or whose critic's input is fixed by N
+        (the full stack), naming the policy and what is allowed
+    """
+    critic_class = getattr(type(getattr(model, "policy", None)), "critic_class", None)
+    if critic_class is None:
+        raise ValueError(
+            f"a {type(model).__name__} model cannot change its team size during training; a growing-team "
+            "curriculum (curriculum.stages[].n_agents) trains the MADDPG family (algo.name maddpg, matd3)"
+        )
+    if not critic_class.any_team_size:
+        new = f"{n_agents} agents" if n_agents is not None else "another number of agents"
+        raise ValueError(
+            f"{type(model.policy).__name__} ({critic_class.__name__}) cannot train with {new} per env copy "
+            f"after {model.n_agents}: its critic's input is N * (obs + action); use a policy whose critic "
+            "fits any N (KNearestPolicy, IndependentPolicy)"
+        )
 
 
 def change_team(model: Any, venv: Any) -> None:
@@ -39,18 +62,7 @@ def change_team(model: Any, venv: Any) -> None:
         the policy
     """
     n_agents = get_n_agents(venv)
-    critic_class = getattr(type(getattr(model, "policy", None)), "critic_class", None)
-    if critic_class is None:
-        raise ValueError(
-            f"a {type(model).__name__} model cannot change its team size during training; a growing-team "
-            "curriculum (curriculum.stages[].n_agents) trains the MADDPG family (algo.name maddpg, matd3)"
-        )
-    if not critic_class.any_team_size:
-        raise ValueError(
-            f"{type(model.policy).__name__} ({critic_class.__name__}) cannot train with {n_agents} agents "
-            f"per env copy after {model.n_agents}: its critic's input is N * (obs + action); use a policy "
-            "whose critic fits any N (KNearestPolicy, IndependentPolicy)"
-        )
+    check_team_change(model, n_agents)
     if venv.num_envs % n_agents:
         raise ValueError(f"{venv.num_envs} vec-env slots is not a multiple of {n_agents} agents")
     model.policy.set_n_agents(n_agents)

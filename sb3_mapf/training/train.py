@@ -47,7 +47,7 @@ from sb3_mapf.training.checkpoints import CheckpointCallback, latest_checkpoint,
 from sb3_mapf.training.curriculum import CurriculumCallback, CurriculumSchedule, CurriculumSetting
 from sb3_mapf.training.resume_config import apply_resume_settings, check_resume_config
 from sb3_mapf.training.run_dir import hold_run_dir
-from sb3_mapf.training.team_change import change_team
+from sb3_mapf.training.team_change import change_team, check_team_change
 from sb3_mapf.vec_env import get_n_agents
 
 __all__ = [
@@ -193,6 +193,8 @@ def train(
                 apply_resume_settings(restored.model, config)
                 save_config(config, saved_config)  # now it describes the run (the applied changes)
             model = restored.model if restored is not None else build(config, venv)
+            if len(set(config.team_sizes())) > 1:
+                check_team_change(model)  # now, not after the first stage's training
             model.set_logger(configure(str(run_dir), list(config.train.loggers)))
             if restored is not None:
                 restored.continue_log(model.logger)
