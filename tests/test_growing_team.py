@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import csv
 import json
+import re
 import shutil
 import signal
 from pathlib import Path
@@ -104,6 +105,16 @@ def test_full_stack_critic_refuses_a_team_change_when_the_config_loads():
         QUICKSTART, ["algo.policy=MlpPolicy", "env.n_agents=2", TWO_TO_THREE, "curriculum.enabled=false"]
     )
     assert off.team_sizes() == [2]
+
+
+def test_the_shipped_config_and_the_docs_example_grow_the_team(tmp_path):
+    assert load_config(ROOT / "configs" / "movingai-grow.yaml").team_sizes() == [8, 8, 16, 16, 32, 32]
+    section = (ROOT / "docs" / "TRAINING.md").read_text().split("### Growing teams", 1)[1]
+    example = tmp_path / "example.yaml"
+    example.write_text(re.search(r"```yaml\n(.*?)```", section, re.S).group(1))
+    assert load_config(example).team_sizes() == [8, 16, 32]
+    with pytest.raises(ConfigError, match="8 -> 16 -> 32 agents per env copy"):
+        load_config(example, ["algo.policy=MlpPolicy"])
 
 
 def test_a_resume_cannot_change_a_stage_team():
