@@ -281,6 +281,16 @@ def test_two_to_three_agents_trains_to_the_end_and_the_model_acts_with_three(tmp
         two.close()
 
 
+@pytest.mark.parametrize(("total", "n_agents"), [(STAGE0_STEPS, 2), (STAGE0_STEPS + 10 * 6, 3)])
+def test_total_timesteps_counts_agent_steps_over_the_stages(tmp_path, total, n_agents):
+    # the budget ends exactly at the change (no 3-agent env is built) or 10 vec steps of 6 slots into stage 1
+    model = train(_grow(f"train.total_timesteps={total}"), tmp_path / "run")
+    assert model.num_timesteps == total and model.n_agents == n_agents
+    assert (
+        json.loads((tmp_path / "run" / "train_info.json").read_text())["curriculum"]["n_agents"] == n_agents
+    )
+
+
 def _same_run(a: MADDPG, b: MADDPG, run_a: Path, run_b: Path) -> None:
     assert a.num_timesteps == b.num_timesteps == TOTAL_STEPS and a._n_updates == b._n_updates
     assert a.n_agents == b.n_agents == 3

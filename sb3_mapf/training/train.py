@@ -230,7 +230,8 @@ def train(
                         reset_num_timesteps=first and restored is None,
                     )
                     first = False
-                    if curriculum is None or not curriculum.team_change:
+                    done = model.num_timesteps >= config.train.total_timesteps
+                    if curriculum is None or not curriculum.team_change or done:
                         break
             except Exception:
                 # a crash (a bug, a full disk, a bad map mid-curriculum) keeps what was learned: resume
@@ -272,10 +273,14 @@ def _team_for_stage(
     """``venv``, or, when the stage plays another team size, the stage's new vec env with the model on it."""
     if setting.n_agents is None or setting.n_agents == get_n_agents(venv):
         return venv
-    venv.close()
     # seeded by the step count: a resumed run that reaches the change builds the same env
     new = make_training_env(config, seed=config.train.seed + int(model.num_timesteps), setting=setting)
-    change_team(model, new)
+    try:
+        change_team(model, new)
+    except BaseException:
+        new.close()  # the caller still holds (and closes) the old one
+        raise
+    venv.close()
     return new
 
 
