@@ -15,6 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch as th
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from stable_baselines3 import DQN
 from stable_baselines3.common.logger import configure
 from test_checkpoints import SignalAt, _params
@@ -141,6 +143,25 @@ def test_schedule_gives_each_stage_its_team():
     assert [bare.setting(e).n_agents for e in (0, 4, 5, 7, 8)] == [None, None, 4, 4, None]
     with pytest.raises(ValueError, match="n_agents must be a positive integer or None, got 0"):
         CurriculumSchedule(stages, n_agents=0)
+
+
+@settings(max_examples=50, deadline=None)
+@given(
+    st.lists(st.tuples(st.integers(1, 6), st.none() | st.integers(1, 9)), min_size=1, max_size=5),
+    st.none() | st.integers(1, 9),
+)
+def test_each_episode_plays_the_team_of_its_stage(stages, default):
+    schedule = CurriculumSchedule(
+        [CurriculumStage(map_name="env1", episodes=e, n_agents=n) for e, n in stages], n_agents=default
+    )
+    # walk the episodes one by one: episode e belongs to the stage whose span holds it (the last one after)
+    played = []
+    for e, n in stages:
+        played += [n if n is not None else default] * e
+    last = stages[-1][1] if stages[-1][1] is not None else default
+    for episodes in range(len(played) + 3):
+        want = played[episodes] if episodes < len(played) else last
+        assert schedule.setting(episodes).n_agents == want
 
 
 def test_callback_ends_learn_at_the_step_that_reaches_another_team(tmp_path):
