@@ -361,3 +361,13 @@ def test_checkpoint_written_at_the_boundary_resumes_onto_the_new_team(tmp_path):
     assert checkpoint.num_timesteps == STAGE0_STEPS
     assert checkpoint.load_state()["callbacks"]["curriculum"] == {"episodes": 4, "n_agents": 2}
     _same_run(straight, train(config, run, resume=True), tmp_path / "straight", run)
+
+
+def test_team_change_and_resume_with_worker_processes(tmp_path):
+    # num_cpus=2: the copies live in SuperSuit worker processes, closed and started again at the change
+    config = _grow("train.num_cpus=2", "train.checkpoint_freq=30")
+    straight = train(config, tmp_path / "straight")
+    run = tmp_path / "run"
+    with pytest.raises(TrainingInterrupted):
+        train(config, run, callbacks=[SignalAt(110, signal.SIGTERM)])
+    _same_run(straight, train(config, run, resume=True), tmp_path / "straight", run)
