@@ -371,3 +371,22 @@ def test_team_change_and_resume_with_worker_processes(tmp_path):
     with pytest.raises(TrainingInterrupted):
         train(config, run, callbacks=[SignalAt(110, signal.SIGTERM)])
     _same_run(straight, train(config, run, resume=True), tmp_path / "straight", run)
+
+
+def test_a_last_stage_played_out_in_the_step_that_reaches_it_needs_no_new_team(tmp_path):
+    # 2 copies end their 5-step episodes together: the step that reaches stage 1 also plays its only
+    # episode, so with stop_at_end the run is over and no 3-agent env is asked for
+    venv = make_vec_env("mapf_v0", n_envs=2, seed=0, n_agents=2, map_name="env1", max_steps=5)
+    stages = [
+        CurriculumStage(map_name="env1", episodes=1),
+        CurriculumStage(map_name="env2", episodes=1, n_agents=3),
+    ]
+    cb = CurriculumCallback(CurriculumSchedule(stages, n_agents=2), stop_at_end=True)
+    try:
+        model = DQN("MlpPolicy", venv, learning_starts=10**9, buffer_size=1000, seed=0, device="cpu")
+        model.set_logger(configure(str(tmp_path), ["csv"]))
+        model.learn(100 * venv.num_envs, callback=cb)
+        assert cb.episodes == 2 and not cb.team_change
+        assert model.num_timesteps == 5 * venv.num_envs
+    finally:
+        venv.close()

@@ -172,7 +172,9 @@ class CurriculumCallback(BaseCallback):
         self.team_change = False
         self.current = None
         setting = self.setting()
-        if setting.n_agents is not None and setting.n_agents != self.n_agents:
+        finished = self.stop_at_end and self.episodes >= self.schedule.total_episodes
+        # (a last stage whose episodes all end in the step that reaches it needs no env of its own)
+        if not finished and setting.n_agents is not None and setting.n_agents != self.n_agents:
             raise ValueError(
                 f"the curriculum's stage {setting.stage} plays {setting.n_agents} agents per env copy, the "
                 f"training env has {self.n_agents}: build the env for the stage being played "
@@ -189,7 +191,9 @@ class CurriculumCallback(BaseCallback):
             # all agents of a copy end together; any() is robust to a slot that lags a step
             self.episodes += int(dones.reshape(-1, n).any(axis=1).sum())
         setting = self.setting()
-        if setting.n_agents is not None and setting.n_agents != self.n_agents:
+        finished = self.stop_at_end and self.episodes >= self.schedule.total_episodes
+        # (a last stage whose episodes all end in the step that reaches it needs no env of its own)
+        if not finished and setting.n_agents is not None and setting.n_agents != self.n_agents:
             # this vec env cannot hold the next stage's team: learn() ends, train() goes on with a new one
             self.team_change = True
             if self.verbose:
@@ -208,7 +212,7 @@ class CurriculumCallback(BaseCallback):
         if setting.start_target_range is not None:
             self.logger.record("curriculum/range_lo", setting.start_target_range[0])
             self.logger.record("curriculum/range_hi", setting.start_target_range[1])
-        if self.stop_at_end and self.episodes >= self.schedule.total_episodes:
+        if finished:
             if self.verbose:
                 print(f"curriculum: all {self.schedule.total_episodes} episodes played, training ends")
             return False
