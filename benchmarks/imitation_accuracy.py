@@ -8,7 +8,9 @@ round 0 collects teacher-driven rollouts, every later round rollouts driven by t
 collected on generated random maps like the benchmark's (``random-32-32-10-s<seed>``, 10 %
 obstacles, never the benchmark map or its scenario file); held-out episodes use other map seeds.
 
-Printed per teacher (and per ``--obs-extras`` setting, each a separate fit):
+Printed per teacher (and per ``--obs-extras`` setting, each a separate fit; per ``--arch`` actor,
+``mlp`` or ``cnn`` of :class:`~sb3_mapf.maddpg.policies.SharedActor`, all fitted on the same
+collected data with ``--rounds 1``, each with its own DAgger otherwise):
 
 * held-out label accuracy after each round, on all held-out states and on those whose label differs
   from the yield guide's action (which the observation shows) and from "stop", beside what always
@@ -30,6 +32,7 @@ teacher-driven states, the observation does not hold what the labels depend on.
     python benchmarks/imitation_accuracy.py                       # pibt and lacam, K = 8..32
     python benchmarks/imitation_accuracy.py --obs-extras none cost_to_go
     python benchmarks/imitation_accuracy.py --teachers pibt-local --shield
+    python benchmarks/imitation_accuracy.py --teachers pibt-local --rounds 1 --arch mlp cnn mlp:512,512,512
     python benchmarks/imitation_accuracy.py --smoke --shield      # a few seconds
 """
 
@@ -51,6 +54,7 @@ from pymapf.algorithms.search import distance_table  # noqa: E402
 from sb3_mapf.envs import mapf_v0  # noqa: E402
 from sb3_mapf.envs.actions import N_ACTIONS  # noqa: E402
 from sb3_mapf.maddpg.policies import SharedActor  # noqa: E402
+from sb3_mapf.maddpg.window_encoder import check_actor_arch  # noqa: E402
 from sb3_mapf.planners.solvers import pymapf_grid  # noqa: E402
 from sb3_mapf.planners.tracking import assign_homes, safe_actions  # noqa: E402
 
@@ -329,9 +333,21 @@ def evaluate(
     return 100.0 * wins / episodes, 100.0 * on / episodes, 100.0 * hit / episodes
 
 
-def run(teacher: str, extras: tuple[str, ...], args: argparse.Namespace, seed: int) -> None:
-    th.manual_seed(seed)
-    rng = np.random.default_rng(seed)
+def parse_arch(spec: str, net: list[int]) -> tuple[str, list[int]]:
+    """``"cnn"`` -> ``("cnn", net)``; ``"mlp:512,512"`` -> ``("mlp", [512, 512])`` (hidden layers given)."""
+    arch, _, widths = spec.partition(":")
+    check_actor_arch(arch)
+    try:
+        hidden = [int(w) for w in widths.split(",")] if widths else list(net)
+    except ValueError:
+        raise ValueError(f"hidden layers must be comma-separated integers, got {widths!r}") from None
+    return arch, hidden
+
+
+def run(teacher: str, extras: tuple[str, ...], args: argparse.Namespace, seed: int, archs: list[str]) -> None:
+    """DAgger for each actor of ``archs`` (:func:`parse_arch` specs); with one round they share the data."""
+    if len(archs) > 1 and args.rounds > 1:  # later rounds are driven by each actor: one DAgger each
+        raise ValueError("actors share their data only with --rounds 1 (round 0 is teacher-driven)")
     labeller = Labeller(teacher)
     envs = {
         n: make_env(
@@ -340,8 +356,13 @@ def run(teacher: str, extras: tuple[str, ...], args: argparse.Namespace, seed: i
         for n in args.agents
     }
     obs_dim = next(iter(envs.values())).observation_space("agent_0").shape[0]
-    actor = SharedActor(obs_dim, N_ACTIONS, list(args.net), squash=False)
-    optimizer = th.optim.Adam(actor.parameters(), lr=args.lr)
+    actors, optimizers, rngs = {}, {}, {}
+    for spec in archs:  # each from the same seed, with the same minibatch sequence
+        arch, hidden = parse_arch(spec, args.net)
+        th.manual_seed(seed)
+        actors[spec] = SharedActor(obs_dim, N_ACTIONS, hidden, squash=False, arch=arch)
+        optimizers[spec] = th.optim.Adam(actors[spec].parameters(), lr=args.lr)
+        rngs[spec] = np.random.default_rng(seed)
     train, heldout = Samples(), Samples()
     label = f"teacher {teacher}, obs extras {','.join(extras) or 'none'} ({obs_dim} values), seed {seed}"
     print(f"\n== {label}")
@@ -351,7 +372,7 @@ def run(teacher: str, extras: tuple[str, ...], args: argparse.Namespace, seed: i
     )
     for r in range(args.rounds):
         started = time.perf_counter()
-        driver = None if r == 0 else actor
+        driver = None if r == 0 else actors[archs[0]]
         map_seed = TRAIN_MAP_SEED + r * args.episodes
         collect(envs, labeller, args.episodes, map_seed, 100_000 * (r + 1) + seed, driver, train)
         fresh = Samples()  # held-out states of this round's driver: the actor is judged where it goes
@@ -366,51 +387,54 @@ def run(teacher: str, extras: tuple[str, ...], args: argparse.Namespace, seed: i
         )
         for name in ("obs", "label", "guide", "recentre"):
             getattr(heldout, name).extend(getattr(fresh, name))
-        loss = fit(actor, optimizer, train, args.updates, args.batch, rng)
-        a = accuracy_row(actor, fresh)
-        print(
-            f"{r:5d} {'teacher' if r == 0 else 'actor':7s} {len(train):7d} {loss:5.2f} |"
-            f" {a['acc']:25.1f} {a['acc_ne_guide']:12.1f} {a['acc_ne_stop']:11.1f} {a['acc_hard']:4.1f}"
-            f" ({a['share_hard']:4.1f}) | {a['guide_acc']:12.1f} {a['stop_acc']:12.1f} |"
-            f" {a['acc_plan']:5.1f} {a['acc_recentre']:12.1f} ({a['recentre']:4.1f})"
-            f"   [{time.perf_counter() - started:.0f} s]",
-            flush=True,
-        )
-        if args.eval_every_round and r < args.rounds - 1:
-            figures = [
-                evaluate("actor", actor, teacher, n, args.eval_episodes, extras, args.max_steps)
-                for n in args.eval_agents
-            ]
+        print(f"      collected in {time.perf_counter() - started:.0f} s", flush=True)
+        for spec, actor in actors.items():
+            started = time.perf_counter()
+            loss = fit(actor, optimizers[spec], train, args.updates, args.batch, rngs[spec])
+            a = accuracy_row(actor, fresh)
             print(
-                "      actor after this round, success / on target %: "
-                + ", ".join(
-                    f"K={n} {f[0]:.0f} / {f[1]:.1f}" for n, f in zip(args.eval_agents, figures, strict=True)
-                ),
+                f"{r:5d} {'teacher' if r == 0 else 'actor':7s} {len(train):7d} {loss:5.2f} |"
+                f" {a['acc']:25.1f} {a['acc_ne_guide']:12.1f} {a['acc_ne_stop']:11.1f} {a['acc_hard']:4.1f}"
+                f" ({a['share_hard']:4.1f}) | {a['guide_acc']:12.1f} {a['stop_acc']:12.1f} |"
+                f" {a['acc_plan']:5.1f} {a['acc_recentre']:12.1f} ({a['recentre']:4.1f})"
+                f"   actor {spec} ({sum(p.numel() for p in actor.parameters())} weights)"
+                f" [{time.perf_counter() - started:.0f} s]",
                 flush=True,
             )
-    a = accuracy_row(actor, heldout)
-    print(
-        f"all held-out rounds ({a['n']} states): accuracy {a['acc']:.1f} %,"
-        f" label!=guide {a['acc_ne_guide']:.1f} %, label!=stop {a['acc_ne_stop']:.1f} %,"
-        f" both {a['acc_hard']:.1f} % (always guide {a['guide_acc']:.1f} %)"
-    )
+            if args.eval_every_round and r < args.rounds - 1:
+                figures = [
+                    evaluate("actor", actor, teacher, n, args.eval_episodes, extras, args.max_steps)
+                    for n in args.eval_agents
+                ]
+                print(
+                    f"      actor {spec} after this round, success / on target %: "
+                    + ", ".join(
+                        f"K={n} {f[0]:.0f} / {f[1]:.1f}"
+                        for n, f in zip(args.eval_agents, figures, strict=True)
+                    ),
+                    flush=True,
+                )
+    for spec, actor in actors.items():
+        a = accuracy_row(actor, heldout)
+        print(
+            f"actor {spec}, all held-out rounds ({a['n']} states): accuracy {a['acc']:.1f} %,"
+            f" label!=guide {a['acc_ne_guide']:.1f} %, label!=stop {a['acc_ne_stop']:.1f} %,"
+            f" both {a['acc_hard']:.1f} % (always guide {a['guide_acc']:.1f} %)"
+        )
     print(
         f"{EVAL_MAP}, {args.eval_episodes} episodes from reset seed {EVAL_SEED},"
-        f" range {RANGE[0]:g}-{RANGE[1]:g} cells:"
+        f" range {RANGE[0]:g}-{RANGE[1]:g} cells: success / on target / collided %"
     )
+    # the actor's methods once per actor, the others (no actor) once
     methods = METHODS if args.shield else METHODS[:3]
-    print(
-        f"{'K':>4s} "
-        + " ".join(
-            f"{m.replace('teacher', teacher) + ' success / on target / collided %':>46s}" for m in methods
-        )
-    )
+    rows = [(m, spec) for spec in actors for m in methods if m.startswith("actor")]
+    rows += [(m, None) for m in methods if not m.startswith("actor")]
     for n in args.eval_agents:
-        cells = []
-        for method in methods:
+        for method, spec in rows:
+            actor = None if spec is None else actors[spec]
             success, on, hit = evaluate(method, actor, teacher, n, args.eval_episodes, extras, args.max_steps)
-            cells.append(f"{success:5.0f} / {on:5.1f} / {hit:5.1f}")
-        print(f"{n:4d} " + " ".join(f"{c:>46s}" for c in cells), flush=True)
+            name = method.replace("teacher", teacher) + ("" if spec is None else f" {spec}")
+            print(f"K={n:<3d} {name:>40s} {success:5.0f} / {on:5.1f} / {hit:5.1f}", flush=True)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -436,6 +460,13 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--net", type=int, nargs="+", default=[128, 128], help="hidden layers (the recipe's actor)"
     )
+    parser.add_argument(
+        "--arch",
+        nargs="+",
+        default=["mlp"],
+        help="actors fitted on the same data (--rounds 1; else one DAgger each): "
+        "mlp or cnn, optionally with their hidden layers, e.g. mlp:512,512,512 (default: --net)",
+    )
     parser.add_argument("--eval-episodes", type=int, default=20)
     parser.add_argument(
         "--eval-every-round", action="store_true", help="also evaluate the actor after each round"
@@ -452,21 +483,31 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--smoke", action="store_true", help="a tiny run (seconds) that exercises every path")
     args = parser.parse_args(argv)
     if args.smoke:
-        args.agents, args.eval_agents, args.rounds, args.episodes = [4], [4], 2, 1
+        # two rounds (or one, when asked: the shared-data path of several --arch)
+        args.agents, args.eval_agents, args.rounds, args.episodes = [4], [4], min(args.rounds, 2), 1
         args.heldout_episodes, args.updates, args.eval_episodes, args.max_steps = 1, 20, 1, 20
         args.net, args.eval_every_round = [16], True
+    for spec in args.arch:
+        try:
+            parse_arch(spec, args.net)
+        except ValueError as err:
+            parser.error(f"--arch {spec!r}: {err}")
+    # one round is teacher-driven: every actor is fitted on the same collected data; with more
+    # rounds each actor drives its own rollouts, so each gets its own DAgger
+    groups = [list(args.arch)] if args.rounds == 1 else [[spec] for spec in args.arch]
     th.set_num_threads(1)
     settings = [tuple(x for x in s.split(",") if x and x != "none") for s in args.obs_extras]
     started = time.perf_counter()
     print(
         f"DAgger on generated random-32-32-10-s<seed> maps, K = {args.agents}, {args.rounds} rounds x "
         f"{args.episodes} + {args.heldout_episodes} held-out episodes per K,"
-        f" {args.updates} updates per round, actor {args.net}"
+        f" {args.updates} updates per round, actors {args.arch} (hidden layers {args.net} unless given)"
     )
     for teacher in args.teachers:
         for extras in settings:
             for seed in args.seeds:
-                run(teacher, extras, args, seed)
+                for archs in groups:
+                    run(teacher, extras, args, seed, archs)
     print(f"\ntotal {time.perf_counter() - started:.0f} s")
 
 

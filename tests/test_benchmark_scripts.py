@@ -101,11 +101,35 @@ def test_imitation_accuracy_smoke():
             assert [(r[0], r[1]) for r in rounds] == [("0", "teacher"), ("1", "actor")], block
             assert int(rounds[1][2]) > int(rounds[0][2]) > 0  # the data set grows
             # actor, yield, teacher, then the actor and the teacher behind the shield: no collision there
-            row = re.search(rf"^ +4 +{cell} +{cell} +{cell} +({cell}) +({cell})$", block, re.M)
-            assert row, block
-            for shielded in row.groups():
-                assert float(shielded.split("/")[2]) == 0.0, row.group(0)
-            assert "actor after this round" in block
+            rows = dict(re.findall(rf"^K=4 +(.+?) +({cell})$", block, re.M))
+            names = ["actor mlp", "actor+shield mlp", "yield", teacher, f"{teacher}+shield"]
+            assert sorted(rows) == sorted(names), block
+            for name in ("actor+shield mlp", f"{teacher}+shield"):
+                assert float(rows[name].split("/")[2]) == 0.0, rows
+            assert "actor mlp after this round" in block
+
+
+def test_imitation_accuracy_smoke_architectures():
+    # one teacher-driven round: every actor is fitted on the same states, then each is evaluated
+    out = run_script(
+        "imitation_accuracy", "--smoke", "--shield", "--teachers", "pibt-local", "--rounds", "1",
+        "--arch", "mlp", "cnn", "mlp:8,8",
+    )
+    assert out.count("== teacher pibt-local") == 1, out
+    rounds = re.findall(rf"^ +0 teacher +(\d+) +{NUMBER} \|.* actor (\S+) \((\d+) weights\)", out, re.M)
+    assert [r[1] for r in rounds] == ["mlp", "cnn", "mlp:8,8"], out
+    assert len({r[0] for r in rounds}) == 1  # the same data set
+    # hidden layers: --net (16 in the smoke) unless given; 279 inputs, 9 actions
+    assert int(rounds[0][2]) == 279 * 16 + 16 + 16 * 9 + 9
+    assert int(rounds[2][2]) == 279 * 8 + 8 + 8 * 8 + 8 + 8 * 9 + 9
+    for spec in ("mlp", "cnn", "mlp:8,8"):
+        shielded = rf"^K=4 +actor\+shield {re.escape(spec)} +{NUMBER} / +{NUMBER} / +0\.0$"
+        assert re.search(shielded, out, re.M), out
+    bad = subprocess.run(
+        [sys.executable, str(BENCHMARKS / "imitation_accuracy.py"), "--smoke", "--arch", "rnn"],
+        capture_output=True, text=True, env={**os.environ, "PYTHONPATH": str(ROOT)},
+    )
+    assert bad.returncode == 2 and "--arch 'rnn': actor_arch must be one of ['mlp', 'cnn']" in bad.stderr
 
 
 def test_map_components_smoke():

@@ -32,6 +32,7 @@ from torch import nn
 from sb3_mapf.maddpg.action_schemes import action_scheme_class
 from sb3_mapf.maddpg.buffers import action_vector_dim
 from sb3_mapf.maddpg.neighbours import nearest_agents
+from sb3_mapf.maddpg.window_encoder import WindowEncoder, check_actor_arch
 
 __all__ = [
     "CentralCritic",
@@ -53,6 +54,10 @@ class SharedActor(nn.Module):
     :param net_arch: hidden layer sizes
     :param activation_fn: activation between hidden layers
     :param squash: end with tanh (Box and ``gaussian_argmax``); ``False`` outputs logits (Gumbel-softmax)
+    :param arch: one of :data:`~sb3_mapf.maddpg.window_encoder.ACTOR_ARCHS`: ``"mlp"`` feeds the flat
+        observation to the MLP; ``"cnn"`` first runs
+        :class:`~sb3_mapf.maddpg.window_encoder.WindowEncoder` over the 9x9 maps of a ``mapf_v0``
+        observation (``obs_dim`` must be a layout's size) and feeds its features to the MLP
     """
 
     def __init__(
@@ -62,17 +67,30 @@ class SharedActor(nn.Module):
         net_arch: list[int],
         activation_fn: type[nn.Module] = nn.ReLU,
         squash: bool = True,
+        arch: str = "mlp",
     ):
         super().__init__()
         self.obs_dim = obs_dim
         self.action_dim = action_dim
         self.squash = squash
+        self.arch = check_actor_arch(arch)
+        # "mlp" builds exactly what it always did (same modules, same order: same weights for a seed)
+        self.encoder = WindowEncoder(obs_dim, activation_fn) if arch == "cnn" else None
+        in_dim = obs_dim if self.encoder is None else self.encoder.out_dim
         self.mu = nn.Sequential(
-            *create_mlp(obs_dim, action_dim, net_arch, activation_fn, squash_output=squash)
+            *create_mlp(in_dim, action_dim, net_arch, activation_fn, squash_output=squash)
         )
 
     def forward(self, obs: th.Tensor) -> th.Tensor:
-        return self.mu(obs)
+        if obs.shape[-1] != self.obs_dim:
+            raise ValueError(
+                f"the actor takes observations of {self.obs_dim} values, got shape {tuple(obs.shape)}"
+            )
+        if self.encoder is None:
+            return self.mu(obs)
+        lead = obs.shape[:-1]  # (..., obs_dim): any batch and agent dimensions
+        out = self.mu(self.encoder(obs.reshape(-1, self.obs_dim)))
+        return out.reshape(*lead, self.action_dim)
 
 
 class CentralCritic(nn.Module):
@@ -167,6 +185,9 @@ class MATD3Policy(BasePolicy):
     :param n_critics: number of central critics
     :param optimizer_class: optimizer
     :param optimizer_kwargs: optimizer keyword arguments
+    :param actor_arch: the shared actor's architecture, one of
+        :data:`~sb3_mapf.maddpg.window_encoder.ACTOR_ARCHS` (``"mlp"``, the default, or ``"cnn"``: 3x3
+        convolutions over the observation's 9x9 maps before the ``pi`` MLP; see :class:`SharedActor`)
     """
 
     #: The critic's class: what it sees of the joint observation (the central one sees all N agents).
@@ -184,9 +205,11 @@ class MATD3Policy(BasePolicy):
         n_critics: int = 2,
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
+        actor_arch: str = "mlp",
     ):
         if not (isinstance(observation_space, spaces.Box) and len(observation_space.shape) == 1):
             raise ValueError(f"MATD3Policy needs a flat Box observation space, got {observation_space}")
+        self.actor_arch = check_actor_arch(actor_arch)
         #: :class:`~sb3_mapf.maddpg.action_schemes.ActionScheme` subclass: the actor's head, the greedy action
         self.scheme_class = action_scheme_class(action_scheme, action_space)
         self.discrete = isinstance(action_space, spaces.Discrete)
@@ -219,6 +242,7 @@ class MATD3Policy(BasePolicy):
                 self.net_arch["pi"],
                 self.activation_fn,
                 squash=self.scheme_class.squash,
+                arch=self.actor_arch,
             )
 
         def make_critic() -> CentralCritic:
@@ -262,6 +286,7 @@ class MATD3Policy(BasePolicy):
                 lr_schedule=self._dummy_schedule,
                 optimizer_class=self.optimizer_class,
                 optimizer_kwargs=self.optimizer_kwargs,
+                actor_arch=self.actor_arch,
             )
         )
         return data
