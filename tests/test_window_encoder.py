@@ -156,3 +156,25 @@ def test_config_passes_actor_arch():
         "net_arch": {"pi": [32], "qf": [512] * 4},
         "actor_arch": "cnn",
     }
+
+
+def test_k_nearest_matd3_with_extras_learns_and_exports(tmp_path):
+    from sb3_mapf import MATD3
+    from sb3_mapf.export import export_torchscript
+
+    venv = make_vec_env("mapf_v0", n_envs=1, seed=0, n_agents=3, map_name="env1", obs_extras=("cost_to_go",))
+    model = MATD3(
+        "KNearestPolicy",
+        venv,
+        batch_size=8,
+        learning_starts=10,
+        buffer_size=100,
+        policy_kwargs=dict(net_arch=[16], actor_arch="cnn", critic_k=2),
+        seed=0,
+        device="cpu",
+    )
+    model.learn(30)
+    assert model.policy.actor.encoder.n_maps == 4  # the lattice and cost_to_go
+    obs = np.random.default_rng(1).random((9, PAPER + WINDOW_CELLS), dtype=np.float32)
+    scripted = th.jit.load(str(export_torchscript(model, tmp_path / "actor.pt")))
+    np.testing.assert_array_equal(scripted(th.as_tensor(obs)).numpy(), model.predict(obs)[0])

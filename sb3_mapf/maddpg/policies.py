@@ -82,7 +82,8 @@ class SharedActor(nn.Module):
         )
 
     def forward(self, obs: th.Tensor) -> th.Tensor:
-        if obs.shape[-1] != self.obs_dim:
+        # not while tracing for export: the traced graph has a fixed input size anyway
+        if not th.jit.is_tracing() and obs.shape[-1] != self.obs_dim:
             raise ValueError(
                 f"the actor takes observations of {self.obs_dim} values, got shape {tuple(obs.shape)}"
             )
