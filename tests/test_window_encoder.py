@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,7 +18,7 @@ from stable_baselines3.common.torch_layers import create_mlp
 from torch import nn
 
 from sb3_mapf import MADDPG, make_vec_env, predict_actions
-from sb3_mapf.config import ExperimentConfig
+from sb3_mapf.config import ExperimentConfig, load_config
 from sb3_mapf.envs import mapf_v0
 from sb3_mapf.envs.layout import OBS_LAYOUT, PERSONAL_SIZE, WINDOW_CELLS, obs_layout
 from sb3_mapf.maddpg.model_file import PLAIN_MEMBER
@@ -25,6 +26,7 @@ from sb3_mapf.maddpg.policies import SharedActor
 from sb3_mapf.maddpg.window_encoder import ACTOR_ARCHS, CONV_CHANNELS, WindowEncoder, window_layout
 from sb3_mapf.training.train import algo_kwargs
 
+ROOT = Path(__file__).resolve().parents[1]
 PAPER = OBS_LAYOUT.size  # 279
 BOTH = obs_layout(("cost_to_go", "neighbour_motion")).size  # 441
 
@@ -156,6 +158,10 @@ def test_config_passes_actor_arch():
         "net_arch": {"pi": [32], "qf": [512] * 4},
         "actor_arch": "cnn",
     }
+    # on the command line: --set algo.kwargs.policy_kwargs.actor_arch=cnn joins the recipe's kwargs
+    recipe = load_config(ROOT / "configs" / "movingai-train.yaml", ["algo.kwargs.policy_kwargs.actor_arch=cnn"])
+    kwargs = algo_kwargs(recipe.algo)["policy_kwargs"]
+    assert kwargs["actor_arch"] == "cnn" and kwargs["critic_k"] == 4
 
 
 def test_k_nearest_matd3_with_extras_learns_and_exports(tmp_path):
