@@ -159,7 +159,8 @@ def test_config_passes_actor_arch():
         "actor_arch": "cnn",
     }
     # on the command line: --set algo.kwargs.policy_kwargs.actor_arch=cnn joins the recipe's kwargs
-    recipe = load_config(ROOT / "configs" / "movingai-train.yaml", ["algo.kwargs.policy_kwargs.actor_arch=cnn"])
+    override = ["algo.kwargs.policy_kwargs.actor_arch=cnn"]
+    recipe = load_config(ROOT / "configs" / "movingai-train.yaml", override)
     kwargs = algo_kwargs(recipe.algo)["policy_kwargs"]
     assert kwargs["actor_arch"] == "cnn" and kwargs["critic_k"] == 4
 
