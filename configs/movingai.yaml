@@ -5,7 +5,9 @@
 #
 # Methods: the blind A* expert and the yield guide (local rules), ORCA (the robotics baseline: each
 # robot on its shortest path with reciprocal collision avoidance), and the centralized planners PIBT
-# and LaCAM, which know the whole map and team (the ceiling). On random-32-32-10, the first episodes of
+# and LaCAM, which know the whole map and team (the ceiling); and the shipped learned model
+# pretrained:movingai, loaded and evaluated as it is (not trained here): its shared actor acts from each
+# robot's own observation, one batched forward per step, for any K. On random-32-32-10, the first episodes of
 # each K are the blocks of the genuine scenario file random-1; everything else is seeded random
 # instances with starts and targets anywhere on the map. The rooms and maze maps are generated (never
 # the training maps of a learned method: pick other seeds there).
@@ -26,5 +28,5 @@ render:
   enabled: false
 benchmark:
   report: field
-  methods: [astar, yield, orca, pibt, lacam]
+  methods: [astar, yield, orca, pibt, lacam, "pretrained:movingai"]
   seeds: [0]

@@ -101,6 +101,26 @@ AlgorithmName = Annotated[str, _one_of(methods.algorithm_names)]
 PolicyName = Annotated[str, _one_of(methods.policy_names)]
 MethodName = Annotated[str, _one_of(methods.method_names)]
 
+
+def _benchmark_method(value: str) -> str:
+    """A registry name, or a trained model (``pretrained:NAME``, a model file or run directory) whose
+    name and file are checked now (:func:`sb3_mapf.methods.model_method`), not after an hour of runs."""
+    if methods.is_model_name(value):
+        methods.model_method(value)  # ValueError: an unknown shipped model, a missing file
+        return value
+    options = methods.method_names()
+    if value not in options:
+        raise PydanticCustomError(
+            "literal_error",
+            "Input should be {expected}, or {models}",
+            {"expected": methods.format_choices(options), "models": methods.MODEL_CHOICES},
+        )
+    return value
+
+
+#: A ``benchmark.methods`` entry: a method of the registry or a trained model, evaluated as it is.
+BenchmarkMethod = Annotated[str, AfterValidator(_benchmark_method)]
+
 # A weight's description is its ``:param`` line in the RewardWeights docstring (the one home of the
 # weights, their defaults and their meaning).
 _WEIGHT_DOCS = dict(
@@ -412,7 +432,12 @@ class RenderConfig(_Strict):
 class BenchmarkConfig(_Strict):
     """``sb3-mapf benchmark``: methods compared with the same budget, seeds and evaluation episodes."""
 
-    methods: list[MethodName] = Field(default_factory=lambda: list(methods.method_names()), min_length=1)
+    methods: list[BenchmarkMethod] = Field(
+        default_factory=lambda: list(methods.method_names()),
+        min_length=1,
+        description="registered methods (sb3_mapf.methods.METHODS) and trained models evaluated without "
+        "training: pretrained:NAME (sb3_mapf.models) or a model .zip / run directory",
+    )
     seeds: list[int] = Field(default_factory=lambda: [0, 1, 2], min_length=1)
     report: Literal["paper", "field"] = Field(
         "paper",

@@ -10,6 +10,10 @@ In the spirit of SB3's ``policy_aliases``, :data:`METHODS` maps a name to a smal
   arguments (e.g. the action scheme). ``trainer="config"`` methods (the MADDPG family) train from the
   config's ``algo`` section; ``trainer="shared"`` ones (SB3 PPO/DQN) are parameter-shared SB3
   learners on the same vec env (:mod:`sb3_mapf.benchmark.runner`).
+* ``kind="model"``: a model trained already, evaluated as it is: a shipped one, ``"pretrained:NAME"``
+  (:mod:`sb3_mapf.models`, the registry of shipped files), or a model file (``.zip``) or run directory.
+  These are not entries of :data:`METHODS` (the files are the registry); :func:`get_method` makes the
+  entry of such a name (:func:`model_method`), loaded as ``sb3-mapf evaluate`` loads it.
 
 Classes and factories are named by ``"module:attribute"`` strings and imported only when used, so
 ``import sb3_mapf.config`` does not pay for torch, and a method may live in a package that is
@@ -26,12 +30,16 @@ from __future__ import annotations
 import importlib
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
+from functools import partial
+from pathlib import Path
 from types import MappingProxyType
 from typing import Any
 
 __all__ = [
     "KINDS",
     "METHODS",
+    "MODEL_CHOICES",
+    "MODEL_LABEL",
     "POLICY_KINDS",
     "TRAINERS",
     "Method",
@@ -39,13 +47,15 @@ __all__ = [
     "algorithm_names",
     "format_choices",
     "get_method",
+    "is_model_name",
     "method_names",
+    "model_method",
     "policy_names",
     "resolve",
 ]
 
-#: What a method is: a scripted rule, a classical planner, or a learned model.
-KINDS = ("scripted", "planner", "learned")
+#: What a method is: a scripted rule, a classical planner, a learned model to train, or a trained model.
+KINDS = ("scripted", "planner", "learned", "model")
 #: Kinds that are a policy without a model file (built by their factory).
 POLICY_KINDS = ("scripted", "planner")
 #: How a learned method trains: from the config's ``algo`` section, or as a shared SB3 learner.
@@ -78,8 +88,9 @@ class Method:
     """One entry of :data:`METHODS`.
 
     :param label: the name in tables and on the results page
-    :param kind: ``"scripted"``, ``"planner"`` or ``"learned"``
-    :param factory: scripted / planner: ``make_policy(seed) -> policy``, or its ``"module:attribute"``
+    :param kind: ``"scripted"``, ``"planner"``, ``"learned"`` or ``"model"``
+    :param factory: scripted / planner: ``make_policy(seed) -> policy``, or its ``"module:attribute"``;
+        model: ``load(seed) -> model`` (the trained model, loaded)
     :param algorithm: learned: the SB3 algorithm class as ``"module:Class"`` (or the class)
     :param policy: learned: the policy alias passed to the algorithm (one of its ``policy_aliases``)
     :param algo_kwargs: learned: constructor arguments that make this method (``action_scheme`` of the
@@ -140,7 +151,7 @@ class Method:
         return resolve(self.algorithm)
 
     def make_policy(self, seed: int = 0) -> Any:
-        """A fresh policy of a scripted or planner method.
+        """A fresh policy of a scripted or planner method, or the loaded model of a ``"model"`` one.
 
         :param seed: seed of a stochastic policy (the random one); deterministic ones ignore it
         """
@@ -234,14 +245,66 @@ def format_choices(values: Iterable[str]) -> str:
 
 
 def get_method(name: str) -> Method:
-    """The registry entry of ``name``.
+    """The registry entry of ``name``, or the entry of a trained model (:func:`model_method`).
 
-    :raises ValueError: for an unknown name, naming it and the allowed ones
+    :raises ValueError: for an unknown name, naming it and the allowed ones; for an unknown shipped
+        model or a missing model file (:func:`model_method`)
     """
     try:
         return METHODS[name]
     except (KeyError, TypeError):
-        raise ValueError(f"unknown method {name!r}; allowed: {', '.join(METHODS)}") from None
+        pass
+    if is_model_name(name):
+        return model_method(name)
+    raise ValueError(f"unknown method {name!r}; allowed: {', '.join(METHODS)}, or {MODEL_CHOICES}") from None
+
+
+#: What :func:`model_method` accepts, for error messages.
+MODEL_CHOICES = "a trained model: pretrained:NAME (a shipped model) or a model file (.zip) / run directory"
+#: A trained model's label in tables: it is learned, and named by what was loaded.
+MODEL_LABEL = "learned ({})"
+
+
+def is_model_name(name: object) -> bool:
+    """Whether ``name`` names a trained model rather than a registry entry: ``"pretrained:NAME"``, or a
+    path (it ends in ``.zip`` or has a ``/``)."""
+    from sb3_mapf import models
+
+    if not isinstance(name, str):
+        return False
+    return models.is_pretrained(name) or name.endswith(".zip") or "/" in name
+
+
+def model_method(name: str) -> Method:
+    """The entry of a trained model, evaluated as it is (``kind="model"``, no training).
+
+    Its factory loads the model as ``sb3-mapf evaluate`` does
+    (:func:`sb3_mapf.commands._common.load_policy`: the shipped file after its SHA-256 check, or the
+    file, or a run directory's ``model.zip``, with the algorithm the file or its run names). The model
+    does not depend on the seed (``deterministic``): the benchmark evaluates it once.
+
+    :param name: ``"pretrained:NAME"``, a model ``.zip`` or a run directory
+    :raises ValueError: an unknown shipped model (listing the names there are), a missing file
+    """
+    from sb3_mapf import models
+
+    if models.is_pretrained(name):
+        models.get(name[len(models.PREFIX) :])  # UnknownModelError (a ValueError) lists the names
+    else:
+        path = Path(name)
+        if not (path.is_file() or (path / "model.zip").is_file()):
+            raise ValueError(
+                f"model file {name!r} not found; give a model .zip, a run directory with a model.zip, or a "
+                f"shipped model: {', '.join(models.PREFIX + n for n in models.names())}"
+            )
+    return Method(MODEL_LABEL.format(name), "model", factory=partial(_load_model, name), deterministic=True)
+
+
+def _load_model(name: str, seed: int = 0) -> Any:
+    # the CLI's loader is the one place that turns a model name into a model (sb3-mapf evaluate)
+    from sb3_mapf.commands._common import load_policy
+
+    return load_policy(name, seed=seed)[0]
 
 
 def method_names(kinds: Iterable[str] = KINDS) -> tuple[str, ...]:

@@ -3,7 +3,8 @@
 MAPF papers on the MovingAI benchmark (Stern et al. 2019) report, per map, the success rate of each
 method as K grows, with the sum of costs against a lower bound; this page does that for every method
 of a :class:`~sb3_mapf.benchmark.runner.BenchmarkReport` (``benchmark.report: field``), with one PNG of
-success rate against K per map (one line per method).
+success rate against K per map (one line per method). A trained model of ``benchmark.methods``
+(``pretrained:NAME``, a model file) is a row and a line like any other, labelled ``learned (NAME)``.
 """
 
 from __future__ import annotations
@@ -88,15 +89,13 @@ def plot_success_against_agents(config: ExperimentConfig, report: Any, path: str
             means = [np.nanmean(_values(report, method, map_name, n, "success_rate")) * 100 for n in sizes]
             marker, line = styles[i % len(styles)]
             # methods that overlap (two planners at 100 %) stay visible: hollow, dashed, offset markers
-            ax.plot(
-                sizes,
-                means,
-                marker=marker,
-                linestyle=line,
-                fillstyle="none",
-                markersize=7 - i % 3,
-                label=get_method(method).label,
-            )
+            style: dict[str, Any] = {"marker": marker, "linestyle": line, "fillstyle": "none",
+                                     "markersize": 7 - i % 3}  # fmt: skip
+            if get_method(method).kind == "model":
+                # a trained model is what the page is about: a heavy black line with stars, on top
+                style = {"marker": "*", "linestyle": "-", "color": "black", "linewidth": 2.2,
+                         "markersize": 10, "zorder": 5}  # fmt: skip
+            ax.plot(sizes, means, label=get_method(method).label, **style)
         ax.set_title(map_name)
         ax.set_xscale("log", base=2)
         ax.set_xticks(sizes, [str(n) for n in sizes])

@@ -32,7 +32,9 @@ __all__ = [
     "PAPER_TOTAL_COLLISION_RATE",
     "PRETRAIN_KEYS",
     "build_shared_learner",
+    "check_model_fits",
     "method_config",
+    "method_dir",
     "run_benchmark",
     "shared_pretraining",
     "train_method",
@@ -213,9 +215,60 @@ def build_shared_learner(config: ExperimentConfig, venv: Any, method: str) -> An
     return model
 
 
+def method_dir(method: str) -> str:
+    """The directory of a method's runs under the benchmark's out dir: its name, with a trained model's
+    ``:`` and ``/`` made ``-`` (``pretrained:movingai`` -> ``pretrained-movingai``; Windows refuses ``:``)."""
+    return method.replace(":", "-").replace("/", "-").replace("\\", "-")
+
+
+#: Env settings a model's observation depends on without its shape showing it (the shape is checked).
+_OBSERVATION_SETTINGS = ("guide",)
+
+
+def check_model_fits(config: ExperimentConfig, method: str) -> None:
+    """Check that a trained model (``kind="model"``) can act in the benchmark's env, before any run.
+
+    Its observations must have the env's shape (the observation channels, ``env.obs_extras``), and the
+    env must show the guide it was trained with (``env.guide``, when its training config is known: the
+    shipped model's, or the ``config.yaml`` of its run). Other methods pass.
+
+    :raises ValueError: naming the model, what it expects and what the benchmark's env gives
+    """
+    from sb3_mapf.commands._common import model_config_file
+    from sb3_mapf.config import load_config
+    from sb3_mapf.evaluation.evaluation import make_eval_env
+    from sb3_mapf.training.train import eval_env_kwargs
+
+    entry = get_method(method)
+    if entry.kind != "model":
+        return
+    trained_with = model_config_file(method)
+    if trained_with is not None:
+        env_then = load_config(trained_with).env
+        for key in _OBSERVATION_SETTINGS:
+            then, now = getattr(env_then, key), getattr(config.env, key)
+            if then != now:
+                raise ValueError(
+                    f"benchmark.methods: {method} was trained with env.{key} = {then!r} (its observation "
+                    f"shows it) and the benchmark's env has env.{key} = {now!r}; set env.{key}: {then}"
+                )
+    model = entry.make_policy(0)
+    env = make_eval_env(config.eval.maps[0], int(config.eval.agents[0]), **eval_env_kwargs(config))
+    try:
+        shape = tuple(env.observation_space(env.possible_agents[0]).shape)
+    finally:
+        env.close()
+    expected = tuple(model.observation_space.shape)
+    if shape != expected:
+        raise ValueError(
+            f"benchmark.methods: {method} expects observations of shape {expected}, the benchmark's env "
+            f"gives {shape} (env.obs_extras = {list(config.env.obs_extras)}: use the ones it was trained with)"
+        )
+
+
 def train_method(config: ExperimentConfig, method: str, seed: int, run_dir: str | Path) -> Any:
     """Train one method with one seed through :func:`~sb3_mapf.training.train`; a scripted or planner
-    method returns its policy without training.
+    method returns its policy without training, a trained model (``kind="model"``) the loaded model.
 
     :return: the trained model or the policy
     """
@@ -245,11 +298,13 @@ def run_benchmark(config: ExperimentConfig, out_dir: str | Path, command: str = 
     """Train and evaluate ``config.benchmark.methods`` × ``config.benchmark.seeds``.
 
     :param config: the experiment config (``train`` is the budget of every learner)
-    :param out_dir: runs go to ``out_dir/<method>/seed<k>``; ``out_dir/results.json`` holds all numbers
+    :param out_dir: runs go to ``out_dir/<method>/seed<k>`` (:func:`method_dir`); ``out_dir/results.json``
+        holds all numbers
     :param command: the command line, quoted on the results page
     """
     for method in config.benchmark.methods:
         shared_pretraining(config, method)  # a bad pretraining option fails now, not after hours of runs
+        check_model_fits(config, method)  # and a model that cannot act in this env
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     save_config(config, out / "config.yaml")
@@ -263,12 +318,12 @@ def run_benchmark(config: ExperimentConfig, out_dir: str | Path, command: str = 
         seeds = config.benchmark.seeds[:1] if get_method(method).deterministic else config.benchmark.seeds
         for seed in seeds:
             t0 = time.perf_counter()
-            policy = train_method(config, method, seed, out / method / f"seed{seed}")
+            policy = train_method(config, method, seed, out / method_dir(method) / f"seed{seed}")
             wall[method].append(time.perf_counter() - t0)
             t1 = time.perf_counter()
             result = evaluate_with_config(policy, config, method)
             eval_wall.setdefault(method, []).append(time.perf_counter() - t1)
-            result.write(out / method / f"seed{seed}", stem="eval")
+            result.write(out / method_dir(method) / f"seed{seed}", stem="eval")
             results[method][seed] = result
             print(f"benchmark: {method} seed {seed}: {time.perf_counter() - t0:.1f} s", flush=True)
     meta = {
@@ -388,7 +443,10 @@ def run_facts(config: ExperimentConfig, report: BenchmarkReport) -> list[str]:
             f"agent-states, from {spec['bc_states']:,} agent-steps of rollouts "
             f"{100 * spec['warmup_expert_prob']:.0f} % label-driven (outside the budget above)"
         )
-    if pretrained:
+    trained = [m for m in report.results if get_method(m).kind == "model"]
+    for method in trained:
+        lines.append(f"- {get_method(method).label}: {_model_source(method)}")
+    if pretrained or trained:
         lines.append("")
     if learned:
         lines += [
@@ -404,6 +462,20 @@ def run_facts(config: ExperimentConfig, report: BenchmarkReport) -> list[str]:
             "",
         ]
     return lines
+
+
+def _model_source(method: str) -> str:
+    """What a trained model of the page is: the file it was loaded from and how it acts."""
+    from sb3_mapf import models
+
+    acts = (
+        "a trained model loaded, not trained here; decentralized: one batched forward of the shared actor "
+        "per step, each agent from its own observation"
+    )
+    if models.is_pretrained(method):
+        entry = models.get(method[len(models.PREFIX) :])
+        return f"{acts} (the shipped `sb3_mapf/models/{entry.file}`, SHA-256 `{entry.sha256[:12]}…`)"
+    return f"{acts} (`{method}`)"
 
 
 def results_page(config: ExperimentConfig, report: BenchmarkReport) -> str:
