@@ -96,7 +96,7 @@ def test_every_method_named_in_the_configs_resolves(path):
     # and what the file itself writes (not only the defaults) is a registered name
     raw = yaml.safe_load(path.read_text()) or {}
     for name in (raw.get("benchmark") or {}).get("methods", []):
-        assert name in METHODS, (path, name)
+        assert name in METHODS or methods.is_model_name(name), (path, name)
 
 
 def test_derived_values():
@@ -191,7 +191,8 @@ def test_bad_names_are_clear_errors(capsys):
 
 def test_entries_are_checked_and_frozen():
     with pytest.raises(
-        ValueError, match="method kind must be one of \\['scripted', 'planner', 'learned'\\], got 'x'"
+        ValueError,
+        match="method kind must be one of \\['scripted', 'planner', 'learned', 'model'\\], got 'x'",
     ):
         Method("x", "x", factory=RandomPolicy)
     with pytest.raises(ValueError, match="a learned method needs an algorithm and no factory"):

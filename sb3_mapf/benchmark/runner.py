@@ -262,7 +262,7 @@ def check_model_fits(config: ExperimentConfig, method: str) -> None:
     if shape != expected:
         raise ValueError(
             f"benchmark.methods: {method} expects observations of shape {expected}, the benchmark's env "
-            f"gives {shape} (env.obs_extras = {list(config.env.obs_extras)}: use the ones it was trained with)"
+            f"gives {shape} (env.obs_extras = {list(config.env.obs_extras)}: set the ones it was trained on)"
         )
 
 
