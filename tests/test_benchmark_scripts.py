@@ -112,8 +112,17 @@ def test_imitation_accuracy_smoke():
 def test_imitation_accuracy_smoke_architectures():
     # one teacher-driven round: every actor is fitted on the same states, then each is evaluated
     out = run_script(
-        "imitation_accuracy", "--smoke", "--shield", "--teachers", "pibt-local", "--rounds", "1",
-        "--arch", "mlp", "cnn", "mlp:8,8",
+        "imitation_accuracy",
+        "--smoke",
+        "--shield",
+        "--teachers",
+        "pibt-local",
+        "--rounds",
+        "1",
+        "--arch",
+        "mlp",
+        "cnn",
+        "mlp:8,8",
     )
     assert out.count("== teacher pibt-local") == 1, out
     rounds = re.findall(rf"^ +0 teacher +(\d+) +{NUMBER} \|.* actor (\S+) \((\d+) weights\)", out, re.M)
@@ -127,7 +136,9 @@ def test_imitation_accuracy_smoke_architectures():
         assert re.search(shielded, out, re.M), out
     bad = subprocess.run(
         [sys.executable, str(BENCHMARKS / "imitation_accuracy.py"), "--smoke", "--arch", "rnn"],
-        capture_output=True, text=True, env={**os.environ, "PYTHONPATH": str(ROOT)},
+        capture_output=True,
+        text=True,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
     )
     assert bad.returncode == 2 and "--arch 'rnn': actor_arch must be one of ['mlp', 'cnn']" in bad.stderr
 

@@ -57,6 +57,7 @@ class Teacher(Protocol):
 
     def act(self, world: Any) -> np.ndarray: ...
 
+
 # (map key, goal (row, col)) -> BFS distances; the same targets recur across episodes on small maps
 _DISTANCES: dict[tuple[str, tuple[int, int]], dict] = {}
 _MAX_DISTANCES = 8192
