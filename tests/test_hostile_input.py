@@ -82,3 +82,16 @@ def test_evaluate_of_a_run_dir_keeps_the_training_evaluation(tmp_path, capsys):
     assert main(["evaluate", str(run), "--episodes", "1"]) == 0
     assert (run / "eval.json").read_bytes() == before  # the training's own 2-episode evaluation
     assert (run / "eval_2.json").is_file() and "eval_2.json" in capsys.readouterr().out
+
+
+def test_evaluate_writes_eval_tables_beside_a_file_that_is_not_one(tmp_path):
+    """Only the tables decide the name: a user's own ``eval.log`` in the folder does not make it eval_2."""
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "eval.log").write_text("my notes\n")
+    args = ["evaluate", "yield", "--maps", "env1", "--agents", "2", "--episodes", "1", "--out", str(out)]
+    assert main(args) == 0
+    assert (out / "eval.json").is_file() and not (out / "eval_2.json").exists()
+    assert (out / "eval.log").read_text() == "my notes\n"
+    assert main(args) == 0  # the tables exist now: a second evaluation keeps them
+    assert (out / "eval_2.json").is_file()

@@ -35,9 +35,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def free_stem(out_dir: Path, stem: str) -> str:
     """``stem``, or ``stem_2``, ``stem_3``, ... : the first whose tables do not exist yet in ``out_dir``,
-    so that evaluating a run directory again never replaces the training's own evaluation."""
+    so that evaluating a run directory again never replaces the training's own evaluation. Only the
+    tables count (:func:`~sb3_mapf.evaluation.tables.table_paths`): a user's ``eval.log`` is not one."""
+    from sb3_mapf.evaluation.tables import table_paths  # here: the CLI's import stays free of torch
+
     candidate, k = stem, 1
-    while any(out_dir.glob(f"{candidate}.*")) or any(out_dir.glob(f"{candidate}_*.csv")):
+    while any(path.exists() for path in table_paths(out_dir, candidate).values()):
         k += 1
         candidate = f"{stem}_{k}"
     return candidate

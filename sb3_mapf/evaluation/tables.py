@@ -13,7 +13,7 @@ import numpy as np
 
 from sb3_mapf.evaluation.metrics import AGGREGATE_METRICS, EpisodeRecord, MapMetrics, compute_map_metrics
 
-__all__ = ["EvalResult", "format_value", "markdown_table"]
+__all__ = ["EvalResult", "format_value", "markdown_table", "table_paths"]
 
 
 def format_value(value: float, unit: str) -> str:
@@ -147,23 +147,30 @@ class EvalResult:
         }
 
     def write(self, out_dir: str | Path, stem: str = "eval") -> dict[str, Path]:
-        """Write ``{stem}.md``, ``{stem}_summary.csv``, ``{stem}_per_agent.csv`` and ``{stem}.json``.
+        """Write the files of :func:`table_paths`: ``{stem}.md``, ``{stem}_summary.csv``,
+        ``{stem}_per_agent.csv`` and ``{stem}.json``.
 
         :return: the paths written, by kind
         """
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        paths = {
-            "markdown": out / f"{stem}.md",
-            "summary_csv": out / f"{stem}_summary.csv",
-            "per_agent_csv": out / f"{stem}_per_agent.csv",
-            "json": out / f"{stem}.json",
-        }
+        paths = table_paths(out, stem)
         paths["markdown"].write_text(self.to_markdown())
         _write_csv(paths["summary_csv"], self.summary_rows())
         _write_csv(paths["per_agent_csv"], self.per_agent_rows())
         paths["json"].write_text(json.dumps(finite_json(self.to_dict()), indent=1))
         return paths
+
+
+def table_paths(out_dir: str | Path, stem: str = "eval") -> dict[str, Path]:
+    """The files :meth:`EvalResult.write` writes for ``stem`` in ``out_dir``, by kind."""
+    out = Path(out_dir)
+    return {
+        "markdown": out / f"{stem}.md",
+        "summary_csv": out / f"{stem}_summary.csv",
+        "per_agent_csv": out / f"{stem}_per_agent.csv",
+        "json": out / f"{stem}.json",
+    }
 
 
 def _write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
