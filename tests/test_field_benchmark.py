@@ -59,9 +59,13 @@ def test_config_checks_maps_and_scenarios_when_it_loads():
 
 
 def test_field_benchmark_writes_the_page_and_the_plot(tmp_path, capsys):
+    from sb3_mapf.benchmark.hand_written import MARKER
     from sb3_mapf.cli import main
 
     results = tmp_path / "docs" / "MOVINGAI.md"
+    results.parent.mkdir()
+    notes = f"{MARKER}\n## Notes\n\nWritten by hand.\n"
+    results.write_text("# an old run\n\n| stale | table |\n\n" + notes)
     code = main(
         [
             "benchmark",
@@ -90,6 +94,7 @@ def test_field_benchmark_writes_the_page_and_the_plot(tmp_path, capsys):
     page = results.read_text()
     assert "## random-32-32-10" in page and "## empty-32-32" in page and "| method | K = 4 | K = 8 |" in page
     assert "PIBT (centralized planner) | 100.0 % | 100.0 %" in page  # the planner solves these tiny teams
+    assert page.endswith("\n\n" + notes) and page.count(MARKER) == 1 and "stale" not in page  # notes kept
     assert (results.parent / "movingai-success-vs-agents.png").stat().st_size > 10_000
     code = main(["benchmark", "--config", "configs/movingai.yaml", "--scen", "nope.scen"])
     assert code == 2 and "--scen gives 1 scenario file(s) for 5 map(s)" in capsys.readouterr().err

@@ -61,8 +61,11 @@ def run(args: argparse.Namespace) -> int:
     page.write_text(report.markdown)
     print(f"results: {page}")
     if args.results is not None:
+        from sb3_mapf.benchmark.hand_written import keep_hand_written
+
         args.results.parent.mkdir(parents=True, exist_ok=True)
-        args.results.write_text(report.markdown)
+        old = args.results.read_text() if args.results.is_file() else None
+        args.results.write_text(keep_hand_written(report.markdown, old))  # the notes below the marker stay
         print(f"results: {args.results}")
         for name, figure in report.figures.items():  # the page links its pictures relative to itself
             target = args.results.parent / name
