@@ -27,9 +27,24 @@ from sb3_mapf.planners.tracking import (
     steps_per_cell,
 )
 
-__all__ = ["PlannerPolicy"]
+__all__ = ["PlannerPolicy", "bind_world"]
 
 _TABLES: dict[float, RecentreTable] = {}
+
+
+def bind_world(env: Any, who: str) -> tuple[Any, Any]:
+    """The raw ``mapf_v0`` env under ``env`` (wrappers removed) and its world, checked for the geometry
+    the grid planners assume.
+
+    :param who: the planner's name, for the error
+    :raises TypeError: ``env`` is not a ``mapf_v0`` env
+    """
+    raw = env.unwrapped if hasattr(env, "unwrapped") else env
+    world = getattr(raw, "world", None)
+    if world is None:
+        raise TypeError(f"{who} needs a mapf_v0 env (with .world), got {type(raw).__name__}")
+    check_geometry(world.radius, world.max_speed, world.goal_tolerance)
+    return raw, world
 
 
 def _table(max_speed: float) -> RecentreTable:
@@ -102,11 +117,7 @@ class PlannerPolicy:
 
     def reset(self, env: Any, seed: int) -> None:
         """Bind the env's world (after ``env.reset``) and forget the previous episode's plan."""
-        raw = env.unwrapped if hasattr(env, "unwrapped") else env
-        world = getattr(raw, "world", None)
-        if world is None:
-            raise TypeError(f"{self.solver} needs a mapf_v0 env (with .world), got {type(raw).__name__}")
-        check_geometry(world.radius, world.max_speed, world.goal_tolerance)
+        raw, world = bind_world(env, self.solver)
         self.world = world
         self.agents = list(raw.possible_agents)
         self._episode_seed = int(seed)

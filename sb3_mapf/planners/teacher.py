@@ -31,11 +31,10 @@ from pymapf.algorithms import pibt_step
 from pymapf.algorithms.search import distance_table
 
 from sb3_mapf.envs.actions import N_ACTIONS
-from sb3_mapf.planners.policy import PlannerPolicy
+from sb3_mapf.planners.policy import PlannerPolicy, bind_world
 from sb3_mapf.planners.solvers import GridPlan, pymapf_grid
 from sb3_mapf.planners.tracking import (
     assign_homes,
-    check_geometry,
     plan_actions,
     safe_actions,
     steps_per_cell,
@@ -167,11 +166,7 @@ class LocalPIBT:
 
     def reset(self, env: Any, seed: int) -> None:
         """Bind the env's world (after ``env.reset``): targets, base priorities, the episode's stream."""
-        raw = env.unwrapped if hasattr(env, "unwrapped") else env
-        world = getattr(raw, "world", None)
-        if world is None:
-            raise TypeError(f"pibt-local needs a mapf_v0 env (with .world), got {type(raw).__name__}")
-        check_geometry(world.radius, world.max_speed, world.goal_tolerance)
+        raw, world = bind_world(env, self.name)
         n = world.n_agents
         self.world = world
         self.agents = list(raw.possible_agents)
