@@ -23,8 +23,8 @@ def keep_hand_written(generated: str, old: str | None) -> str:
     """
     if old is None:
         return generated
-    at = next((i for i, line in enumerate(old.splitlines(keepends=True)) if line.strip() == MARKER), None)
+    lines = old.splitlines(keepends=True)
+    at = next((i for i, line in enumerate(lines) if line.strip() == MARKER), None)
     if at is None:
         return generated
-    kept = "".join(old.splitlines(keepends=True)[at:])
-    return generated.rstrip("\n") + "\n\n" + kept
+    return generated.rstrip("\n") + "\n\n" + "".join(lines[at:])
