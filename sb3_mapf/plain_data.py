@@ -9,13 +9,18 @@ so a crafted file runs arbitrary code when loaded. This codec stores a closed se
   numpy dtypes, ``Generator`` / ``RandomState`` RNGs (as their bit-generator state), CPU torch tensors;
 * gymnasium spaces ``Box``, ``Discrete``, ``MultiDiscrete``, ``MultiBinary``, ``Dict``, ``Tuple``
   (rebuilt through their public constructors, with their RNG state);
-* with ``objects=True``: instances of classes defined in the ``sb3_mapf`` package (their ``__dict__``
-  or ``__getstate__``; rebuilt with ``object.__new__`` and the saved attributes, never ``__init__`` or
-  ``__reduce__``), e.g. the MAPF env's world and map;
-* references to classes (not instances) that are ``torch.nn.Module``, ``torch.optim.Optimizer`` or
-  SB3 buffer subclasses from ``sb3_mapf``, ``torch`` or ``stable_baselines3`` (policy classes,
-  ``activation_fn``, ``optimizer_class``): naming one imports nothing outside those packages and
-  calls nothing.
+* instances of the classes of the caller's ``classes`` table, an explicit ``{name in the file:
+  class}`` mapping (e.g. the MAPF env's world and map): stored by their ``__dict__`` or
+  ``__getstate__``, rebuilt with ``object.__new__`` and the saved attributes, never ``__init__`` or
+  ``__reduce__``;
+* references to the classes (not instances) of the caller's ``references`` table (policy classes,
+  ``activation_fn``, ``optimizer_class``, buffer classes); :data:`LIBRARY_CLASSES` lists the torch
+  and SB3 ones.
+
+A class is found by looking its name up in a table and written by looking the class itself up
+(identity): nothing is imported and no attribute is followed on a file's say-so, so a file can
+name no class outside the tables. Reading is bounded (:mod:`sb3_mapf.untrusted`): the nesting depth,
+the tree's size, and each array member's size against what its header declares.
 
 Anything else raises :class:`PlainDataError` (naming where in the object it sits) when encoding, so
 a caller can fall back or ask for trust. Shared references and cycles are kept (an object that
@@ -26,27 +31,34 @@ arrays into one ``.npz`` file (the tree as UTF-8 JSON in member ``__tree__``).
 from __future__ import annotations
 
 import collections
-import importlib
 import json
-import sys
-from collections.abc import Callable
+import zipfile
+from collections.abc import Callable, Mapping
 from typing import Any, BinaryIO
 
 import numpy as np
 import torch as th
 from gymnasium import spaces
 
-__all__ = ["PlainDataError", "decode", "encode", "read_npz", "write_npz"]
+from sb3_mapf.untrusted import MAX_DEPTH, UntrustedFileError, check_zip_members, quote
+
+__all__ = [
+    "LIBRARY_CLASSES",
+    "PlainDataError",
+    "class_table",
+    "decode",
+    "encode",
+    "read_npz",
+    "write_npz",
+]
 
 TREE = "__tree__"
-#: packages whose classes may be named in a file (see the module docstring)
-CLASS_PACKAGES = ("sb3_mapf", "torch", "stable_baselines3")
 BIT_GENERATORS = ("PCG64", "PCG64DXSM", "MT19937", "Philox", "SFC64")
 #: Tag -> hook: extra kinds a caller knows how to rebuild (e.g. SB3 schedules in a model file)
 Hooks = dict[str, Callable[[dict[str, Any], Callable[[Any], Any]], Any]]
 
 
-class PlainDataError(ValueError):
+class PlainDataError(UntrustedFileError):
     """An object cannot be stored as plain data, or a file's tree is not one this codec wrote."""
 
 
@@ -54,34 +66,38 @@ def _class_name(cls: type) -> str:
     return f"{cls.__module__}:{cls.__qualname__}"
 
 
-def _in_packages(module: str, packages: tuple[str, ...]) -> bool:
-    return any(module == p or module.startswith(p + ".") for p in packages)
+def class_table(*classes: type) -> dict[str, type]:
+    """``{"module:qualname": class}`` for ``classes``: a table for :func:`encode` / :func:`decode`
+    whose names are where the classes live now (a class that moves keeps its old name by an explicit
+    entry instead, so files written before still read)."""
+    return {_class_name(cls): cls for cls in classes}
 
 
-def resolve_class(name: str, packages: tuple[str, ...] = CLASS_PACKAGES) -> type:
-    """The class ``"module:qualname"`` if its module is inside ``packages`` (and, outside ``sb3_mapf``,
-    already imported: a file's names import nothing new from torch or SB3)."""
-    module, _, qualname = str(name).partition(":")
-    if not qualname or not _in_packages(module, packages):
-        raise PlainDataError(f"class {name!r} is not allowed (only classes of {', '.join(packages)})")
-    if module not in sys.modules and not _in_packages(module, ("sb3_mapf",)):
-        # importing is running code: only our own modules are imported on a file's say-so
-        raise PlainDataError(f"class {name!r}: module {module!r} is not loaded")
-    try:
-        obj: Any = importlib.import_module(module)
-        for part in qualname.split("."):
-            obj = getattr(obj, part)
-    except (ImportError, AttributeError) as exc:
-        raise PlainDataError(f"class {name!r} does not exist ({exc})") from None
-    if not isinstance(obj, type):
-        raise PlainDataError(f"{name!r} is not a class")
-    return obj
+def _library_classes() -> dict[str, type]:
+    from stable_baselines3.common import buffers, policies, torch_layers
+    from stable_baselines3.dqn.policies import DQNPolicy
+    from stable_baselines3.dqn.policies import MultiInputPolicy as DQNMultiInputPolicy
+    from stable_baselines3.td3.policies import TD3Policy
+
+    nn, optim = th.nn, th.optim
+    return class_table(
+        # activation functions
+        nn.ReLU, nn.Tanh, nn.ELU, nn.LeakyReLU, nn.GELU, nn.SiLU, nn.Sigmoid, nn.Softplus, nn.Mish,
+        nn.SELU, nn.CELU, nn.Hardtanh, nn.Identity,
+        # optimizers
+        optim.Adam, optim.AdamW, optim.SGD, optim.RMSprop, optim.Adagrad, optim.Adamax, optim.NAdam,
+        optim.RAdam,
+        # SB3's policies, feature extractors and buffers (the benchmark's PPO/DQN baselines)
+        policies.ActorCriticPolicy, policies.ActorCriticCnnPolicy, policies.MultiInputActorCriticPolicy,
+        DQNPolicy, DQNMultiInputPolicy, TD3Policy,
+        torch_layers.FlattenExtractor, torch_layers.NatureCNN, torch_layers.CombinedExtractor,
+        buffers.ReplayBuffer, buffers.DictReplayBuffer, buffers.RolloutBuffer, buffers.DictRolloutBuffer,
+    )  # fmt: skip
 
 
-def _referable_class(cls: type) -> bool:
-    from stable_baselines3.common.buffers import BaseBuffer
-
-    return issubclass(cls, th.nn.Module | th.optim.Optimizer | BaseBuffer)
+#: The torch and SB3 classes a file may name (``activation_fn``, ``optimizer_class``, policy and
+#: buffer classes); callers add their own (e.g. ``sb3_mapf``'s policies) for their files.
+LIBRARY_CLASSES: Mapping[str, type] = _library_classes()
 
 
 def _custom_getstate(cls: type) -> Callable[[Any], Any] | None:
@@ -90,10 +106,18 @@ def _custom_getstate(cls: type) -> Callable[[Any], Any] | None:
 
 
 class _Encoder:
-    def __init__(self, inline_arrays: bool, objects: bool, hook: Callable[[Any], dict | None] | None):
+    def __init__(
+        self,
+        inline_arrays: bool,
+        classes: Mapping[str, type],
+        references: Mapping[str, type],
+        hook: Callable[[Any], dict | None] | None,
+    ):
         self.arrays: list[np.ndarray] = []
         self.inline_arrays = inline_arrays
-        self.objects = objects
+        # by identity: the name a class has in this table, whatever its module is called today
+        self.classes = {cls: name for name, cls in classes.items()}
+        self.references = {cls: name for name, cls in references.items()}
         self.hook = hook
         self.memo: dict[int, int] = {}
         self.keep: list[Any] = []  # keeps memoized objects alive, so their ids stay unique
@@ -159,14 +183,14 @@ class _Encoder:
         if isinstance(value, spaces.Space):
             return self._space(value, where)
         if isinstance(value, type):
-            if not (_in_packages(value.__module__, CLASS_PACKAGES) and _referable_class(value)):
+            if value not in self.references:
                 raise PlainDataError(f"{where}: class {_class_name(value)} cannot be named in plain data")
-            return {"$": "class", "v": _class_name(value)}
+            return {"$": "class", "v": self.references[value]}
         if isinstance(value, tuple) and hasattr(value, "_fields"):  # NamedTuple
             cls = type(value)
-            if not (self.objects and _in_packages(cls.__module__, ("sb3_mapf",))):
+            if cls not in self.classes:
                 raise PlainDataError(f"{where}: {_class_name(cls)} instance")
-            return {"$": "namedtuple", "class": _class_name(cls), "v": [enc(v, where) for v in value]}
+            return {"$": "namedtuple", "class": self.classes[cls], "v": [enc(v, where) for v in value]}
         if isinstance(value, list):
             n = self._remember(value)
             return {"#": n, "$": "list", "v": [enc(v, f"{where}[{i}]") for i, v in enumerate(value)]}
@@ -183,7 +207,7 @@ class _Encoder:
             items = [[enc(k, where), enc(v, f"{where}.{k}")] for k, v in value.items()]
             return {"#": n, "$": "dict", "v": items}
         cls = type(value)
-        if self.objects and _in_packages(cls.__module__, ("sb3_mapf",)) and not isinstance(value, type):
+        if cls in self.classes:
             n = self._remember(value)
             getstate = _custom_getstate(cls)
             if getstate is not None:
@@ -192,7 +216,7 @@ class _Encoder:
                 state = dict(vars(value))
             else:
                 raise PlainDataError(f"{where}: {_class_name(cls)} has neither __dict__ nor __getstate__")
-            return {"#": n, "$": "object", "class": _class_name(cls), "state": enc(state, where)}
+            return {"#": n, "$": "object", "class": self.classes[cls], "state": enc(state, where)}
         raise PlainDataError(
             f"{where or 'value'}: {cls.__module__}.{cls.__qualname__} cannot be stored as plain data"
         )
@@ -223,27 +247,34 @@ class _Encoder:
 def encode(
     value: Any,
     inline_arrays: bool = False,
-    objects: bool = False,
+    classes: Mapping[str, type] | None = None,
     hook: Callable[[Any], dict | None] | None = None,
+    references: Mapping[str, type] = LIBRARY_CLASSES,
 ) -> tuple[Any, list[np.ndarray]]:
     """``value`` as a JSON-serializable tree and the list of arrays it refers to.
 
     :param inline_arrays: put arrays into the tree as lists (exact for numeric dtypes; for small data)
-    :param objects: allow instances of ``sb3_mapf`` classes (stored attribute by attribute)
+    :param classes: ``{name: class}``: the classes whose instances may be stored (attribute by
+        attribute), under their names in this table; instances of any other class are refused
+    :param references: ``{name: class}``: the classes that may be stored as references (not instances)
     :param hook: called first on every non-scalar value; a dict it returns is the value's node
         (a ``{"$": tag, ...}`` that the decoding side's ``hooks[tag]`` rebuilds)
     :raises PlainDataError: naming the first part that is none of the kinds of the module docstring
     """
-    encoder = _Encoder(inline_arrays, objects, hook)
+    encoder = _Encoder(inline_arrays, classes or {}, references, hook)
     return encoder(value), encoder.arrays
 
 
 class _Decoder:
-    def __init__(self, arrays: Any, objects: bool, hooks: Hooks | None):
+    def __init__(
+        self, arrays: Any, classes: Mapping[str, type], references: Mapping[str, type], hooks: Hooks | None
+    ):
         self.arrays = arrays
-        self.objects = objects
+        self.classes = classes
+        self.references = references
         self.hooks = hooks or {}
         self.memo: dict[int, Any] = {}
+        self.depth = 0
 
     def array(self, node: dict[str, Any]) -> np.ndarray:
         if "data" in node:
@@ -261,11 +292,26 @@ class _Decoder:
             self.memo[int(node["#"])] = value
         return value
 
-    def __call__(self, node: Any) -> Any:  # noqa: C901 - one branch per kind
+    def __call__(self, node: Any) -> Any:
         if node is None or isinstance(node, bool | int | float | str):
             return node
+        if self.depth >= MAX_DEPTH:
+            raise PlainDataError(f"nested more than {MAX_DEPTH} deep")
+        self.depth += 1
+        try:
+            return self._node(node)
+        finally:
+            self.depth -= 1
+
+    def _lookup(self, table: Mapping[str, type], name: Any, what: str) -> type:
+        cls = table.get(name) if isinstance(name, str) else None
+        if cls is None:
+            raise PlainDataError(f"{what} {quote(name)} is not one that may be rebuilt from a file")
+        return cls
+
+    def _node(self, node: Any) -> Any:  # noqa: C901 - one branch per kind
         if not isinstance(node, dict) or "$" not in node:
-            raise PlainDataError(f"not a node of this codec: {str(node)[:80]}")
+            raise PlainDataError(f"not a node of this codec: {quote(node)}")
         tag = node["$"]
         if tag in self.hooks:
             return self.hooks[tag](node, self)
@@ -299,10 +345,7 @@ class _Decoder:
         if tag == "space":
             return self._space(node)
         if tag == "class":
-            cls = resolve_class(node["v"])
-            if not _referable_class(cls):
-                raise PlainDataError(f"class {node['v']!r} cannot be named in plain data")
-            return cls
+            return self._lookup(self.references, node["v"], "class")
         if tag == "list":
             out: list[Any] = self._keep(node, [])
             out.extend(self(v) for v in node["v"])
@@ -321,9 +364,7 @@ class _Decoder:
                 mapping[self(key)] = self(value)
             return mapping
         if tag in ("namedtuple", "object"):
-            if not self.objects:
-                raise PlainDataError(f"an instance of {node['class']!r} where no objects are allowed")
-            cls = resolve_class(node["class"], ("sb3_mapf",))
+            cls = self._lookup(self.classes, node["class"], "an instance of class")
             if tag == "namedtuple":
                 if not (issubclass(cls, tuple) and hasattr(cls, "_fields")):
                     raise PlainDataError(f"{node['class']!r} is not a NamedTuple")
@@ -335,9 +376,9 @@ class _Decoder:
             elif isinstance(state, dict):
                 obj.__dict__.update(state)
             else:
-                raise PlainDataError(f"state of {node['class']!r} is not a dict")
+                raise PlainDataError(f"state of {quote(node['class'])} is not a dict")
             return obj
-        raise PlainDataError(f"unknown node kind {tag!r}")
+        raise PlainDataError(f"unknown node kind {quote(tag)}")
 
     def _space(self, node: dict[str, Any]) -> spaces.Space:
         args, kind = node["args"], node["type"]
@@ -357,23 +398,34 @@ class _Decoder:
         elif kind == "Tuple":
             space = spaces.Tuple([self._space(s) for s in args["spaces"]])
         else:
-            raise PlainDataError(f"unknown space {kind!r}")
+            raise PlainDataError(f"unknown space {quote(kind)}")
         if node.get("rng") is not None:
             space._np_random = self(node["rng"])
         return space
 
 
-def decode(tree: Any, arrays: Any = None, objects: bool = False, hooks: Hooks | None = None) -> Any:
+def decode(
+    tree: Any,
+    arrays: Any = None,
+    classes: Mapping[str, type] | None = None,
+    hooks: Hooks | None = None,
+    references: Mapping[str, type] = LIBRARY_CLASSES,
+) -> Any:
     """Inverse of :func:`encode`: ``arrays`` maps ``"a<i>"`` to the i-th array (an open ``.npz``).
 
-    :param objects: allow instances of ``sb3_mapf`` classes (off: such a node is an error)
+    :param classes: ``{name: class}``: the only classes whose instances may be rebuilt (none by default)
     :param hooks: tag -> ``hook(node, decode)`` for the caller's own kinds
-    :raises PlainDataError: for a node this codec does not know or does not allow
+    :param references: ``{name: class}``: the only classes a ``class`` node may name
+    :raises PlainDataError: for a node this codec does not know or does not allow, or a malformed one
+        (whatever numpy, gymnasium or torch would raise for its values)
     """
     try:
-        return _Decoder(arrays if arrays is not None else {}, objects, hooks)(tree)
-    except (KeyError, TypeError, IndexError) as exc:
-        raise PlainDataError(f"malformed plain data ({type(exc).__name__}: {exc})") from None
+        return _Decoder(arrays if arrays is not None else {}, classes or {}, references, hooks)(tree)
+    except PlainDataError:
+        raise
+    except (KeyError, TypeError, IndexError, ValueError, AttributeError, OverflowError, RecursionError,
+            MemoryError, RuntimeError) as exc:  # fmt: skip
+        raise PlainDataError(f"malformed plain data ({type(exc).__name__}: {quote(str(exc))})") from None
 
 
 def write_npz(file: BinaryIO, tree: Any, arrays: list[np.ndarray]) -> None:
@@ -383,34 +435,70 @@ def write_npz(file: BinaryIO, tree: Any, arrays: list[np.ndarray]) -> None:
     np.savez(file, **members)  # type: ignore[arg-type]
 
 
-def read_npz(file: Any) -> tuple[Any, Any]:
+def read_npz(file: Any, name: str | None = None) -> tuple[Any, Any]:
     """The tree and the (lazily read) arrays of a file written by :func:`write_npz`; never unpickles.
 
+    Every member's declared size is checked before anything is decompressed, and each array's header
+    against the member's size before it is read (:mod:`sb3_mapf.untrusted`).
+
+    :param name: the file's name for messages (default: the open file's name)
     :raises PlainDataError: for a file that is not such an ``.npz`` (or holds object arrays)
     """
+    name = name or str(getattr(file, "name", file))
     try:
         archive = np.load(file, allow_pickle=False)
-    except (ValueError, OSError, EOFError) as exc:
-        raise PlainDataError(f"not a plain-data .npz file ({exc})") from None
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
+        raise PlainDataError(f"not a plain-data .npz file ({quote(str(exc))})") from None
     if not hasattr(archive, "files") or TREE not in archive.files:
         raise PlainDataError("not a plain-data .npz file (no tree)")
     try:
-        tree = json.loads(bytes(archive[TREE]).decode())
-    except (ValueError, UnicodeDecodeError) as exc:
-        raise PlainDataError(f"unreadable tree ({exc})") from None
-    return tree, _Arrays(archive)
+        check_zip_members(archive.zip, name, json_members=(f"{TREE}.npy",))
+    except UntrustedFileError as exc:
+        raise PlainDataError(str(exc)) from None
+    arrays = _Arrays(archive)
+    try:
+        tree = json.loads(bytes(arrays[TREE]).decode())
+    except (ValueError, UnicodeDecodeError, RecursionError) as exc:
+        raise PlainDataError(f"unreadable tree ({type(exc).__name__}: {quote(str(exc))})") from None
+    return tree, arrays
 
 
 class _Arrays:
-    """Reads ``.npz`` members on demand, turning numpy's object-array refusal into :class:`PlainDataError`."""
+    """Reads ``.npz`` members on demand: a member whose header declares more data than it holds is
+    refused before numpy allocates for it, and numpy's refusals become :class:`PlainDataError`."""
 
     def __init__(self, archive: Any) -> None:
         self.archive = archive
 
+    def _check_header(self, key: str) -> None:
+        member = f"{key}.npy"
+        try:
+            info = self.archive.zip.getinfo(member)
+            with self.archive.zip.open(member) as fh:
+                version = np.lib.format.read_magic(fh)
+                if version == (1, 0):
+                    shape, _, dtype = np.lib.format.read_array_header_1_0(fh)
+                else:
+                    shape, _, dtype = np.lib.format.read_array_header_2_0(fh)
+                header = fh.tell()
+        except KeyError:
+            raise PlainDataError(f"member {quote(key)} is missing") from None
+        except (ValueError, OSError, EOFError, zipfile.BadZipFile, SyntaxError) as exc:
+            raise PlainDataError(f"member {quote(key)}: bad array header ({quote(str(exc))})") from None
+        if dtype.hasobject:
+            raise PlainDataError(f"member {quote(key)}: object arrays are not plain data")
+        declared = int(np.prod(shape, dtype=object)) * dtype.itemsize
+        if declared != info.file_size - header:
+            raise PlainDataError(
+                f"member {quote(key)}: its header declares {declared} bytes of data, it holds "
+                f"{info.file_size - header}"
+            )
+
     def __getitem__(self, key: str) -> np.ndarray:
+        self._check_header(key)
         try:
             return self.archive[key]
         except ValueError as exc:  # "Object arrays cannot be loaded when allow_pickle=False"
-            raise PlainDataError(f"member {key}: {exc}") from None
+            raise PlainDataError(f"member {key}: {quote(str(exc))}") from None
         except KeyError:
-            raise PlainDataError(f"member {key} is missing") from None
+            raise PlainDataError(f"member {quote(key)} is missing") from None

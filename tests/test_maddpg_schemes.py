@@ -1,17 +1,25 @@
 """Action schemes of MADDPG/MATD3: seeded runs that must not change, and the expert slice from the env.
 
-``REFERENCE`` holds digests of the final parameters (actor, critic and targets) and of the stored action
-vectors of short seeded runs, one per action scheme and algorithm. They were printed by the code before
-the action schemes became objects (commit ``cc82b5c``, where the scheme logic lived in ``MATD3`` and
-``MATD3Policy`` methods), so the refactor is bit-identical by construction of this test. They are exact
-float32 bytes of a CPU run: a change of torch's CPU kernels (or a CPU whose kernels round differently)
-can change them without any change here; then re-derive them from a commit known to be right.
+``tests/data/scheme_reference.npz`` holds the final parameters (actor, critic and targets, in
+``state_dict`` order) and the stored action vectors of short seeded runs, one per action scheme and
+algorithm, recorded by ``python tests/scheme_reference.py --write`` with the algorithms of commit
+``4ca5419``, whose runs equalled, byte for byte on the machine that recorded the earlier digests, those
+of the code before the action schemes became objects (``cc82b5c``).
+
+They are compared within a tolerance, not as bytes: float32 results depend on the CPU's kernels
+(the width of the vector units that torch and MKL pick decides the order of the sums). Measured on
+one machine by forcing other kernels (``ATEN_CPU_CAPABILITY=default``, ``MKL_ENABLE_INSTRUCTIONS=SSE4_2``
+against AVX2): every run's parameters moved by at most 4.2e-7 of the run's largest parameter and the
+actions by at most 3.0e-7, a few float32 ulps, with the same discrete choices. The tolerance is
+:data:`RTOL` = 1e-5 of the largest value (about 25x that), and
+:func:`test_the_tolerance_sees_a_real_change` shows that a real change (the soft-update rate 1 %
+off) falls far outside it, so the comparison still catches a refactor that changes a result.
 """
 
 from __future__ import annotations
 
-import hashlib
 import math
+from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -88,45 +96,57 @@ def train_run(name: str, total_timesteps: int = 300, **overrides: Any) -> Any:
     return algo(policy, venv, **kwargs).learn(total_timesteps)
 
 
-def digest(model: Any) -> str:
-    """sha256 of every parameter and buffer of the policy (by name) and of the stored action vectors."""
-    h = hashlib.sha256()
-    for key, tensor in model.policy.state_dict().items():
-        h.update(key.encode())
-        h.update(tensor.detach().cpu().contiguous().numpy().tobytes())
+REFERENCE = Path(__file__).resolve().parent / "data" / "scheme_reference.npz"
+#: Tolerance of the comparison, as a fraction of the largest value compared (see the module docstring).
+RTOL = 1e-5
+
+
+def outcome(model: Any) -> dict[str, np.ndarray]:
+    """Every parameter and buffer of the policy (in ``state_dict`` order) and the stored action vectors."""
+    params = [t.detach().cpu().numpy().ravel() for t in model.policy.state_dict().values()]
     buf = model.replay_buffer
-    h.update(np.ascontiguousarray(buf.actions[: buf.buffer_size if buf.full else buf.pos]).tobytes())
-    return h.hexdigest()
+    actions = buf.actions[: buf.buffer_size if buf.full else buf.pos]
+    return {
+        "params": np.concatenate(params).astype(np.float64),
+        "actions": actions.astype(np.float64).ravel(),
+    }
 
 
-def run_digest(name: str) -> str:
-    return digest(train_run(name))
+def close_to(got: dict[str, np.ndarray], want: dict[str, np.ndarray]) -> None:
+    """Equal within :data:`RTOL` of each array's largest value (and of the same shape)."""
+    for key in ("params", "actions"):
+        assert got[key].shape == want[key].shape, f"{key}: shape {got[key].shape} != {want[key].shape}"
+        np.testing.assert_allclose(
+            got[key], want[key], rtol=0, atol=RTOL * np.abs(want[key]).max(), err_msg=key
+        )
 
 
-REFERENCE: dict[str, str] = {
-    "maddpg_gaussian_argmax": "b38db9a48afc989670604fd066ac478cf2822933d7f7ed757348d0c44a295b5f",
-    "maddpg_gumbel_softmax": "ed0f670fe2a3456880cd82e68ddf6fa5b63332eb9547eeedd4a2cb1d8d57156b",
-    "maddpg_box": "1824815595f51b7402867944d64c53d3c837b81ecc9bee579c2d854cef21dccc",
-    "matd3_gaussian_argmax": "a193d17520a9db9ad6c702135e947a565f13105583c5ea395e2de0b6c07ab011",
-    "matd3_gumbel_softmax": "ecd32f2ed527d048a0f91fdc75486fe9bb4a1a6f93cbbad9f4314d57b606298e",
-    "matd3_box_action_noise": "68850ac8fce2e58441b0add99a31cbcc8a6c3f45d2ccf824770cfc701bdcdc5b",
-    "maddpg_gaussian_argmax_guided": "6e02b2b481b4ef3cd44b38c7d916881d1c805b54b00af9ad2bb12fb3ac12782d",
-    "matd3_gumbel_softmax_guided": "c02bf361bb88152a6fe39adc65fe6c1445c1d5311d87eb249ee710cd088b5970",
-    "maddpg_independent": "3dab3c5ff4dfc64fc4cb75966e79e1c3a555ecf5668e8146be015c2c818f2525",
-}
+def reference(name: str) -> dict[str, np.ndarray]:
+    with np.load(REFERENCE) as data:
+        return {key: data[f"{name}/{key}"] for key in ("params", "actions")}
 
 
 @pytest.mark.parametrize("name", list(RUNS))
 def test_seeded_runs_match_the_reference(name):
-    assert run_digest(name) == REFERENCE[name]
+    close_to(outcome(train_run(name)), reference(name))
+
+
+def test_the_tolerance_sees_a_real_change():
+    """A soft-update rate 1 % off is a real change: it lands far outside the tolerance."""
+    want = reference("maddpg_gaussian_argmax")
+    changed = outcome(train_run("maddpg_gaussian_argmax", tau=0.0101))
+    spread = np.abs(changed["params"] - want["params"]).max() / np.abs(want["params"]).max()
+    assert spread > 30 * RTOL, spread
+    with pytest.raises(AssertionError):
+        close_to(changed, want)
 
 
 # -- the expert slice from the env's obs_layout -------------------------------------------------------
 def test_guided_run_reads_the_expert_slice_from_the_env():
     model = train_run("maddpg_gaussian_argmax_guided", expert_action_slice=None)
     assert model.expert_action_slice == (5, 8)
-    # the same run as with the explicit slice, to the bit
-    assert digest(model) == REFERENCE["maddpg_gaussian_argmax_guided"]
+    # the same run as with the explicit slice
+    close_to(outcome(model), reference("maddpg_gaussian_argmax_guided"))
 
 
 def test_warmup_follows_the_env_guide_and_the_argument_overrides_it():

@@ -10,18 +10,22 @@ import pytest
 import torch as th
 from gymnasium import spaces
 
+from sb3_mapf.envs import STATE_CLASSES
 from sb3_mapf.envs.rewards import RewardWeights
-from sb3_mapf.maddpg.buffers import ObsSegment
-from sb3_mapf.plain_data import PlainDataError, decode, encode, read_npz, write_npz
+from sb3_mapf.maddpg.buffers import BUFFER_STATE_CLASSES, ObsSegment
+from sb3_mapf.maddpg.model_file import MODEL_CLASSES
+from sb3_mapf.plain_data import LIBRARY_CLASSES, PlainDataError, decode, encode, read_npz, write_npz
+
+CLASSES = {**STATE_CLASSES, **BUFFER_STATE_CLASSES}
 
 
-def round_trip(value, objects=True):
-    tree, arrays = encode(value, objects=objects)
+def round_trip(value, classes=CLASSES):
+    tree, arrays = encode(value, classes=classes)
     buf = io.BytesIO()
     write_npz(buf, tree, arrays)
     buf.seek(0)
     tree, arrays = read_npz(buf)
-    return decode(tree, arrays, objects=objects)
+    return decode(tree, arrays, classes=classes)
 
 
 def test_round_trip_is_exact_and_keeps_shared_references():
@@ -61,7 +65,7 @@ def test_round_trip_is_exact_and_keeps_shared_references():
 )
 def test_what_is_not_plain_data_is_refused_when_encoding(value, where):
     with pytest.raises(PlainDataError):
-        encode(value, objects=True)
+        encode(value, classes=CLASSES)
 
 
 @pytest.mark.parametrize(
@@ -75,15 +79,105 @@ def test_what_is_not_plain_data_is_refused_when_encoding(value, where):
         {"$": "generator", "bit": "os", "state": None},
         {"$": "array", "dtype": "|O", "shape": [1], "data": [None]},
         {"$": "exec", "v": "print(1)"},
+        # an allowed module, then attributes walked to the stdlib (the class deletes its path when
+        # collected): the name is looked up whole, never walked
+        {"$": "object", "class": "sb3_mapf.maddpg.action_schemes:th._utils_internal.tempfile."
+         "_TemporaryFileCloser", "state": {"$": "dict", "v": []}},
+        {"$": "object", "class": "sb3_mapf.envs.world:np.random.mtrand.pickle.Unpickler",
+         "state": {"$": "dict", "v": []}},
+        {"$": "class", "v": "sb3_mapf.maddpg.policies:th.nn.modules.module.subprocess.Popen"},
+        {"$": "class", "v": "torch:_dynamo.eval_frame.OptimizedModule"},
+        {"$": "object", "class": "sb3_mapf.__main__:X", "state": {"$": "dict", "v": []}},
+        {"$": "object", "class": ["sb3_mapf.envs.world:World"], "state": {"$": "dict", "v": []}},
     ],
-)
+)  # fmt: skip
 def test_a_file_cannot_name_code(node):
-    with pytest.raises(PlainDataError):
-        decode(node, objects=True)
+    with pytest.raises(PlainDataError, match="may be rebuilt|unknown node|bit generator|dtype"):
+        decode(node, classes=CLASSES)
 
 
-def test_instances_need_objects_and_classes_must_be_modules():
-    tree, arrays = encode(RewardWeights(), objects=True)
-    with pytest.raises(PlainDataError, match="no objects are allowed"):
-        decode(tree, arrays)
+def test_instances_need_their_class_in_the_table_and_references_theirs():
+    tree, arrays = encode(RewardWeights(), classes=STATE_CLASSES)
+    with pytest.raises(PlainDataError, match="may be rebuilt"):
+        decode(tree, arrays)  # no table: no instance of any class
+    with pytest.raises(PlainDataError, match="RewardWeights instance|cannot be stored"):
+        encode(RewardWeights(), classes=BUFFER_STATE_CLASSES)
     assert decode({"$": "class", "v": "torch.nn.modules.activation:ReLU"}) is th.nn.ReLU
+    with pytest.raises(PlainDataError, match="may be rebuilt"):  # a model's own class needs its table
+        decode({"$": "class", "v": "sb3_mapf.maddpg.policies:MATD3Policy"})
+    assert decode({"$": "class", "v": "sb3_mapf.maddpg.policies:MATD3Policy"}, references=MODEL_CLASSES)
+
+
+def test_the_tables_are_exactly_these_classes():
+    """What a crafted file can make us build: widening a table is a decision this test makes visible."""
+    assert sorted(STATE_CLASSES) == [
+        "sb3_mapf.envs.layout:ObsLayout", "sb3_mapf.envs.maps:GridMap", "sb3_mapf.envs.rewards:RewardWeights",
+        "sb3_mapf.envs.world:World",
+    ]  # fmt: skip
+    assert sorted(BUFFER_STATE_CLASSES) == ["sb3_mapf.maddpg.buffers:ObsSegment"]
+    own = sorted(n for n in MODEL_CLASSES if n.startswith("sb3_mapf"))
+    assert own == [
+        "sb3_mapf.maddpg.buffers:JointReplayBuffer", "sb3_mapf.maddpg.policies:IndependentPolicy",
+        "sb3_mapf.maddpg.policies:KNearestPolicy", "sb3_mapf.maddpg.policies:MATD3Policy",
+    ]  # fmt: skip
+    for name, cls in LIBRARY_CLASSES.items():
+        assert name.split(":")[0].split(".")[0] in ("torch", "stable_baselines3"), name
+        assert issubclass(cls, th.nn.Module | th.optim.Optimizer) or "Buffer" in cls.__name__, name
+
+
+def test_decoding_imports_nothing():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; from sb3_mapf.plain_data import decode, PlainDataError; before = set(sys.modules)\n"
+        "for n in ['sb3_mapf.__main__:X', 'torch:_dynamo.X', 'sb3_mapf.cli:main', 'json.tool:main']:\n"
+        "    for node in ({'$': 'class', 'v': n}, {'$': 'object', 'class': n, 'state': None}):\n"
+        "        try: decode(node)\n"
+        "        except PlainDataError: pass\n"
+        "print(sorted(set(sys.modules) - before))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
+
+
+def test_deep_nesting_and_huge_numbers_are_one_line_errors():
+    node: dict = {"$": "list", "v": []}
+    for _ in range(480):
+        node = {"$": "list", "v": [node]}
+    with pytest.raises(PlainDataError, match="nested more than"):
+        decode(node)
+    with pytest.raises(PlainDataError, match="malformed"):
+        decode({"$": "space", "type": "Discrete", "args": {"n": 10**30, "start": 0}, "rng": None})
+    with pytest.raises(PlainDataError, match="malformed"):
+        decode({"$": "array", "dtype": "<f4", "shape": [3], "data": [1.0]})
+
+
+def _npz_with(member: str, header_shape: tuple[int, ...], payload: bytes) -> io.BytesIO:
+    """A valid plain-data ``.npz`` plus a deflated member whose ``.npy`` header declares ``header_shape``."""
+    import zipfile
+
+    tree, arrays = encode({"x": np.zeros(3)})
+    buf = io.BytesIO()
+    write_npz(buf, tree, arrays)
+    head = io.BytesIO()
+    np.lib.format.write_array_header_1_0(
+        head, {"descr": "<f8", "fortran_order": False, "shape": header_shape}
+    )
+    with zipfile.ZipFile(buf, "a", compression=zipfile.ZIP_DEFLATED) as archive:
+        archive.writestr(member, head.getvalue() + payload)
+    buf.seek(0)
+    return buf
+
+
+def test_an_array_header_that_declares_more_than_the_member_holds_is_refused_before_reading():
+    buf = _npz_with("a9.npy", (2**27,), b"\0" * 64)  # 1 GiB declared, 64 bytes held
+    tree, arrays = read_npz(buf)
+    with pytest.raises(PlainDataError, match="declares 1073741824 bytes of data, it holds 64"):
+        arrays["a9"]
+
+
+def test_a_zip_bomb_member_is_refused_before_it_is_decompressed():
+    buf = _npz_with("a9.npy", (2**24,), b"\0" * 8 * 2**24)  # 128 MiB of zeros, ~130 kB deflated
+    with pytest.raises(PlainDataError, match="refused as a zip bomb"):
+        read_npz(buf)

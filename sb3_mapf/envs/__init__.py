@@ -32,6 +32,17 @@ from sb3_mapf.envs.scenario import (
     parse_scenario,
     save_scenario,
 )
+from sb3_mapf.envs.world import World
+
+#: The classes whose instances an env's saved state (a checkpoint's ``state.npz``) may rebuild, by
+#: their names in the file (:mod:`sb3_mapf.plain_data`): an explicit table, matched by identity, so a
+#: crafted file can name no other class. A class that moves keeps its name here.
+STATE_CLASSES: dict[str, type] = {
+    "sb3_mapf.envs.world:World": World,
+    "sb3_mapf.envs.maps:GridMap": GridMap,
+    "sb3_mapf.envs.rewards:RewardWeights": RewardWeights,
+    "sb3_mapf.envs.layout:ObsLayout": ObsLayout,
+}
 
 __all__ = [
     "ACTION_DIRECTIONS",
@@ -45,6 +56,7 @@ __all__ = [
     "OBS_SIZE",
     "REWARD_TERMS",
     "SHIPPED_SCENARIOS",
+    "STATE_CLASSES",
     "GridMap",
     "MAPFParallelEnv",
     "MapFormatError",

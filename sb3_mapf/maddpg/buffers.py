@@ -65,6 +65,11 @@ class ObsSegment(NamedTuple):
     scale: float = 1.0
 
 
+#: The classes a saved buffer's state may rebuild (:mod:`sb3_mapf.plain_data`), by their names in the
+#: file: a buffer holds arrays, numbers and its observation segments, nothing else.
+BUFFER_STATE_CLASSES: dict[str, type] = {"sb3_mapf.maddpg.buffers:ObsSegment": ObsSegment}
+
+
 class JointReplaySamples(NamedTuple):
     """A batch of joint transitions.
 
@@ -382,7 +387,7 @@ class JointReplayBuffer(ReplayBuffer):
             open binary file
         """
         state = {k: v for k, v in self.__dict__.items() if k != "device"}
-        tree, arrays = encode(state, objects=True)
+        tree, arrays = encode(state, classes=BUFFER_STATE_CLASSES)
         file = open_path(path, "w", verbose=0, suffix="npz")
         try:
             write_npz(file, {"format": BUFFER_FORMAT, "class": type(self).__name__, "state": tree}, arrays)
@@ -401,10 +406,10 @@ class JointReplayBuffer(ReplayBuffer):
         file = open_path(path, "r", verbose=0, suffix="npz")
         name = str(getattr(file, "name", path))
         try:
-            tree, arrays = read_npz(file)
+            tree, arrays = read_npz(file, name)
             if not isinstance(tree, dict) or tree.get("format") != BUFFER_FORMAT:
                 raise PlainDataError(f"not a replay buffer of format {BUFFER_FORMAT}")
-            state = decode(tree["state"], arrays, objects=True)
+            state = decode(tree["state"], arrays, classes=BUFFER_STATE_CLASSES)
             buffer = cls.__new__(cls)
             buffer.teacher = False  # files written before teacher labels existed have none
             buffer.__dict__.update(state)

@@ -37,7 +37,7 @@ from stable_baselines3.common.save_util import open_path
 from stable_baselines3.common.type_aliases import TrainFreq, TrainFrequencyUnit
 from stable_baselines3.common.utils import ConstantSchedule, FloatSchedule, LinearSchedule
 
-from sb3_mapf.plain_data import PlainDataError, decode, encode
+from sb3_mapf.plain_data import LIBRARY_CLASSES, PlainDataError, decode, encode
 
 __all__ = [
     "PLAIN_MEMBER",
@@ -57,6 +57,25 @@ TRUST_HINT = (
     "unpickling can run arbitrary code; if you trust where the file comes from, load it with "
     "trust_pickle=True (CLI: --trust-pickle), and save it again to get a file that loads without"
 )
+
+
+def _model_classes() -> dict[str, type]:
+    from sb3_mapf.maddpg.buffers import JointReplayBuffer
+    from sb3_mapf.maddpg.policies import IndependentPolicy, KNearestPolicy, MATD3Policy
+
+    return {
+        **LIBRARY_CLASSES,
+        "sb3_mapf.maddpg.policies:MATD3Policy": MATD3Policy,
+        "sb3_mapf.maddpg.policies:IndependentPolicy": IndependentPolicy,
+        "sb3_mapf.maddpg.policies:KNearestPolicy": KNearestPolicy,
+        "sb3_mapf.maddpg.buffers:JointReplayBuffer": JointReplayBuffer,
+    }
+
+
+#: The classes a model file may name (policy, buffer, activation and optimizer classes), by their
+#: names in the file: an explicit table matched by identity, so that a file names nothing else and
+#: loading imports nothing. A class that moves keeps its name here.
+MODEL_CLASSES: dict[str, type] = _model_classes()
 
 
 class ModelFileError(ValueError):
@@ -234,7 +253,7 @@ def plain_custom_objects(
         for key in pickled:
             if key in plain["entries"]:
                 try:
-                    objects[key] = decode(plain["entries"][key], hooks=HOOKS)
+                    objects[key] = decode(plain["entries"][key], hooks=HOOKS, references=MODEL_CLASSES)
                 except PlainDataError as exc:
                     raise ModelFileError(f"{name}: entry {key!r} of {PLAIN_MEMBER}: {exc}") from None
     objects.update(given or {})
@@ -258,7 +277,7 @@ def describe(model: Any, keys: list[str]) -> dict[str, Any]:
     for key in keys:
         value = model.__dict__.get(key)
         try:
-            entries[key], _ = encode(value, inline_arrays=True, hook=_hook)
+            entries[key], _ = encode(value, inline_arrays=True, hook=_hook, references=MODEL_CLASSES)
         except PlainDataError as exc:
             undescribed[key] = str(exc)
     if undescribed:

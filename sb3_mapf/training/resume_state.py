@@ -26,6 +26,7 @@ import torch as th
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor
 
+from sb3_mapf.envs import STATE_CLASSES
 from sb3_mapf.plain_data import PlainDataError, decode, encode, read_npz, write_npz
 
 __all__ = [
@@ -108,7 +109,7 @@ def capture_env_state(venv: VecEnv) -> dict[str, Any] | None:
         return None
     try:
         copies = list(venv.get_attr("__dict__", indices=slots))
-        encode(copies, objects=True)  # fails here, not later inside the checkpoint write
+        encode(copies, classes=STATE_CLASSES)  # fails here, not later inside the checkpoint write
     except Exception as exc:  # noqa: BLE001 - any env whose state cannot be stored falls back to new episodes
         warnings.warn(
             f"the env state cannot be saved as plain data ({type(exc).__name__}: {exc}); a resumed run "
@@ -152,7 +153,7 @@ def restore_env_state(venv: VecEnv, state: dict[str, Any] | None) -> bool:
 
 def write_state(file: BinaryIO, state: dict[str, Any]) -> None:
     """Write a resume state (RNGs, env copies, callback states, ...) as a plain-data ``.npz``."""
-    tree, arrays = encode(state, objects=True)
+    tree, arrays = encode(state, classes=STATE_CLASSES)
     write_npz(file, {"format": STATE_FORMAT, "state": tree}, arrays)
 
 
@@ -164,7 +165,7 @@ def read_state(file: Any) -> dict[str, Any]:
     tree, arrays = read_npz(file)
     if not isinstance(tree, dict) or tree.get("format") != STATE_FORMAT:
         raise PlainDataError(f"not a resume state of format {STATE_FORMAT}")
-    state = decode(tree["state"], arrays, objects=True)
+    state = decode(tree["state"], arrays, classes=STATE_CLASSES)
     if not isinstance(state, dict):
         raise PlainDataError("the resume state is not a mapping")
     return state
