@@ -280,3 +280,59 @@ def test_a_checkpoint_of_this_version_resumes_with_nothing_opted_in(run_dir, tmp
     assert latest_checkpoint(run / "checkpoints").manifest["env_state"] == "exact"
     assert main(["train", "--resume", str(run), "--set", "train.total_timesteps=360"]) == 0
     assert json.loads((run / "train_info.json").read_text())["num_timesteps"] == 360
+
+
+# --------------------------------------------------------------------------- classes named by a file
+
+#: A class outside the package, reached before by walking attributes from an allowed module: when it
+#: is garbage-collected it unlinks the path the file gave it (Python 3.11's tempfile closer).
+WALKED = "sb3_mapf.maddpg.action_schemes:th._utils_internal.tempfile._TemporaryFileCloser"
+
+
+def _deleting_node(victim: Path) -> dict:
+    inner = {"$": "object", "class": WALKED, "state": {"$": "dict", "v": [["file", None], ["name", "x"],
+             ["delete", False], ["close_called", False]]}}  # fmt: skip
+    state = [["file", inner], ["name", str(victim)], ["delete", True], ["close_called", False]]
+    return {"$": "object", "class": WALKED, "state": {"$": "dict", "v": state}}
+
+
+def _plant(npz: Path, node: dict) -> None:
+    """Put ``node`` into a plain-data ``.npz``'s tree, as one more entry of its top-level state dict."""
+    with np.load(npz, allow_pickle=False) as archive:
+        members = {name: archive[name] for name in archive.files}
+    tree = json.loads(bytes(members["__tree__"]).decode())
+    tree["state"]["v"].append([{"$": "tuple", "v": ["planted"]}, node])
+    members["__tree__"] = np.frombuffer(json.dumps(tree).encode(), dtype=np.uint8)
+    with npz.open("wb") as fh:
+        np.savez(fh, **members)
+
+
+@pytest.mark.parametrize("member", ["state.npz", "replay_buffer.npz"])
+def test_a_crafted_checkpoint_deletes_no_file(run_dir, tmp_path, capsys, member):
+    run, victim = tmp_path / "run", tmp_path / "victim.txt"
+    victim.write_text("keep me")
+    shutil.copytree(run_dir, run)
+    ckpt = latest_checkpoint(run / "checkpoints").path
+    _plant(ckpt / member, _deleting_node(victim))
+    _rehash(ckpt)
+    assert main(["train", "--resume", str(run), "--set", "train.total_timesteps=360"]) == 2
+    err = capsys.readouterr().err
+    assert str(ckpt) in err and "may be rebuilt" in err and len(err.strip().splitlines()) == 1, err
+    import gc
+
+    gc.collect()
+    assert victim.read_text() == "keep me"
+
+
+def test_load_replay_buffer_of_a_crafted_file_deletes_no_file(run_dir, tmp_path):
+    victim, npz = tmp_path / "victim.txt", tmp_path / "buffer.npz"
+    victim.write_text("keep me")
+    shutil.copy(latest_checkpoint(run_dir / "checkpoints").path / "replay_buffer.npz", npz)
+    _plant(npz, _deleting_node(victim))
+    model = MADDPG.load(run_dir / "model.zip", device="cpu")
+    with pytest.raises(ValueError, match="may be rebuilt"):
+        model.load_replay_buffer(npz)
+    import gc
+
+    gc.collect()
+    assert victim.read_text() == "keep me"
