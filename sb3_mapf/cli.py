@@ -15,6 +15,7 @@ from collections.abc import Sequence
 from types import ModuleType
 
 from sb3_mapf import __version__
+from sb3_mapf.untrusted import DiskFullError, UntrustedFileError
 
 # Order is the order shown by --help.
 COMMAND_MODULES: tuple[str, ...] = (
@@ -54,7 +55,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 0
-    return int(commands[args.command].run(args))
+    try:
+        return int(commands[args.command].run(args))
+    except (UntrustedFileError, DiskFullError) as exc:
+        # a file from elsewhere that a command did not name itself, or a full disk: one line, no traceback
+        print(f"sb3-mapf: error: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

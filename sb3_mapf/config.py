@@ -35,6 +35,7 @@ from sb3_mapf import methods
 from sb3_mapf.envs.dynamics import check_action_delay
 from sb3_mapf.envs.rewards import RewardWeights
 from sb3_mapf.planners.teacher import TEACHERS
+from sb3_mapf.untrusted import UntrustedFileError, load_yaml, quote, yaml_error
 
 __all__ = [
     "AlgoConfig",
@@ -554,7 +555,7 @@ def _format_error(err: Any) -> str:
         allowed = ", ".join(owner.model_fields) if owner is not None else "?"
         return f"{path}: unknown key {loc[-1]!r}; allowed keys: {allowed}"
     value = err.get("input")
-    shown = "" if isinstance(value, dict) else f" = {value!r}"
+    shown = "" if isinstance(value, dict) else f" = {quote(value)}"
     return f"{path}{shown}: {err['msg']}"
 
 
@@ -580,15 +581,19 @@ def parse_override(text: str) -> tuple[list[str], Any]:
     :return: the key path and the value
     """
     if "=" not in text:
-        raise ConfigError(f"override {text!r} must look like dotted.key=value, e.g. train.seed=1")
+        raise ConfigError(f"override {quote(text)} must look like dotted.key=value, e.g. train.seed=1")
     key, raw = text.split("=", 1)
     parts = key.strip().split(".")
     if not all(parts):
-        raise ConfigError(f"override {text!r} has an empty key component")
+        raise ConfigError(f"override {quote(text)} has an empty key component")
     try:
-        value = yaml.safe_load(raw) if raw.strip() else None
+        value = load_yaml(raw, f"override {quote(text)}") if raw.strip() else None
+    except UntrustedFileError as exc:
+        raise ConfigError(str(exc)) from None
     except yaml.YAMLError as exc:
-        raise ConfigError(f"override {text!r}: value {raw!r} is not valid YAML ({exc})") from None
+        raise ConfigError(
+            f"override {quote(text)}: the value is not valid YAML ({yaml_error(exc)})"
+        ) from None
     return parts, value
 
 
@@ -611,7 +616,9 @@ def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any
                 node = node[_list_index(node, part, where, text)]
                 continue
             if not isinstance(node, dict):
-                raise ConfigError(f"override {text!r}: {'.'.join(parts[:i]) or 'top level'} is not a section")
+                raise ConfigError(
+                    f"override {quote(text)}: {'.'.join(parts[:i]) or 'top level'} is not a section"
+                )
             if node.get(part) is None:
                 # A section the YAML left out (defaults apply): create it so the key can be set.
                 node[part] = {}
@@ -622,7 +629,7 @@ def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any
         elif isinstance(node, dict):
             node[last] = value
         else:
-            raise ConfigError(f"override {text!r}: {'.'.join(parts[:-1])} is a value, not a section")
+            raise ConfigError(f"override {quote(text)}: {'.'.join(parts[:-1])} is a value, not a section")
     return data
 
 
@@ -630,9 +637,9 @@ def _list_index(node: list[Any], part: str, where: str, text: str) -> int:
     try:
         index = int(part)
     except ValueError:
-        raise ConfigError(f"override {text!r}: {where} indexes a list; use an integer index") from None
+        raise ConfigError(f"override {quote(text)}: {where} indexes a list; use an integer index") from None
     if not -len(node) <= index < len(node):
-        raise ConfigError(f"override {text!r}: index {index} out of range for a list of {len(node)}")
+        raise ConfigError(f"override {quote(text)}: index {index} out of range for a list of {len(node)}")
     return index
 
 
@@ -655,9 +662,11 @@ def load_config(path: str | Path | None = None, overrides: list[str] | None = No
         if not path.is_file():
             raise ConfigError(f"config file {str(path)!r} does not exist")
         try:
-            data = yaml.safe_load(path.read_text(encoding="utf-8-sig")) or {}
+            data = load_yaml(path.read_text(encoding="utf-8-sig"), str(path)) or {}
+        except UntrustedFileError as exc:
+            raise ConfigError(str(exc)) from None
         except yaml.YAMLError as exc:
-            raise ConfigError(f"{path}: not valid YAML ({exc})") from None
+            raise ConfigError(f"{path}: not valid YAML ({yaml_error(exc)})") from None
         except UnicodeDecodeError as exc:
             raise ConfigError(
                 f"{path}: not a text file (byte {exc.start} is not UTF-8): give a YAML config"

@@ -16,18 +16,23 @@ import zipfile
 from pathlib import Path
 from typing import Any
 
+import yaml
+
 __all__ = [
     "MAX_COMPRESSION_RATIO",
     "MAX_DEPTH",
     "MAX_JSON_BYTES",
     "MAX_MAP_CELLS",
     "MAX_MEMBER_BYTES",
+    "MAX_MODEL_FILE_BYTES",
     "MAX_YAML_NODES",
     "DiskFullError",
     "UntrustedFileError",
     "check_zip_members",
     "disk_full_error",
+    "load_yaml",
     "quote",
+    "yaml_error",
 ]
 
 #: Bytes: the largest JSON text read from a file (a model zip's ``data`` and ``sb3_mapf.json``
@@ -42,10 +47,15 @@ MAX_COMPRESSION_RATIO = 200
 #: Members smaller than this (bytes, decompressed) are never refused for their ratio: a tiny JSON of
 #: repeated keys may compress very well and costs nothing.
 RATIO_FLOOR_BYTES = 2**20
+#: Bytes: the largest model zip read (a model holds weights and settings, never a replay buffer;
+#: the paper-size MADDPG model is about 1 MB).
+MAX_MODEL_FILE_BYTES = 2 * 2**30
 #: Nesting depth of a plain-data tree (lists in dicts in objects ...): real files stay under 20.
 MAX_DEPTH = 100
 #: Nodes of a YAML document after its aliases are expanded (a config has a few hundred).
 MAX_YAML_NODES = 100_000
+#: Bytes of a YAML config file (real ones are a few kilobytes).
+MAX_YAML_BYTES = 16 * 2**20
 #: Cells of a map (width x height): 16.7 million, 64x the largest MovingAI benchmark map (1024x1024).
 MAX_MAP_CELLS = 2**24
 #: Characters of a bad value quoted in an error message.
@@ -79,6 +89,79 @@ def quote(value: Any, limit: int = QUOTE_CHARS) -> str:
     return first
 
 
+def _expanded_nodes(root: yaml.Node, limit: int) -> int:
+    """Nodes of the document once its aliases are expanded (stops counting past ``limit``)."""
+    counts: dict[int, int] = {}
+    open_nodes: set[int] = set()
+
+    def count(node: yaml.Node) -> int:
+        key = id(node)
+        if key in counts:
+            return counts[key]
+        if key in open_nodes:  # an alias inside its own anchor: it never ends
+            return limit + 1
+        open_nodes.add(key)
+        total = 1
+        if isinstance(node, yaml.SequenceNode):
+            children = node.value
+        elif isinstance(node, yaml.MappingNode):
+            children = [item for pair in node.value for item in pair]
+        else:
+            children = []
+        for child in children:
+            total += count(child)
+            if total > limit:
+                break
+        open_nodes.discard(key)
+        counts[key] = total
+        return total
+
+    return count(root)
+
+
+def load_yaml(text: str, source: str) -> Any:
+    """``yaml.safe_load(text)``, refusing a document that its aliases expand past :data:`MAX_YAML_NODES`.
+
+    PyYAML shares an aliased node instead of copying it, so an "alias bomb" of a few hundred bytes
+    costs nothing to load and gigabytes to validate or print; its size is counted before it is built.
+
+    :param source: the file or option it came from, for messages
+    :raises UntrustedFileError: for a document that is too large
+    :raises yaml.YAMLError: for text that is not YAML
+    """
+    if len(text) > MAX_YAML_BYTES:
+        raise UntrustedFileError(
+            f"{source}: {len(text)} characters of YAML, more than the {MAX_YAML_BYTES} allowed"
+        )
+    loader = yaml.SafeLoader(text)
+    try:
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        try:
+            nodes = _expanded_nodes(node, MAX_YAML_NODES)
+        except RecursionError:
+            nodes = MAX_YAML_NODES + 1
+        if nodes > MAX_YAML_NODES:
+            raise UntrustedFileError(
+                f"{source}: the YAML expands to more than {MAX_YAML_NODES} values (its aliases repeat "
+                "parts of it): refused"
+            )
+        return loader.construct_document(node)
+    finally:
+        loader.dispose()
+
+
+def yaml_error(exc: yaml.YAMLError) -> str:
+    """A YAML error as one line, where and what, without the source lines that PyYAML quotes."""
+    parts = []
+    for what, mark in (("context", "context_mark"), ("problem", "problem_mark")):
+        text, where = getattr(exc, what, None), getattr(exc, mark, None)
+        if text:
+            parts.append(f"{text} at line {where.line + 1}, column {where.column + 1}" if where else text)
+    return "; ".join(parts) or type(exc).__name__
+
+
 def check_zip_members(archive: zipfile.ZipFile, name: str, json_members: tuple[str, ...] = ()) -> None:
     """Refuse a zip whose members declare more than the limits above, before any is decompressed.
 
@@ -107,11 +190,11 @@ def disk_full_error(exc: OSError, directory: str | os.PathLike, needed_bytes: in
     """A one-line :class:`DiskFullError` for ``exc`` when it is ENOSPC/EDQUOT, else ``exc`` itself.
 
     :param directory: the directory that was being written
-    :param needed_bytes: bytes the write needed, when known
+    :param needed_bytes: bytes written before the failure (the write needed more), when known
     """
     if exc.errno not in (errno.ENOSPC, errno.EDQUOT):
         return exc
-    need = f"{needed_bytes} bytes" if needed_bytes is not None else "more space"
+    need = f"more than the {needed_bytes} bytes it wrote" if needed_bytes else "more space"
     try:
         stat = os.statvfs(Path(directory))
         free = f"{stat.f_bavail * stat.f_frsize} bytes free"

@@ -51,7 +51,7 @@ def test_round_trip(tmp_path):
         ("type octile\nheight 2\nwidth 2\nmap\n..\n.x\n", "line 6, column 2"),
         ("type octile\nheight 2\nwidth 2\nmap\n...\n..\n", "line 5: grid row has 3 characters"),
         ("type octile\nheight 3\nwidth 2\nmap\n..\n..\n", "expected 3 grid rows"),
-        ("type octile\nheigth 2\nwidth 2\nmap\n..\n..\n", "line 2: expected a header line"),
+        ("type octile\nheigth 2\nwidth 2\nmap\n..\n..\n", "line 2: not a MovingAI map header line"),
         ("type octile\nheight two\nwidth 2\nmap\n..\n..\n", "'height' must be a positive integer"),
         ("type octile\nheight 1\nwidth 2\n", "missing the 'map' line"),
         ("type octile\nheight 1\nwidth 2\nmap\n..\nextra\n", "line 6: text after"),

@@ -144,8 +144,8 @@ def test_unreachable_goal_is_refused():
     ("text", "fragment"),
     [
         ("", "the scenario file is empty"),
-        ("3\tm.map\t32\t32\t1\t1\t2\t2\t1.0\n", "line 1: expected the header line 'version 1'"),
-        ("version one\n", "line 1: expected the header line"),
+        ("3\tm.map\t32\t32\t1\t1\t2\t2\t1.0\n", "line 1: not a MovingAI scenario"),
+        ("version one\n", "line 1: not a MovingAI scenario"),
         ("version 1\n", "no agent line"),
         (
             "version 1\n\n" + GOOD_LINE.replace("\t13.65685425", ""),

@@ -25,6 +25,8 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from sb3_mapf.untrusted import MAX_MAP_CELLS, quote
+
 #: Characters of the MovingAI format. ``.``/``G``/``S`` are passable; ``@``/``O``/``T``/``W``
 #: are blocked (``W`` water is only passable from water, which a 2-D robot cannot use).
 FREE_CHARS = frozenset(".GS")
@@ -58,6 +60,25 @@ MOVINGAI_MAPS: tuple[str, ...] = (
 
 class MapFormatError(ValueError):
     """A map file or string does not follow the MovingAI ``.map`` format."""
+
+
+#: Bytes of a ``.map`` or ``.scen`` file: a map of :data:`MAX_MAP_CELLS` cells is that many bytes plus
+#: its line ends; a scenario of 100 000 agents is about 5 MB.
+MAX_TEXT_FILE_BYTES = MAX_MAP_CELLS + 2**22
+
+
+def check_map_size(width: int, height: int, source: str) -> None:
+    """Refuse a map of more than :data:`MAX_MAP_CELLS` cells from its declared size, before anything is
+    built for it (the memory check of the world, :mod:`sb3_mapf.envs.memory_budget`, comes later and
+    needs the map).
+
+    :raises MapFormatError: naming ``source``, the size and the limit
+    """
+    if width * height > MAX_MAP_CELLS:
+        raise MapFormatError(
+            f"{source}: {width} x {height} = {width * height} cells, more than the {MAX_MAP_CELLS} "
+            "a map may have"
+        )
 
 
 @njit(cache=True)
@@ -228,8 +249,8 @@ def parse_map(text: str, source: str = "<string>", name: str | None = None) -> G
         parts = raw.split()
         if len(parts) != 2 or parts[0].lower() not in ("type", "height", "width"):
             raise MapFormatError(
-                f"{source}, line {line_no}: expected a header line 'type <t>', 'height <h>', "
-                f"'width <w>' or 'map', got {raw!r}"
+                f"{source}, line {line_no}: not a MovingAI map header line (expected 'type <t>', "
+                "'height <h>', 'width <w>' or 'map')"
             )
         header[parts[0].lower()] = parts[1]
     else:
@@ -242,11 +263,12 @@ def parse_map(text: str, source: str = "<string>", name: str | None = None) -> G
             dims[key] = int(header[key])
         except ValueError:
             raise MapFormatError(
-                f"{source}: '{key}' must be a positive integer, got {header[key]!r}"
+                f"{source}: '{key}' must be a positive integer, got {quote(header[key])}"
             ) from None
         if dims[key] < 1:
             raise MapFormatError(f"{source}: '{key}' must be a positive integer, got {dims[key]}")
     height, width = dims["height"], dims["width"]
+    check_map_size(width, height, source)
     grid_lines = lines[line_no : line_no + height]
     if len(grid_lines) < height:
         raise MapFormatError(
@@ -255,7 +277,9 @@ def parse_map(text: str, source: str = "<string>", name: str | None = None) -> G
         )
     for extra_no, extra in enumerate(lines[line_no + height :], start=line_no + height + 1):
         if extra.strip():
-            raise MapFormatError(f"{source}, line {extra_no}: text after the {height} grid rows: {extra!r}")
+            raise MapFormatError(
+                f"{source}, line {extra_no}: text after the {height} grid rows: {quote(extra)}"
+            )
     rows = [row_text.rstrip("\r\n") for row_text in grid_lines]
     for i, row_text in enumerate(rows):
         if len(row_text) != width:
@@ -295,6 +319,9 @@ def read_text(path: Path, kind: str, error: type[ValueError]) -> str:
     :raises FileNotFoundError: the file cannot be read
     """
     try:
+        size = path.stat().st_size
+        if size > MAX_TEXT_FILE_BYTES:
+            raise error(f"{path}: {size} bytes, more than the {MAX_TEXT_FILE_BYTES} a {kind} file may have")
         return path.read_text(encoding="utf-8")
     except UnicodeDecodeError as exc:
         raise error(f"{path}: not a text file (byte {exc.start} is not UTF-8)") from None
@@ -611,6 +638,7 @@ def generated_map(name: str) -> GridMap:
             f"generated map {name!r}: unknown family {family!r}; families: {', '.join(MAP_FAMILIES)}"
         )
     generator, param_name, convert = MAP_FAMILIES[family]
+    check_map_size(int(match["w"]), int(match["h"]), f"generated map {name!r}")
     kwargs = {param_name: convert(int(match["param"])), "seed": int(match["seed"]), "name": name}
     try:
         return generator(int(match["w"]), int(match["h"]), **kwargs)

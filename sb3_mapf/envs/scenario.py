@@ -30,6 +30,7 @@ import numpy as np
 
 from sb3_mapf.envs.expert import distance_field, target_field
 from sb3_mapf.envs.maps import MOVINGAI_DIR, GridMap, read_text
+from sb3_mapf.untrusted import quote
 
 #: The benchmark's bucket width: ``bucket = floor(optimal_length / BUCKET_WIDTH)``.
 BUCKET_WIDTH = 4.0
@@ -170,7 +171,7 @@ def parse_scenario(text: str, source: str = "<string>") -> Scenario:
     parts = version.split()
     if len(parts) != 2 or parts[0].lower() != "version" or not _is_number(parts[1]):
         raise ScenarioError(
-            f"{source}, line {version_no}: expected the header line 'version 1', got {version!r}"
+            f"{source}, line {version_no}: not a MovingAI scenario (expected the header line 'version 1')"
         )
     agents = []
     for no, line in numbered[1:]:
@@ -180,7 +181,7 @@ def parse_scenario(text: str, source: str = "<string>") -> Scenario:
         if len(cols) != len(_COLUMNS):
             raise ScenarioError(
                 f"{where}: expected {len(_COLUMNS)} tab-separated columns ({' '.join(_COLUMNS)}), "
-                f"got {len(cols)}: {line!r}"
+                f"got {len(cols)}: {quote(line)}"
             )
         bucket, map_file, width, height, sx, sy, gx, gy, length = (
             _field(value, k, where) for k, value in enumerate(cols)

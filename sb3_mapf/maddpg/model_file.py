@@ -38,6 +38,7 @@ from stable_baselines3.common.type_aliases import TrainFreq, TrainFrequencyUnit
 from stable_baselines3.common.utils import ConstantSchedule, FloatSchedule, LinearSchedule
 
 from sb3_mapf.plain_data import LIBRARY_CLASSES, PlainDataError, decode, encode
+from sb3_mapf.untrusted import MAX_MODEL_FILE_BYTES, UntrustedFileError, check_zip_members, quote
 
 __all__ = [
     "PLAIN_MEMBER",
@@ -170,11 +171,17 @@ def read_model_bytes(path: str | pathlib.Path | io.BufferedIOBase) -> tuple[byte
     """The bytes of a model file and a name for messages (a path without ``.zip`` tries ``.zip``, as SB3)."""
     if isinstance(path, str | pathlib.Path):
         file = open_path(path, "r", verbose=0, suffix="zip")
+        name = str(getattr(file, "name", path))
         try:
-            return file.read(), str(getattr(file, "name", path))
+            raw = file.read(MAX_MODEL_FILE_BYTES + 1)
         finally:
             file.close()
-    return path.read(), str(getattr(path, "name", "<model file>"))
+    else:
+        name = str(getattr(path, "name", "<model file>"))
+        raw = path.read(MAX_MODEL_FILE_BYTES + 1)
+    if len(raw) > MAX_MODEL_FILE_BYTES:
+        raise ModelFileError(f"{name}: larger than the {MAX_MODEL_FILE_BYTES} bytes a model file may have")
+    return raw, name
 
 
 def _data_json(archive: zipfile.ZipFile, name: str) -> dict[str, Any]:
@@ -182,8 +189,8 @@ def _data_json(archive: zipfile.ZipFile, name: str) -> dict[str, Any]:
         data = json.loads(archive.read("data").decode())
     except KeyError:
         raise ModelFileError(f"{name}: not an SB3 model (no 'data' in the archive)") from None
-    except (ValueError, UnicodeDecodeError) as exc:
-        raise ModelFileError(f"{name}: the model's 'data' is not JSON ({exc})") from None
+    except (ValueError, UnicodeDecodeError, RecursionError) as exc:
+        raise ModelFileError(f"{name}: the model's 'data' is not JSON ({type(exc).__name__})") from None
     if not isinstance(data, dict):
         raise ModelFileError(f"{name}: the model's 'data' is not a JSON object")
     return data
@@ -198,16 +205,19 @@ def read_plain_member(raw: bytes, name: str) -> tuple[dict[str, Any], dict[str, 
     """The ``data`` JSON (pickled entries left as they are: base64 text) and the plain member, if any."""
     try:
         with zipfile.ZipFile(io.BytesIO(raw)) as archive:
+            check_zip_members(archive, name, json_members=("data", PLAIN_MEMBER))
             data = _data_json(archive, name)
             member = archive.read(PLAIN_MEMBER) if PLAIN_MEMBER in archive.namelist() else None
-    except (zipfile.BadZipFile, OSError, EOFError) as exc:
-        raise ModelFileError(f"{name}: not a model file ({exc})") from None
+    except UntrustedFileError as exc:
+        raise ModelFileError(str(exc)) from None
+    except (zipfile.BadZipFile, OSError, EOFError, NotImplementedError) as exc:
+        raise ModelFileError(f"{name}: not a model file ({quote(str(exc))})") from None
     if member is None:
         return data, None
     try:
         plain = json.loads(member.decode())
-    except (ValueError, UnicodeDecodeError) as exc:
-        raise ModelFileError(f"{name}: unreadable {PLAIN_MEMBER} ({exc})") from None
+    except (ValueError, UnicodeDecodeError, RecursionError) as exc:
+        raise ModelFileError(f"{name}: unreadable {PLAIN_MEMBER} ({type(exc).__name__})") from None
     if (
         not isinstance(plain, dict)
         or plain.get("format") != FORMAT

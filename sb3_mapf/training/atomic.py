@@ -15,6 +15,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import BinaryIO
 
+from sb3_mapf.untrusted import disk_full_error
+
 __all__ = ["TMP_GLOB", "atomic_write", "file_digest", "fsync_dir"]
 
 #: Names of the temporary files :func:`atomic_write` uses (a killed writer leaves them behind).
@@ -44,6 +46,7 @@ def atomic_write(
     :param write: called with a binary file open on a temporary file in the same directory
         (same file system, so the final ``os.replace`` is atomic); it may close the file
     :param pause: called after the data is durable and before the rename (a test hook)
+    :raises ~sb3_mapf.untrusted.DiskFullError: when the file system is full (``path`` keeps its old content)
     """
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
@@ -59,6 +62,13 @@ def atomic_write(
         if pause is not None:
             pause()
         os.replace(tmp, path)
+    except OSError as exc:
+        written = tmp.stat().st_size if tmp.exists() else 0
+        tmp.unlink(missing_ok=True)
+        error = disk_full_error(exc, path.parent, written)
+        if error is exc:
+            raise
+        raise error from None  # one line naming the directory and the space, not a chain of OSErrors
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise

@@ -87,6 +87,7 @@ from sb3_mapf.training.resume_state import (
     restore_rng_state,
     write_state,
 )
+from sb3_mapf.untrusted import DiskFullError
 
 __all__ = [
     "Checkpoint",
@@ -624,6 +625,8 @@ class CheckpointCallback(BaseCallback):
             return None
         try:
             return self.save(env_state=False)
+        except DiskFullError:
+            return None  # the disk is full: the user sees that once, from the write that failed first
         except Exception as exc:  # noqa: BLE001 - a second failure must not hide the first
             print(
                 f"could not write a checkpoint after the failure: {type(exc).__name__}: {exc}",
