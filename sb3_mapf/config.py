@@ -568,7 +568,7 @@ def _validate(data: Any, source: str) -> ExperimentConfig:
         return ExperimentConfig.model_validate(data)
     except ValidationError as exc:
         lines = [_format_error(e) for e in exc.errors()]
-        raise ConfigError(f"invalid config ({source}):\n  " + "\n  ".join(lines)) from None
+        raise ConfigError(f"invalid config ({source}): " + "; ".join(lines)) from None
 
 
 # --------------------------------------------------------------------------- overrides

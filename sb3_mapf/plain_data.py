@@ -498,7 +498,7 @@ class _Arrays:
         self._check_header(key)
         try:
             return self.archive[key]
-        except ValueError as exc:  # "Object arrays cannot be loaded when allow_pickle=False"
-            raise PlainDataError(f"member {key}: {quote(str(exc))}") from None
+        except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:  # a bad CRC, a truncated member
+            raise PlainDataError(f"member {key}: {type(exc).__name__}: {quote(str(exc))}") from None
         except KeyError:
             raise PlainDataError(f"member {quote(key)} is missing") from None

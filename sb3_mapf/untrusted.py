@@ -135,19 +135,25 @@ def load_yaml(text: str, source: str) -> Any:
         )
     loader = yaml.SafeLoader(text)
     try:
-        node = loader.get_single_node()
+        try:
+            node = loader.get_single_node()
+        except RecursionError:
+            raise UntrustedFileError(f"{source}: the YAML is nested too deep") from None
         if node is None:
             return None
         try:
             nodes = _expanded_nodes(node, MAX_YAML_NODES)
         except RecursionError:
-            nodes = MAX_YAML_NODES + 1
+            raise UntrustedFileError(f"{source}: the YAML is nested too deep") from None
         if nodes > MAX_YAML_NODES:
             raise UntrustedFileError(
                 f"{source}: the YAML expands to more than {MAX_YAML_NODES} values (its aliases repeat "
                 "parts of it): refused"
             )
-        return loader.construct_document(node)
+        try:
+            return loader.construct_document(node)
+        except RecursionError:
+            raise UntrustedFileError(f"{source}: the YAML is nested too deep") from None
     finally:
         loader.dispose()
 

@@ -168,20 +168,27 @@ HOOKS = {"train_freq": _train_freq, "schedule": _schedule, "noise": _noise}
 
 
 def read_model_bytes(path: str | pathlib.Path | io.BufferedIOBase) -> tuple[bytes, str]:
-    """The bytes of a model file and a name for messages (a path without ``.zip`` tries ``.zip``, as SB3)."""
-    if isinstance(path, str | pathlib.Path):
-        file = open_path(path, "r", verbose=0, suffix="zip")
-        name = str(getattr(file, "name", path))
-        try:
-            raw = file.read(MAX_MODEL_FILE_BYTES + 1)
-        finally:
+    """The bytes of a model file and a name for messages (a path without ``.zip`` tries ``.zip``, as SB3).
+
+    :raises ModelFileError: for a file larger than :data:`~sb3_mapf.untrusted.MAX_MODEL_FILE_BYTES`
+    """
+    own = isinstance(path, str | pathlib.Path)
+    file = open_path(path, "r", verbose=0, suffix="zip") if own else path
+    name = str(getattr(file, "name", path if own else "<model file>"))
+    try:
+        chunks, size = [], 0
+        while size <= MAX_MODEL_FILE_BYTES:  # in chunks: read(n) would allocate n bytes up front
+            chunk = file.read(2**24)
+            if not chunk:
+                break
+            chunks.append(chunk)
+            size += len(chunk)
+    finally:
+        if own:
             file.close()
-    else:
-        name = str(getattr(path, "name", "<model file>"))
-        raw = path.read(MAX_MODEL_FILE_BYTES + 1)
-    if len(raw) > MAX_MODEL_FILE_BYTES:
+    if size > MAX_MODEL_FILE_BYTES:
         raise ModelFileError(f"{name}: larger than the {MAX_MODEL_FILE_BYTES} bytes a model file may have")
-    return raw, name
+    return b"".join(chunks), name
 
 
 def _data_json(archive: zipfile.ZipFile, name: str) -> dict[str, Any]:

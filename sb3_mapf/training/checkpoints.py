@@ -87,7 +87,7 @@ from sb3_mapf.training.resume_state import (
     restore_rng_state,
     write_state,
 )
-from sb3_mapf.untrusted import DiskFullError
+from sb3_mapf.untrusted import MAX_JSON_BYTES, DiskFullError, quote
 
 __all__ = [
     "Checkpoint",
@@ -241,11 +241,22 @@ def verify_checkpoint(path: str | Path) -> Checkpoint:
     if not manifest_path.is_file():
         raise CheckpointError(f"{path}: incomplete checkpoint (no {MANIFEST}; the write was interrupted)")
     try:
+        if manifest_path.stat().st_size > MAX_JSON_BYTES:
+            raise ValueError(f"larger than {MAX_JSON_BYTES} bytes")
         manifest = json.loads(manifest_path.read_text())
         files = manifest["files"]
         num_timesteps = int(manifest["num_timesteps"])
-    except (ValueError, KeyError, TypeError) as exc:
-        raise CheckpointError(f"{manifest_path}: unreadable manifest ({exc})") from None
+        if not isinstance(files, dict) or not all(
+            isinstance(entry, dict)
+            and isinstance(entry.get("size"), int)
+            and isinstance(entry.get("sha256"), str)
+            for entry in files.values()
+        ):
+            raise ValueError("'files' is not a mapping of names to sizes and digests")
+    except (ValueError, KeyError, TypeError, RecursionError, UnicodeDecodeError) as exc:
+        raise CheckpointError(
+            f"{manifest_path}: unreadable manifest ({type(exc).__name__}: {quote(str(exc))})"
+        ) from None
     if manifest.get("format") not in FORMAT_FILES:
         raise CheckpointError(
             f"{manifest_path}: format {manifest.get('format')!r}, this version reads {sorted(FORMAT_FILES)}"
