@@ -5,13 +5,14 @@ One central critic, the actor updated at every critic update, no target policy s
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from typing import Any, TypeVar
 
 import torch as th
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 
+from sb3_mapf.defaults import GAMMA
+from sb3_mapf.maddpg.guidance import TeacherProb
 from sb3_mapf.maddpg.matd3 import MATD3
 from sb3_mapf.maddpg.policies import MATD3Policy
 
@@ -36,19 +37,18 @@ class MADDPG(MATD3):
         learning_starts: int = 2_000,
         batch_size: int = 1024,
         tau: float = 0.01,
-        gamma: float = 0.95,
+        gamma: float = GAMMA,
         train_freq: int | tuple[int, str] = 1,
         gradient_steps: int = 1,
         action_noise: ActionNoise | None = None,
         exploration_std: float = 0.1,
         action_scheme: str = "gumbel_softmax",
-        gumbel_temperature: float = 1.0,
         expert_action_slice: tuple[int, int] | None = None,
         warmup_expert_prob: float = 0.0,
         bc_pretrain_steps: int = 0,
         bc_coef: float = 0.0,
         bc_source: str = "guide",
-        teacher_rollout_prob: float | tuple[float, float] | Callable[[float], float] = 0.0,
+        teacher_rollout_prob: TeacherProb = 0.0,
         replay_buffer_kwargs: dict[str, Any] | None = None,
         optimize_memory_usage: bool = True,
         stats_window_size: int = 100,
@@ -73,7 +73,6 @@ class MADDPG(MATD3):
             action_noise=action_noise,
             exploration_std=exploration_std,
             action_scheme=action_scheme,
-            gumbel_temperature=gumbel_temperature,
             expert_action_slice=expert_action_slice,
             warmup_expert_prob=warmup_expert_prob,
             bc_pretrain_steps=bc_pretrain_steps,

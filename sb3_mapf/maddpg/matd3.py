@@ -13,88 +13,45 @@ Counters (N agents per env copy, ``n_envs`` copies, so ``venv.num_envs = n_envs 
 
 from __future__ import annotations
 
-# ruff: noqa: NPY002 - SB3 seeds the global numpy RNG (set_random_seed); we draw from it so `seed=` reproduces runs
 import io
 import zipfile
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 import torch as th
 from gymnasium import spaces
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
-from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule, TrainFreq
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, RolloutReturn, Schedule, TrainFreq
 from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.common.vec_env import VecEnv
 
+from sb3_mapf.defaults import GAMMA
 from sb3_mapf.maddpg.action_schemes import ActionScheme
-from sb3_mapf.maddpg.buffers import JointReplayBuffer, ObsSegment
-from sb3_mapf.maddpg.labels import BC_SOURCES, check_teacher_options, reset_infos, teacher_from_infos
+from sb3_mapf.maddpg.buffers import JointReplayBuffer
+from sb3_mapf.maddpg.guidance import GuidanceMixin, TeacherProb, check_guide_options
+from sb3_mapf.maddpg.labels import BC_SOURCES
+from sb3_mapf.maddpg.obs_layout import auto_obs_segments, obs_layout_slice
 from sb3_mapf.maddpg.policies import IndependentPolicy, KNearestPolicy, MATD3Policy, MlpPolicy
-from sb3_mapf.planners.teacher import TEACHERS
 from sb3_mapf.vec_env import get_n_agents
 
 SelfMATD3 = TypeVar("SelfMATD3", bound="MATD3")
 
+# obs_layout_slice and auto_obs_segments live in sb3_mapf.maddpg.obs_layout; named here for older imports
 __all__ = ["BC_SOURCES", "MATD3", "auto_obs_segments", "obs_layout_slice"]
 
-#: Values of ``bc_source``: the observation's guide slice, or the env's centralized teacher labels.
 
-
-def obs_layout_slice(env: VecEnv | None, name: str) -> slice | None:
-    """The slice ``name`` of the ``obs_layout`` an env publishes (``mapf_v0``'s ObsLayout), or ``None``.
-
-    :param env: the vec env (``None``, or an env without ``obs_layout``: ``None``)
-    :param name: a part of the observation, e.g. ``"lattice"`` or ``"expert"``
-    """
-    if env is None:
-        return None
-    try:
-        layout = env.get_attr("obs_layout", indices=[0])[0]
-    except (AttributeError, TypeError):
-        return None
-    part = layout.get(name) if isinstance(layout, dict) else getattr(layout, name, None)
-    return part if isinstance(part, slice) else None
-
-
-def auto_obs_segments(env: VecEnv | None, obs_dim: int) -> list[ObsSegment] | None:
-    """Compact storage for envs that publish an ``obs_layout`` with a ``lattice`` slice (``mapf_v0``).
-
-    The lattice maps take values in multiples of 0.5 in [0, 127.5] and are stored as ``uint8`` of
-    ``2 * x`` (exact: checked on every insert, promoted to float32 otherwise); the rest stays float32.
-    Any other env: ``None`` (float32).
-    """
-    lattice = obs_layout_slice(env, "lattice")
-    if lattice is None:
-        return None
-    start, stop = lattice.start or 0, lattice.stop if lattice.stop is not None else obs_dim
-    segments = [ObsSegment(start, stop, "uint8", 0.5)]
-    if start > 0:
-        segments.insert(0, ObsSegment(0, start, "float32", 1.0))
-    if stop < obs_dim:
-        segments.append(ObsSegment(stop, obs_dim, "float32", 1.0))
-    return segments
-
-
-def _check_guide_options(warmup_expert_prob: float, bc_pretrain_steps: int, bc_coef: float) -> None:
-    """Validate the expert-guidance options (the slice they read is checked with the spaces)."""
-    if not 0.0 <= warmup_expert_prob <= 1.0:
-        raise ValueError(f"warmup_expert_prob must be in [0, 1], got {warmup_expert_prob!r}")
-    if not isinstance(bc_pretrain_steps, int | np.integer) or bc_pretrain_steps < 0:
-        raise ValueError(f"bc_pretrain_steps must be a non-negative integer, got {bc_pretrain_steps!r}")
-    if not bc_coef >= 0:
-        raise ValueError(f"bc_coef must be >= 0, got {bc_coef!r}")
-
-
-class MATD3(OffPolicyAlgorithm):
+class MATD3(GuidanceMixin, OffPolicyAlgorithm):
     """Multi-agent TD3 (and, configured as :class:`~sb3_mapf.MADDPG`, MADDPG) for parameter-shared envs.
 
     One shared actor acts from each agent's own observation (decentralized execution); the central
     critic(s) see the observations and actions of all N agents of one env copy and give one Q value per
-    agent for per-agent rewards (see :mod:`sb3_mapf.maddpg.policies`).
+    agent for per-agent rewards (see :mod:`sb3_mapf.maddpg.policies`). The expert guidance options
+    (``expert_action_slice`` to ``teacher_rollout_prob``): :class:`~sb3_mapf.maddpg.guidance.GuidanceMixin`.
 
     :param policy: ``"MlpPolicy"`` (central critic of all N agents), ``"KNearestPolicy"`` (each agent's
         critic sees it and its ``critic_k`` nearest agents within ``critic_radius``, policy kwargs: the
@@ -106,7 +63,7 @@ class MATD3(OffPolicyAlgorithm):
     :param learning_starts: agent-steps of uniformly random actions before learning starts
     :param batch_size: joint transitions per gradient update (paper: 1024)
     :param tau: Polyak coefficient of the target networks (paper: 0.01)
-    :param gamma: discount (paper: 0.95)
+    :param gamma: discount (the paper's, :data:`sb3_mapf.defaults.GAMMA`)
     :param train_freq: update every ``train_freq`` vec-env steps
     :param gradient_steps: updates per rollout; -1: one per joint transition collected
     :param action_noise: exploration noise for Box actions (an SB3 ``ActionNoise`` of the action shape;
@@ -117,7 +74,6 @@ class MATD3(OffPolicyAlgorithm):
         :data:`~sb3_mapf.maddpg.action_schemes.ACTION_SCHEMES`: ``"gumbel_softmax"`` (default, chosen by
         ``benchmarks/discrete_relaxation.py``, see docs/TRAIN_BENCHMARK.md) or ``"gaussian_argmax"`` (the
         paper's); ignored for Box actions
-    :param gumbel_temperature: temperature of the Gumbel-softmax samples
     :param expert_action_slice: ``(start, stop)`` of a guide action inside each agent's observation (a
         one-hot or score vector over the Discrete actions); its argmax is the guide's action. Needed by
         the three options below; Discrete only. ``None``: the env's ``obs_layout.expert`` slice when one
@@ -172,19 +128,18 @@ class MATD3(OffPolicyAlgorithm):
         learning_starts: int = 2_000,
         batch_size: int = 1024,
         tau: float = 0.01,
-        gamma: float = 0.95,
+        gamma: float = GAMMA,
         train_freq: int | tuple[int, str] = 1,
         gradient_steps: int = 1,
         action_noise: ActionNoise | None = None,
         exploration_std: float = 0.1,
         action_scheme: str = "gumbel_softmax",
-        gumbel_temperature: float = 1.0,
         expert_action_slice: tuple[int, int] | None = None,
         warmup_expert_prob: float = 0.0,
         bc_pretrain_steps: int = 0,
         bc_coef: float = 0.0,
         bc_source: str = "guide",
-        teacher_rollout_prob: float | tuple[float, float] | Callable[[float], float] = 0.0,
+        teacher_rollout_prob: TeacherProb = 0.0,
         replay_buffer_kwargs: dict[str, Any] | None = None,
         optimize_memory_usage: bool = True,
         policy_delay: int = 2,
@@ -212,8 +167,7 @@ class MATD3(OffPolicyAlgorithm):
             raise ValueError(f"gamma must be in [0, 1], got {gamma!r}")
         if exploration_std < 0:
             raise ValueError(f"exploration_std must be >= 0, got {exploration_std!r}")
-        _check_guide_options(warmup_expert_prob, bc_pretrain_steps, bc_coef)
-        check_teacher_options(bc_source, teacher_rollout_prob)
+        check_guide_options(warmup_expert_prob, bc_pretrain_steps, bc_coef, bc_source, teacher_rollout_prob)
         super().__init__(
             policy,
             env,  # type: ignore[arg-type]
@@ -242,16 +196,14 @@ class MATD3(OffPolicyAlgorithm):
         self.n_agents: int | None = get_n_agents(self.env) if self.env is not None else None
         self.exploration_std = exploration_std
         self.action_scheme = action_scheme
-        self.gumbel_temperature = gumbel_temperature
-        self.expert_action_slice = expert_action_slice
-        self.warmup_expert_prob = float(warmup_expert_prob)
-        self.bc_pretrain_steps = int(bc_pretrain_steps)
-        self.bc_coef = float(bc_coef)
-        self.bc_source = bc_source
-        self.teacher_rollout_prob = teacher_rollout_prob
-        # the teacher's action at the current state of each slot (-1: none), from the last infos
-        self._last_teacher_actions: np.ndarray | None = None
-        self._bc_pretrained = False
+        self._init_guidance(
+            expert_action_slice,
+            warmup_expert_prob,
+            bc_pretrain_steps,
+            bc_coef,
+            bc_source,
+            teacher_rollout_prob,
+        )
         self.policy_delay = policy_delay
         self.target_policy_noise = target_policy_noise
         self.target_noise_clip = target_noise_clip
@@ -288,9 +240,9 @@ class MATD3(OffPolicyAlgorithm):
             position_slice = (position.start or 0, position.stop)
             self.policy_kwargs = {**self.policy_kwargs, "critic_position_slice": position_slice}
         # a new dict: SB3 keeps the caller's, which may be shared with other models
-        self.replay_buffer_kwargs = {**self.replay_buffer_kwargs, "n_agents": self.n_agents}
-        if self.bc_source == "teacher":
-            self.replay_buffer_kwargs["teacher"] = True
+        self.replay_buffer_kwargs = self._guidance_buffer_kwargs(
+            {**self.replay_buffer_kwargs, "n_agents": self.n_agents}
+        )
         if self.replay_buffer_kwargs.get("obs_segments", "auto") == "auto":
             self.replay_buffer_kwargs["obs_segments"] = auto_obs_segments(
                 self.env, int(self.observation_space.shape[0])
@@ -298,41 +250,6 @@ class MATD3(OffPolicyAlgorithm):
         super()._setup_model()
         self._create_aliases()
         self._setup_expert_slice()
-
-    def _setup_expert_slice(self) -> None:
-        """Resolve ``expert_action_slice`` (the argument, else the env's ``obs_layout.expert``); check it."""
-        guided = self.warmup_expert_prob > 0 or self.bc_pretrain_steps > 0 or self.bc_coef > 0
-        guided = guided and self.bc_source == "guide"
-        if self.bc_source == "teacher" and not isinstance(self.action_space, spaces.Discrete):
-            raise ValueError(f"bc_source='teacher' needs a Discrete action space, got {self.action_space}")
-        value: Any = self.expert_action_slice
-        if value is None and guided:
-            value = obs_layout_slice(self.env, "expert")
-        if value is None:
-            if guided:
-                raise ValueError(
-                    "warmup_expert_prob, bc_pretrain_steps and bc_coef need expert_action_slice="
-                    "(start, stop), where the observation holds the guide's action, or an env whose "
-                    "obs_layout has an 'expert' slice"
-                )
-            return
-        if isinstance(value, slice):
-            value = (0 if value.start is None else value.start, value.stop)
-        try:  # saved models store the slice as a JSON list
-            start, stop = (int(v) for v in value)
-        except (TypeError, ValueError):
-            raise ValueError(f"expert_action_slice must be (start, stop), got {value!r}") from None
-        if not 0 <= start < stop:
-            raise ValueError(f"expert_action_slice must have 0 <= start < stop, got {value!r}")
-        if not isinstance(self.action_space, spaces.Discrete):
-            raise ValueError(f"expert_action_slice needs a Discrete action space, got {self.action_space}")
-        n_actions = int(self.action_space.n)
-        if stop - start != n_actions or stop > self.policy.obs_dim:
-            raise ValueError(
-                f"expert_action_slice {(start, stop)} must cover {n_actions} values (one per action) inside "
-                f"the observation of size {self.policy.obs_dim}"
-            )
-        self.expert_action_slice = (start, stop)
 
     def _create_aliases(self) -> None:
         self.actor = self.policy.actor
@@ -382,7 +299,6 @@ class MATD3(OffPolicyAlgorithm):
         return self.policy.scheme_class(
             self.action_space,
             exploration_std=self.exploration_std,
-            temperature=self.gumbel_temperature,
             target_noise=self.target_policy_noise,
             target_noise_clip=self.target_noise_clip,
         )
@@ -399,54 +315,9 @@ class MATD3(OffPolicyAlgorithm):
             obs = th.as_tensor(self._last_obs, dtype=th.float32, device=self.device)
             out = self.actor(obs).cpu().numpy()
         actions, vectors = self.scheme.explore(out, action_noise)
-        beta = self.teacher_prob()
-        if beta > 0:
-            labels = self._teacher_labels(n_envs)
-            taught = (np.random.uniform(size=n_envs) < beta) & (labels >= 0)
-            if taught.any():
-                actions = np.where(taught, labels, actions)
-                vectors = np.where(taught[:, None], self.scheme.encode(np.maximum(labels, 0)), vectors)
-        return actions, vectors
+        return self._teacher_rollout(actions, vectors, n_envs)
 
-    def teacher_prob(self) -> float:
-        """The current ``teacher_rollout_prob`` (DAgger's beta) at this point of ``learn``."""
-        value, remaining = self.teacher_rollout_prob, self._current_progress_remaining
-        if callable(value):
-            return float(value(remaining))
-        if isinstance(value, list | tuple):
-            start, end = (float(v) for v in value)
-            return end + (start - end) * remaining
-        return float(value)
-
-    def _teacher_labels(self, n: int) -> np.ndarray:
-        """The teacher's action of every slot at the current state (-1 where the env gave none)."""
-        labels = self._last_teacher_actions
-        if labels is None and self.env is not None:
-            # the first state of learn(): the reset's infos
-            labels = teacher_from_infos(reset_infos(self.env), n)
-            self._last_teacher_actions = labels
-        if labels is None or not (labels >= 0).any():
-            raise ValueError(
-                "bc_source='teacher' and teacher_rollout_prob need an env with a centralized teacher "
-                f"(mapf_v0 teacher= one of {', '.join(map(repr, TEACHERS))}; config env.teacher); this "
-                "env gives no info['teacher_action']"
-            )
-        return labels
-
-    def _store_transition(
-        self,
-        replay_buffer: Any,
-        buffer_action: np.ndarray,
-        new_obs: Any,
-        reward: np.ndarray,
-        dones: np.ndarray,
-        infos: list[dict[str, Any]],
-    ) -> None:
-        # keep the teacher's labels of the new current state (after an episode end SuperSuit's infos
-        # carry the reset's, which label the new episode's first observation, i.e. new_obs)
-        self._last_teacher_actions = teacher_from_infos(infos, len(infos))
-        super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
-
+    # -- learning ----------------------------------------------------------------------------------
     def _setup_learn(
         self,
         total_timesteps: int,
@@ -454,83 +325,37 @@ class MATD3(OffPolicyAlgorithm):
         reset_num_timesteps: bool = True,
         tb_log_name: str = "run",
         progress_bar: bool = False,
-    ) -> Any:
-        resets = reset_num_timesteps or self._last_obs is None  # SB3 resets the env then
-        out = super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
-        if resets:
-            self._last_teacher_actions = None  # the labels of the new states come from its reset_infos
-        return out
+    ) -> tuple[int, BaseCallback]:
+        if self.env is not None:
+            self._check_env_agents(self.env)
+        return super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
 
-    def expert_actions(self, obs: np.ndarray | th.Tensor) -> Any:
-        """The guide's action (argmax over ``expert_action_slice``) for each observation row."""
-        if self.expert_action_slice is None:
-            raise ValueError("this model has no expert_action_slice")
-        start, stop = self.expert_action_slice
-        return obs[..., start:stop].argmax(-1)
+    def collect_rollouts(
+        self,
+        env: VecEnv,
+        callback: BaseCallback,
+        train_freq: TrainFreq,
+        replay_buffer: ReplayBuffer,
+        action_noise: ActionNoise | None = None,
+        learning_starts: int = 0,
+        log_interval: int | None = None,
+    ) -> RolloutReturn:
+        """SB3's rollout, reporting the *joint* transitions collected as ``episode_timesteps``.
 
-    def _guided_warmup_action(self, n: int) -> tuple[np.ndarray, np.ndarray]:
-        """Warm-up mixing the guide's (or teacher's) action, probability ``warmup_expert_prob``, with
-        uniform random ones."""
-        random_actions = np.random.randint(0, self.policy.action_dim, size=n)
-        guided = np.random.uniform(size=n) < self.warmup_expert_prob
-        if self.bc_source == "teacher":
-            labels = self._teacher_labels(n)
-            guided &= labels >= 0
-        else:
-            labels = self.expert_actions(np.asarray(self._last_obs))
-        actions = np.where(guided, labels, random_actions)
-        return actions, self.scheme.encode(actions)
-
-    def _bc_batch(self, batch_size: int) -> tuple[th.Tensor, th.Tensor]:
-        """Observations and the actions to imitate on them: the guide's on replayed observations, or
-        the teacher's on replayed next observations (only the labelled ones)."""
-        data = self.replay_buffer.sample(batch_size)
-        if self.bc_source == "guide":
-            return data.observations, self.expert_actions(data.observations)
-        keep = data.teacher_mask > 0
-        return data.next_observations[keep], data.teacher_actions[keep]
-
-    # -- learning ----------------------------------------------------------------------------------
-    def pretrain_actor(self, steps: int, batch_size: int | None = None) -> float:
-        """Behaviour cloning: ``steps`` cross-entropy updates of the actor to the guide on replayed obs.
-
-        The target actor is copied from the actor afterwards.
-
-        :param steps: number of updates
-        :param batch_size: joint transitions per update (default: the model's ``batch_size``)
-        :return: the last loss
+        SB3's ``learn`` reads ``episode_timesteps`` only to size ``gradient_steps=-1`` (one update per
+        step collected); a step here is ``n_envs * N`` agent-steps but ``n_envs`` joint transitions, and
+        one update per joint transition is what ``-1`` means for this algorithm. So ``learn`` is SB3's.
         """
-        batch_size = batch_size or self.batch_size
-        scheme = self.scheme
-        loss_value = float("nan")
-        self.policy.set_training_mode(True)
-        for _ in range(steps):
-            obs, targets = self._bc_batch(batch_size)
-            if len(obs) == 0:  # no labelled state in this batch
-                continue
-            loss = scheme.bc_loss(self.actor(obs), targets)
-            self.actor.optimizer.zero_grad()
-            loss.backward()
-            self.actor.optimizer.step()
-            loss_value = loss.item()
-        self.actor_target.load_state_dict(self.actor.state_dict())
-        self.logger.record("train/bc_pretrain_loss", loss_value)
-        return loss_value
-
-    def _bc_term(self, scheme: ActionScheme, actor_out: th.Tensor, data: Any) -> th.Tensor | None:
-        """The behaviour-cloning loss of an actor update (``None``: no labelled state in the batch)."""
-        if self.bc_source == "guide":
-            return scheme.bc_loss(actor_out, self.expert_actions(data.observations))
-        keep = data.teacher_mask > 0
-        if not keep.any():
-            return None
-        # the labels are of the next observations: a second actor pass, on the labelled ones
-        return scheme.bc_loss(self.actor(data.next_observations[keep]), data.teacher_actions[keep])
+        rollout = super().collect_rollouts(
+            env, callback, train_freq, replay_buffer, action_noise, learning_starts, log_interval
+        )
+        assert self.n_agents is not None
+        return RolloutReturn(
+            rollout.episode_timesteps // self.n_agents, rollout.n_episodes, rollout.continue_training
+        )
 
     def train(self, gradient_steps: int, batch_size: int = 1024) -> None:
-        if self.bc_pretrain_steps > 0 and not self._bc_pretrained:
-            self._bc_pretrained = True
-            self.pretrain_actor(self.bc_pretrain_steps, batch_size)
+        self._pretrain_once(batch_size)
         self.policy.set_training_mode(True)
         self._update_learning_rate([self.actor.optimizer, self.critic.optimizer])
         scheme = self.scheme
@@ -592,37 +417,15 @@ class MATD3(OffPolicyAlgorithm):
         reset_num_timesteps: bool = True,
         progress_bar: bool = False,
     ) -> SelfMATD3:
-        """Train for ``total_timesteps`` agent-steps (see the module docstring for what is counted).
-
-        SB3's loop, except that ``gradient_steps=-1`` means one update per *joint* transition collected.
-        """
-        if self.env is not None:
-            self._check_env_agents(self.env)
-        total_timesteps, callback = self._setup_learn(
-            total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar
+        """Train for ``total_timesteps`` agent-steps (see the module docstring for what is counted)."""
+        return super().learn(
+            total_timesteps=total_timesteps,
+            callback=callback,
+            log_interval=log_interval,
+            tb_log_name=tb_log_name,
+            reset_num_timesteps=reset_num_timesteps,
+            progress_bar=progress_bar,
         )
-        callback.on_training_start(locals(), globals())
-        assert self.env is not None, "You must set the environment before calling learn()"
-        assert isinstance(self.train_freq, TrainFreq)
-        while self.num_timesteps < total_timesteps:
-            rollout = self.collect_rollouts(
-                self.env,
-                train_freq=self.train_freq,
-                action_noise=self.action_noise,
-                callback=callback,
-                learning_starts=self.learning_starts,
-                replay_buffer=self.replay_buffer,
-                log_interval=log_interval,
-            )
-            if not rollout.continue_training:
-                break
-            if self.num_timesteps > 0 and self.num_timesteps > self.learning_starts:
-                joint_transitions = rollout.episode_timesteps // self.n_agents
-                gradient_steps = self.gradient_steps if self.gradient_steps >= 0 else joint_transitions
-                if gradient_steps > 0:
-                    self.train(batch_size=self.batch_size, gradient_steps=gradient_steps)
-        callback.on_training_end()
-        return self
 
     def _excluded_save_params(self) -> list[str]:
         return [

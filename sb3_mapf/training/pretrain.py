@@ -40,7 +40,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 # The label sources, their names and checks are the MADDPG family's: one meaning of bc_source.
 from sb3_mapf.maddpg.labels import check_teacher_options, reset_infos, teacher_from_infos
-from sb3_mapf.maddpg.matd3 import obs_layout_slice
+from sb3_mapf.maddpg.obs_layout import obs_layout_slice
 from sb3_mapf.planners.teacher import TEACHERS
 
 __all__ = [
