@@ -14,6 +14,8 @@ env:
   max_steps: 60
 algo:
   name: maddpg
+  # the paper's scheme for every MADDPG-family method but maddpg_gumbel, whose name fixes its own
+  action_scheme: gaussian_argmax
   batch_size: 256
   learning_rate: 0.001
   learning_starts: 3000

@@ -61,9 +61,14 @@ eval:
 render:
   enabled: false
 benchmark:
-  methods: [astar, yield, random, ppo, dqn, ddpg, td3, maddpg, maddpg_gumbel, matd3]
+  # maddpg_gumbel is this recipe's learner (algo above); maddpg_argmax the same with the paper's scheme
+  methods: [astar, yield, random, ppo, dqn, ddpg, td3, maddpg_argmax, maddpg_gumbel, matd3]
   seeds: [0, 1]
-  # per learned method, over its defaults in sb3_mapf.methods.METHODS
+  # per learned method, over its defaults in sb3_mapf.methods.METHODS; the independent critics and MATD3
+  # ran with the paper's scheme in docs/RESULTS.md
   method_kwargs:
     ppo: {learning_rate: 0.0003}
     dqn: {learning_rate: 0.0005, target_update_interval: 2000}
+    ddpg: {action_scheme: gaussian_argmax}
+    td3: {action_scheme: gaussian_argmax}
+    matd3: {action_scheme: gaussian_argmax}

@@ -9,7 +9,12 @@ In the spirit of SB3's ``policy_aliases``, :data:`METHODS` maps a name to a smal
 * ``kind="learned"``: an SB3 algorithm class, the policy alias passed to it and extra constructor
   arguments (e.g. the action scheme). ``trainer="config"`` methods (the MADDPG family) train from the
   config's ``algo`` section; ``trainer="shared"`` ones (SB3 PPO/DQN) are parameter-shared SB3
-  learners on the same vec env (:mod:`sb3_mapf.benchmark.runner`).
+  learners on the same vec env (:mod:`sb3_mapf.benchmark.learners`).
+
+One meaning per name: a method named after an algorithm (``maddpg``, ``matd3``) is exactly what
+``sb3-mapf train`` builds from the same config (its ``algo.policy``, ``algo.action_scheme``, ...); a
+variant fixes only what its name says (``ddpg``/``td3``: the independent critic; ``maddpg_argmax`` /
+``maddpg_gumbel``: the action scheme) and takes the rest from the config.
 * ``kind="model"``: a model trained already, evaluated as it is: a shipped one, ``"pretrained:NAME"``
   (:mod:`sb3_mapf.models`, the registry of shipped files), or a model file (``.zip``) or run directory.
   These are not entries of :data:`METHODS` (the files are the registry); :func:`get_method` makes the
@@ -92,7 +97,8 @@ class Method:
     :param factory: scripted / planner: ``make_policy(seed) -> policy``, or its ``"module:attribute"``;
         model: ``load(seed) -> model`` (the trained model, loaded)
     :param algorithm: learned: the SB3 algorithm class as ``"module:Class"`` (or the class)
-    :param policy: learned: the policy alias passed to the algorithm (one of its ``policy_aliases``)
+    :param policy: learned: the policy alias passed to the algorithm (one of its ``policy_aliases``);
+        ``None`` (``trainer="config"`` only): the config's ``algo.policy``
     :param algo_kwargs: learned: constructor arguments that make this method (``action_scheme`` of the
         MADDPG family; budget-sized defaults of the shared SB3 learners, and a pretrained one's
         pretraining budget when the config gives none), under the config's own
@@ -101,14 +107,14 @@ class Method:
     :param deterministic: the policy does not depend on its seed, so the benchmark evaluates it once
     :param pretrained: a shared learner behaviour-cloned on the config's labels before it learns, with the
         MADDPG family's pretraining budget (:mod:`sb3_mapf.training.pretrain`; how much:
-        :func:`sb3_mapf.benchmark.runner.shared_learner_kwargs`)
+        :func:`sb3_mapf.benchmark.learners.shared_pretraining`)
     """
 
     label: str
     kind: str
     factory: str | Callable[[int], Any] | None = None
     algorithm: str | type | None = None
-    policy: str = "MlpPolicy"
+    policy: str | None = "MlpPolicy"
     algo_kwargs: Mapping[str, Any] = field(default_factory=dict)
     trainer: str = "config"
     deterministic: bool = False
@@ -122,6 +128,8 @@ class Method:
                 raise ValueError(f"a learned method needs an algorithm and no factory: {self.label!r}")
             if self.trainer not in TRAINERS:
                 raise ValueError(f"trainer must be one of {list(TRAINERS)}, got {self.trainer!r}")
+            if self.policy is None and self.trainer != "config":
+                raise ValueError(f"a shared learner needs a policy alias: {self.label!r}")
         elif self.factory is None or self.algorithm is not None:
             raise ValueError(f"a {self.kind} method needs a factory and no algorithm: {self.label!r}")
         if self.pretrained and not (self.kind == "learned" and self.trainer == "shared"):
@@ -182,12 +190,11 @@ _RECIPE_PRETRAINING = {"bc_pretrain_steps": 500, "warmup_expert_prob": 0.8}
 
 
 def _maddpg_family(
-    label: str, algorithm: str, policy: str = "MlpPolicy", action_scheme: str = "gaussian_argmax"
+    label: str, algorithm: str, policy: str | None = None, action_scheme: str | None = None
 ) -> Method:
-    # The paper's Gaussian-noise + argmax relaxation unless the method is about another one.
-    return Method(
-        label, "learned", algorithm=algorithm, policy=policy, algo_kwargs={"action_scheme": action_scheme}
-    )
+    # Only what the name says is fixed: the config's algo section gives the rest (policy and scheme too).
+    kwargs = {} if action_scheme is None else {"action_scheme": action_scheme}
+    return Method(label, "learned", algorithm=algorithm, policy=policy, algo_kwargs=kwargs)
 
 
 #: name -> method, in the order of tables and of the default ``benchmark.methods``.
@@ -227,7 +234,10 @@ METHODS: dict[str, Method] = {
     # observation and action, so the comparison is "central critic or not" and nothing else.
     "ddpg": _maddpg_family("DDPG, independent critic", _MADDPG, policy="IndependentPolicy"),
     "td3": _maddpg_family("TD3, independent critics", _MATD3, policy="IndependentPolicy"),
-    "maddpg": _maddpg_family("MADDPG (paper scheme)", _MADDPG),
+    # What `sb3-mapf train` builds from algo.name: maddpg / matd3 (policy and scheme: the config's).
+    "maddpg": _maddpg_family("MADDPG", _MADDPG),
+    # MADDPG with the action scheme fixed by the name, to compare the two in one benchmark.
+    "maddpg_argmax": _maddpg_family("MADDPG (paper scheme)", _MADDPG, action_scheme="gaussian_argmax"),
     "maddpg_gumbel": _maddpg_family("MADDPG Gumbel-softmax", _MADDPG, action_scheme="gumbel_softmax"),
     "matd3": _maddpg_family("MATD3", _MATD3),
     # Centralized planners (the ceiling: full knowledge of map and team) and a classical
@@ -329,7 +339,7 @@ def policy_names() -> tuple[str, ...]:
     """The values of ``algo.policy``: the policy aliases of the algorithms that train from the config
     (``MlpPolicy``, ``IndependentPolicy``, ``KNearestPolicy``, ...), the methods' own first."""
     trained = _config_trained()
-    names = [m.policy for m in trained]
+    names = [m.policy for m in trained if m.policy is not None]
     for method in trained:  # the classes' aliases are the one list of what they accept
         names.extend(method.algorithm_class().policy_aliases)
     return tuple(dict.fromkeys(names))

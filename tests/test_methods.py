@@ -60,6 +60,7 @@ def test_every_registered_method_resolves():
         "ddpg",
         "td3",
         "maddpg",
+        "maddpg_argmax",
         "maddpg_gumbel",
         "matd3",
         "pibt",
@@ -70,7 +71,8 @@ def test_every_registered_method_resolves():
         if method.needs_training:
             cls = method.algorithm_class()
             assert issubclass(cls, BaseAlgorithm), name
-            assert method.policy in cls.policy_aliases, (name, method.policy)
+            # None: the config's algo.policy (the methods named after an algorithm)
+            assert method.policy is None or method.policy in cls.policy_aliases, (name, method.policy)
             assert algorithm_class(name) is cls
         else:
             policy = method.make_policy(3)
@@ -103,7 +105,8 @@ def test_derived_values():
     assert methods.algorithm_names() == ("maddpg", "matd3")
     assert set(methods.policy_names()) == {"MlpPolicy", "IndependentPolicy", "KNearestPolicy"}
     assert methods.method_names(methods.POLICY_KINDS) == ("astar", "yield", "random", "pibt", "lacam", "orca")
-    learned = ("ppo", "dqn", "ppo_bc", "dqn_bc", "ddpg", "td3", "maddpg", "maddpg_gumbel", "matd3")
+    learned = ("ppo", "dqn", "ppo_bc", "dqn_bc", "ddpg", "td3", "maddpg", "maddpg_argmax", "maddpg_gumbel")
+    learned += ("matd3",)
     assert _algo_choices("evaluate") == learned
     assert _algo_choices("render") == _algo_choices("evaluate")
     model_help = next(a for a in _subparser("evaluate")._actions if a.dest == "model").help
@@ -218,16 +221,36 @@ def test_entries_are_checked_and_frozen():
 def test_method_config_applies_the_entry_and_method_kwargs():
     config = load_config(QUICKSTART, ["benchmark.method_kwargs={ddpg: {exploration_std: 0.3, bc_coef: 0.5}}"])
     ddpg = method_config(config, "ddpg", 2)
+    # ddpg fixes the critic only: the scheme is the config's (quickstart: gumbel_softmax), as train's
     assert (ddpg.algo.name, ddpg.algo.policy, ddpg.algo.action_scheme) == (
         "maddpg",
         "IndependentPolicy",
-        "gaussian_argmax",
+        config.algo.action_scheme,
     )
     assert ddpg.algo.exploration_std == 0.3 and ddpg.algo.kwargs["bc_coef"] == 0.5  # field / pass-through
     assert ddpg.name == "ddpg_seed2" and not ddpg.eval.enabled and "stdout" not in ddpg.train.loggers
     gumbel = method_config(config, "maddpg_gumbel", 0)
     assert (gumbel.algo.name, gumbel.algo.action_scheme) == ("maddpg", "gumbel_softmax")
+    argmax = method_config(config, "maddpg_argmax", 0)
+    assert (argmax.algo.name, argmax.algo.action_scheme) == ("maddpg", "gaussian_argmax")
     assert config.algo.action_scheme == load_config(QUICKSTART).algo.action_scheme  # the base is untouched
+    # maddpg and matd3 keep the config's scheme and policy: what `train` builds from the same config
+    knn = load_config(QUICKSTART, ["algo.policy=KNearestPolicy", "algo.action_scheme=gaussian_argmax"])
+    for name in ("maddpg", "matd3"):
+        cfg = method_config(knn, name, 0)
+        assert (cfg.algo.name, cfg.algo.policy, cfg.algo.action_scheme) == (
+            name,
+            "KNearestPolicy",
+            "gaussian_argmax",
+        )
+    # what a variant's name fixes cannot be undone by its method_kwargs
+    with pytest.raises(
+        ValueError, match=r"method_kwargs.maddpg_argmax sets \{'action_scheme': 'gumbel_softmax'\}"
+    ):
+        bad = load_config(
+            QUICKSTART, ["benchmark.method_kwargs={maddpg_argmax: {action_scheme: gumbel_softmax}}"]
+        )
+        method_config(bad, "maddpg_argmax", 0)
     ppo = method_config(load_config(QUICKSTART, ["train.checkpoint_freq=100"]), "ppo", 0)
     assert ppo.train.checkpoint_freq == 0 and ppo.algo.name == config.algo.name
 
@@ -241,3 +264,48 @@ def test_reward_defaults_and_texts_come_from_reward_weights():
     assert RewardConfig.model_fields["k2"].description == "clearance decay of the collision force, 1/cm"
     with pytest.raises(ConfigError, match="env.reward.k2 = -0.1: Input should be greater than or equal to 0"):
         load_config(overrides=["env.reward.k2=-0.1"])
+
+
+#: A tiny MADDPG-family setup: building the models is what is compared, not training them.
+_TINY_MODEL = ["algo.actor_net=[8]", "algo.critic_net=[8]", "algo.buffer_size=64", "train.n_envs=1"]
+
+
+@pytest.mark.parametrize("scheme", [None, "gaussian_argmax", "gumbel_softmax"])
+def test_a_method_is_what_train_builds_from_the_same_name(scheme):
+    """The benchmark's model of a method and train's model of the same config get the same algorithm class,
+    policy and action scheme: for maddpg / matd3 with nothing changed, for a variant with only what its
+    name fixes (``ddpg``: the independent critic; ``maddpg_argmax``: the scheme)."""
+    from sb3_mapf.training.train import build_model, make_training_env
+
+    overrides = _TINY_MODEL + ([f"algo.action_scheme={scheme}"] if scheme else [])
+    config = load_config(QUICKSTART, overrides)
+    venv = make_training_env(config)
+    checked = []
+    try:
+        for name, entry in METHODS.items():
+            if not entry.needs_training:
+                continue
+            if entry.trainer == "shared":
+                assert name not in methods.algorithm_names()  # train has no model of that name to differ from
+                continue
+            bench = build_model(method_config(config, name, 0), venv)
+            same = config.model_copy(deep=True)
+            same.algo.name = entry.algorithm_name
+            trained = build_model(same, venv)  # what `sb3-mapf train` builds from the config, algo.name = ...
+            assert type(bench) is type(trained) is algorithm_class(name), name
+            expected_scheme = entry.algo_kwargs.get("action_scheme", trained.action_scheme)
+            assert bench.action_scheme == expected_scheme, name
+            expected_policy = (
+                trained.policy_class if entry.policy is None else bench.policy_aliases[entry.policy]
+            )
+            assert bench.policy_class is expected_policy, name
+            # one meaning per name: a method named after an algorithm fixes nothing on top of the config
+            if name in methods.algorithm_names():
+                assert (bench.action_scheme, bench.policy_class) == (
+                    trained.action_scheme,
+                    trained.policy_class,
+                )
+            checked.append(name)
+    finally:
+        venv.close()
+    assert {"maddpg", "matd3", "maddpg_argmax", "maddpg_gumbel", "ddpg", "td3"} <= set(checked)

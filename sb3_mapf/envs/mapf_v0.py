@@ -18,6 +18,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec, parallel_to_aec_wrapper
 
+from sb3_mapf.defaults import GAMMA
 from sb3_mapf.envs import _kernels as kernels
 from sb3_mapf.envs.actions import N_ACTIONS
 from sb3_mapf.envs.layout import OBS_LAYOUT, PERSONAL_SIZE, check_extras, obs_layout, observation_bounds
@@ -162,7 +163,7 @@ class MAPFParallelEnv(ParallelEnv):
         start_target_range: tuple[float, float] | None = None,
         scenario: Scenarios | None = None,
         scenario_offset: int = 0,
-        success_discount: float | None = 0.95,
+        success_discount: float | None = GAMMA,
         guide: str = "astar",
         teacher: str | None = None,
         obs_extras: Sequence[str] = (),

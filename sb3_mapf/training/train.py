@@ -42,6 +42,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.logger import configure
 
 from sb3_mapf.config import AlgoConfig, ExperimentConfig, load_config, save_config
+from sb3_mapf.defaults import default_net_arch
 from sb3_mapf.methods import algorithm_class
 from sb3_mapf.training.checkpoints import CheckpointCallback, latest_checkpoint, resume_model
 from sb3_mapf.training.curriculum import CurriculumCallback, CurriculumSchedule, CurriculumSetting
@@ -86,7 +87,7 @@ def algo_kwargs(algo: AlgoConfig) -> dict[str, Any]:
             kwargs[key] = getattr(algo, key)
     policy_kwargs: dict[str, Any] = {}
     if algo.actor_net is not None or algo.critic_net is not None:
-        policy_kwargs["net_arch"] = {"pi": algo.actor_net or [256, 256], "qf": algo.critic_net or [512] * 4}
+        policy_kwargs["net_arch"] = default_net_arch(algo.actor_net, algo.critic_net)
     extra = dict(algo.kwargs)
     policy_kwargs.update(extra.pop("policy_kwargs", {}))
     if policy_kwargs:
