@@ -3,6 +3,7 @@ imitates (guide or teacher) before they learn, and the benchmark gives them the 
 
 from __future__ import annotations
 
+import re
 import typing
 
 import numpy as np
@@ -18,9 +19,9 @@ from sb3_mapf.benchmark.runner import (
     shared_pretraining,
     unpretrained_method,
 )
-from sb3_mapf.config import AlgoConfig, ConfigError, load_config
+from sb3_mapf.config import ConfigError, load_config
 from sb3_mapf.maddpg.labels import BC_SOURCES
-from sb3_mapf.methods import METHODS, Method, get_method
+from sb3_mapf.methods import METHODS, Method, format_choices, get_method
 from sb3_mapf.planners.teacher import TEACHERS
 from sb3_mapf.training.pretrain import (
     DQFD_MARGIN,
@@ -165,7 +166,9 @@ def test_the_maddpg_family_is_refused():
 
 
 def test_config_bc_options():
-    assert typing.get_args(AlgoConfig.model_fields["bc_source"].annotation)[0] == typing.Literal[BC_SOURCES]
+    # the allowed values are the registry's own (sb3_mapf.config_choices reads BC_SOURCES)
+    with pytest.raises(ConfigError, match=re.escape(f"Input should be {format_choices(BC_SOURCES)}")):
+        load_config(overrides=["algo.bc_source=nobody"])
     config = load_config(overrides=["algo.bc_pretrain_steps=20", "algo.bc_source=teacher"])
     assert (config.algo.bc_pretrain_steps, config.algo.bc_source) == (20, "teacher")
     # configs that give them in algo.kwargs (as the recipe does) load with the fields set
