@@ -2,7 +2,7 @@
 
 The learned methods' shared actor (:class:`~sb3_mapf.maddpg.policies.SharedActor`, the recipe's
 ``[128, 128]`` ReLU MLP, logits out) is fitted by plain cross-entropy to the labels of a centralized
-teacher (``mapf_v0(teacher=...)``, ``infos[agent]["teacher_action"]``) for a few DAgger rounds:
+teacher (``make_env(..., teacher=...)``, ``infos[agent]["teacher_action"]``) for a few DAgger rounds:
 round 0 collects teacher-driven rollouts, every later round rollouts driven by the current actor
 (greedy), labelled by the teacher at the states the actor visits, added to the data set. Data are
 collected on generated random maps like the benchmark's (``random-32-32-10-s<seed>``, 10 %
@@ -48,8 +48,10 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 import torch as th  # noqa: E402
 
+from sb3_mapf import vec_env  # noqa: E402
 from sb3_mapf.envs import mapf_v0  # noqa: E402
 from sb3_mapf.envs.actions import N_ACTIONS  # noqa: E402
+from sb3_mapf.envs.guides.yield_guide import yield_actions  # noqa: E402
 from sb3_mapf.maddpg.policies import SharedActor  # noqa: E402
 from sb3_mapf.maddpg.window_encoder import check_actor_arch  # noqa: E402
 from sb3_mapf.planners.teacher import TEACHERS  # noqa: E402
@@ -104,9 +106,11 @@ class Samples:
 def make_env(
     n: int, map_name: str, teacher: str | None, extras: tuple[str, ...], max_steps
 ) -> mapf_v0.MAPFParallelEnv:
-    """The env of every run here: yield guide in the observation, the benchmark's start-target range."""
+    """The env of every run here: yield guide in the observation, the benchmark's start-target range
+    (wrapped in the teacher when there is one)."""
     kwargs = {"obs_extras": extras} if extras else {}
-    return mapf_v0.parallel_env(
+    return vec_env.make_env(
+        "mapf_v0",
         n_agents=n,
         map_name=map_name,
         guide="yield",
@@ -235,7 +239,8 @@ def evaluate(
                 acts = dict(zip(agents, labeller.labels(env, infos)[0].tolist(), strict=True))
             if shielded:  # every agent is in the episode until its end, in the world's order
                 proposed = np.array([acts[a] for a in env.possible_agents], dtype=np.int64)
-                acts = dict(zip(env.possible_agents, env.world.yield_actions(proposed).tolist(), strict=True))
+                safe = yield_actions(env.world, proposed).tolist()
+                acts = dict(zip(env.possible_agents, safe, strict=True))
             obs, _, term, _, infos = env.step(acts)
             terminated = all(term.values())
         collided = [infos[a]["collisions"] > 0 for a in env.possible_agents]

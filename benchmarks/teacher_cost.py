@@ -1,9 +1,9 @@
 """What the centralized teacher costs per env step, beside the env without it.
 
-The teacher (``mapf_v0(teacher=...)``) labels every state after every reset and step. Its cost
-depends on how often the world leaves its plan, so the learner here follows the label with
-probability ``--follow`` and takes a uniformly random action otherwise (a learner early in
-training). Printed per map and team size: milliseconds per env step for no teacher, every env
+The teacher (``make_env(..., teacher=...)``, a wrapper of ``mapf_v0``) labels every state after every
+reset and step. Its cost depends on how often the world leaves its plan, so the learner here follows
+the label with probability ``--follow`` and takes a uniformly random action otherwise (a learner
+early in training). Printed per map and team size: milliseconds per env step for no teacher, every env
 teacher (:data:`~sb3_mapf.planners.teacher.TEACHERS`: the one-step PIBT teacher ``"pibt"``, LaCAM
 ``"lacam"``, complete plan replanned on deviation, and the per-robot ``"pibt-local"``, one PIBT step
 at every env step) and a complete PIBT solve replanned on deviation (``PlannerPolicy("pibt")``, the
@@ -23,6 +23,7 @@ import numpy as np
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
+from sb3_mapf import vec_env  # noqa: E402
 from sb3_mapf.envs import mapf_v0  # noqa: E402
 from sb3_mapf.planners.policy import PlannerPolicy  # noqa: E402
 from sb3_mapf.planners.teacher import TEACHERS as ENV_TEACHERS  # noqa: E402
@@ -33,8 +34,8 @@ TEACHERS = (None, *ENV_TEACHERS, "pibt-complete")
 def make_env(map_name: str, n: int, teacher: str | None) -> mapf_v0.MAPFParallelEnv:
     """The env with ``teacher``; ``"pibt-complete"`` is PlannerPolicy("pibt") put in as the teacher."""
     if teacher != "pibt-complete":
-        return mapf_v0.parallel_env(n_agents=n, map_name=map_name, teacher=teacher)
-    env = mapf_v0.parallel_env(n_agents=n, map_name=map_name, teacher="pibt")
+        return vec_env.make_env("mapf_v0", n_agents=n, map_name=map_name, teacher=teacher)
+    env = vec_env.make_env("mapf_v0", n_agents=n, map_name=map_name, teacher="pibt")
     env._teacher = PlannerPolicy("pibt", time_limit=1.0)
     return env
 

@@ -21,6 +21,7 @@ _LAZY = {
     "MADDPG": "sb3_mapf.maddpg",
     "MATD3": "sb3_mapf.maddpg",
     "predict_actions": "sb3_mapf.maddpg",
+    "make_env": "sb3_mapf.vec_env",
     "make_vec_env": "sb3_mapf.vec_env",
     "RewardWeights": "sb3_mapf.envs",
 }

@@ -41,6 +41,7 @@ __all__ = [
     "MultiAgentVecEnv",
     "REGISTERED_ENVS",
     "get_n_agents",
+    "make_env",
     "make_vec_env",
 ]
 
@@ -379,6 +380,29 @@ def check_homogeneous(par_env: ParallelEnv) -> tuple[spaces.Space, spaces.Space]
     return obs_space, act_space
 
 
+def make_env(
+    env: str | Callable[..., ParallelEnv] | ParallelEnv = "mapf_v0",
+    *,
+    teacher: str | None = None,
+    **env_kwargs: Any,
+) -> ParallelEnv:
+    """One PettingZoo env, wrapped in a centralized teacher when one is asked for.
+
+    :param env: ``"mapf_v0"`` (imported lazily), a ``ParallelEnv`` constructor called with ``env_kwargs``,
+        or a ``ParallelEnv`` instance
+    :param teacher: ``None``, or a teacher of :data:`sb3_mapf.planners.teacher.TEACHERS`: the env is
+        wrapped in :class:`~sb3_mapf.planners.teacher.TeacherWrapper`, which writes its labels into
+        ``infos[agent]["teacher_action"]``
+    :param env_kwargs: passed to the env constructor
+    """
+    par_env = _resolve_env_fn(env)(**env_kwargs)
+    if teacher is not None:
+        from sb3_mapf.planners.teacher import TeacherWrapper  # the planners only when asked for
+
+        par_env = TeacherWrapper(par_env, teacher)
+    return par_env
+
+
 def make_vec_env(
     env: str | Callable[..., ParallelEnv] | ParallelEnv,
     n_envs: int = 1,
@@ -396,15 +420,15 @@ def make_vec_env(
     :param num_cpus: SuperSuit worker processes (0 or 1: all copies in this process)
     :param monitor: wrap in :class:`~stable_baselines3.common.vec_env.VecMonitor` (episode reward and
         length per agent slot: ``rollout/ep_rew_mean`` is the mean per-agent episode return)
-    :param env_kwargs: passed to the env constructor
+    :param env_kwargs: passed to :func:`make_env` (``teacher=...`` wraps each copy in the centralized
+        teacher, the rest go to the env constructor)
     :return: the vec env; ``venv.n_agents`` is N, ``venv.num_envs`` is ``n_envs * N``
     """
     if not isinstance(n_envs, int | np.integer) or n_envs < 1:
         raise ValueError(f"n_envs must be a positive integer, got {n_envs!r}")
     if not isinstance(num_cpus, int | np.integer) or num_cpus < 0:
         raise ValueError(f"num_cpus must be a non-negative integer, got {num_cpus!r}")
-    env_fn = _resolve_env_fn(env)
-    par_env = env_fn(**env_kwargs)
+    par_env = make_env(env, **env_kwargs)
     if not isinstance(par_env, ParallelEnv):
         raise TypeError(f"The env constructor must return a PettingZoo ParallelEnv, got {type(par_env)!r}")
     check_homogeneous(par_env)

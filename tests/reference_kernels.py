@@ -13,7 +13,7 @@ import math
 import numpy as np
 from numba import njit
 
-from sb3_mapf.envs._kernels import resolve_walls_one
+from sb3_mapf.envs.physics.kernels import resolve_walls_one
 
 
 @njit(cache=True)

@@ -7,6 +7,7 @@ import torch as th
 
 from sb3_mapf.benchmark.scripted import ExpertPolicy, RandomPolicy
 from sb3_mapf.envs import mapf_v0
+from sb3_mapf.envs.guides.astar import expert_actions
 from sb3_mapf.maddpg.policies import CentralCritic, IndependentCritic
 
 
@@ -37,7 +38,7 @@ def test_expert_policy_is_the_envs_expert_action():
     policy = ExpertPolicy()
     for _ in range(5):
         actions = policy(obs)
-        assert [actions[a] for a in env.agents] == env.unwrapped.world.expert_actions().tolist()
+        assert [actions[a] for a in env.agents] == expert_actions(env.unwrapped.world).tolist()
         obs, *_ = env.step(actions)
 
 

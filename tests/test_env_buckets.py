@@ -19,11 +19,14 @@ from hypothesis import strategies as st
 from sb3_mapf.envs import mapf_v0, random_map
 from sb3_mapf.envs import observation as observation_module
 from sb3_mapf.envs.actions import ACTION_OFFSETS
-from sb3_mapf.envs.world import YIELD_BACKOFF, YIELD_BACKOFF_RANGE, World
+from sb3_mapf.envs.guides import yield_guide
+from sb3_mapf.envs.guides.astar import expert_actions
+from sb3_mapf.envs.guides.yield_guide import YIELD_BACKOFF, YIELD_BACKOFF_RANGE
+from sb3_mapf.envs.world import World
 
 
 class ReferenceWorld(World):
-    """A world whose physics and yield guide are the all-pairs reference kernels."""
+    """A world whose physics is the reference kernel (the guide: :func:`reference_yield_actions`)."""
 
     def _physics(self, actions: np.ndarray, moves: np.ndarray) -> None:
         # World.step keeps its bookkeeping (executed actions, seen positions); only the kernel differs
@@ -38,15 +41,17 @@ class ReferenceWorld(World):
         self.pos, self.vel = new, vel
         self.wall_hit, self.agent_hit, self.on_target = wall_hit, agent_hit, on_target
 
-    def yield_actions(self, expert, backoff=YIELD_BACKOFF, backoff_range=YIELD_BACKOFF_RANGE):
-        out = np.empty(self.n_agents, dtype=np.int64)
-        t, field_nbr = self.tables, ref.dense_fields(self)[2]
-        ref.yield_actions(
-            self.pos, self.vel, self.on_target, np.ascontiguousarray(expert, dtype=np.int64), field_nbr,
-            ACTION_OFFSETS, self.moves, t.padded, t.pad, self.radius, self.max_speed, float(backoff),
-            float(backoff_range), out,
-        )  # fmt: skip
-        return out
+
+def reference_yield_actions(world: World, expert, backoff=YIELD_BACKOFF, backoff_range=YIELD_BACKOFF_RANGE):
+    """The yield guide of the all-pairs reference kernel."""
+    out = np.empty(world.n_agents, dtype=np.int64)
+    t, field_nbr = world.tables, ref.dense_fields(world)[2]
+    ref.yield_actions(
+        world.pos, world.vel, world.on_target, np.ascontiguousarray(expert, dtype=np.int64), field_nbr,
+        ACTION_OFFSETS, world.moves, t.padded, t.pad, world.radius, world.max_speed, float(backoff),
+        float(backoff_range), out,
+    )  # fmt: skip
+    return out
 
 
 def reference_observations(world: World, expert: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -74,6 +79,7 @@ def rollout(case: dict, mode: str, monkeypatch: pytest.MonkeyPatch) -> list:
             w = env.world
             env.world = ReferenceWorld(w.grid_map, w.n_agents, w.max_speed, w.radius, w.goal_tolerance)
             patch.setattr(mapf_v0, "build_observations", reference_observations)
+            patch.setattr(yield_guide, "yield_actions", reference_yield_actions)
         else:
             patch.setattr(World, "pairwise_max_agents", 10**9 if mode == "pairwise" else 0)
         obs, infos = env.reset(seed=case["seed"])
@@ -155,6 +161,7 @@ def test_a_jam_chains_back_through_the_rounds(monkeypatch) -> None:
                 w = env.world
                 env.world = ReferenceWorld(w.grid_map, w.n_agents, w.max_speed, w.radius, w.goal_tolerance)
                 patch.setattr(mapf_v0, "build_observations", reference_observations)
+                patch.setattr(yield_guide, "yield_actions", reference_yield_actions)
             else:
                 env.world = World(grid, 40, 0.9, 0.45, 0.3)
                 patch.setattr(World, "pairwise_max_agents", 0)
@@ -220,7 +227,7 @@ def test_kernels_match_the_reference_on_random_states(
     expert = rng.integers(0, 9, n)
     acts = rng.integers(0, 9, n)
     want_obs = reference_observations(world, expert)
-    want_yield = ReferenceWorld.yield_actions(world, expert, backoff, backoff_range)
+    want_yield = reference_yield_actions(world, expert, backoff, backoff_range)
     start = (world.pos, world.vel, world.last_action, world.on_target)
     reference = ReferenceWorld.__new__(ReferenceWorld)
     reference.__dict__.update(world.__dict__)
@@ -230,7 +237,9 @@ def test_kernels_match_the_reference_on_random_states(
         world.pairwise_max_agents = limit
         world.pos, world.vel, world.last_action, world.on_target = start
         assert_identical(observation_module.build_observations(world, expert), want_obs, f"observe {limit}")
-        assert_identical(world.yield_actions(expert, backoff, backoff_range), want_yield, f"yield {limit}")
+        assert_identical(
+            yield_guide.yield_actions(world, expert, backoff, backoff_range), want_yield, f"yield {limit}"
+        )
         world.step(acts)
         got = (world.pos, world.vel, world.wall_hit, world.agent_hit, world.on_target)
         assert_identical(got, want_step, f"physics {limit}")
@@ -265,7 +274,7 @@ def test_the_back_off_sees_past_the_window(limit) -> None:
     targets = [(10, 28), (1, 1), (2, 2)]
     for world, want in ((_open_world(pos, targets), 6), (_open_world(pos[:2], targets[:2]), 2)):
         world.pairwise_max_agents = limit
-        expert = world.expert_actions()
-        got = world.yield_actions(expert, backoff=3.0, backoff_range=7.3)
+        expert = expert_actions(world)
+        got = yield_guide.yield_actions(world, expert, backoff=3.0, backoff_range=7.3)
         assert expert[0] == 3 and got[0] == want
-        assert_identical(got, ReferenceWorld.yield_actions(world, expert, backoff=3.0, backoff_range=7.3))
+        assert_identical(got, reference_yield_actions(world, expert, backoff=3.0, backoff_range=7.3))

@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 from sb3_mapf.envs import GridMap, distance_field, get_map, mapf_v0
 from sb3_mapf.envs.mapf_v0 import AUTO_MIN_STEPS, AUTO_STEPS_PER_PATH, auto_max_steps
 from sb3_mapf.envs.maps import BUILTIN_MAPS
-from sb3_mapf.envs.scenario import place_random
+from sb3_mapf.envs.placement import place_random
 
 
 def _valid(grid_map, starts, targets, n, rng_range=None):

@@ -16,8 +16,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sb3_mapf.envs import expert, get_map, mapf_v0, memory_budget, scenario, world
+from sb3_mapf.envs import expert, field_kernels, get_map, mapf_v0, memory_budget, placement, world
 from sb3_mapf.envs.expert import FieldCache, build_target_field, count_dtype, field_nbytes
+from sb3_mapf.envs.guides.astar import expert_actions
 from sb3_mapf.envs.maps import GridMap, random_map
 from sb3_mapf.envs.memory_budget import MapTooLargeError
 
@@ -99,7 +100,7 @@ def _two_pass_moves(grid_map: GridMap, moves: np.ndarray) -> np.ndarray:
     the search decided them itself."""
     ref = moves.copy()
     ref[:, 1] = ref[:, 1] >> 4 << 4
-    expert._kernels.store_moves(ref, expert.cell_index(grid_map), expert.move_mask(grid_map))
+    field_kernels.store_moves(ref, expert.cell_index(grid_map), expert.move_mask(grid_map))
     return ref
 
 
@@ -139,7 +140,7 @@ def _place_by_masks(grid_map: GridMap, n_agents: int, rng: np.random.Generator):
     start_used, target_used = np.zeros_like(free), np.zeros_like(free)
     starts, targets = [], []
     for _ in range(n_agents):
-        for _ in range(scenario._PLACEMENT_TRIES):
+        for _ in range(placement._PLACEMENT_TRIES):
             tr, tc = np.nonzero(free & ~target_used)
             k = int(rng.integers(len(tr)))
             target = (int(tc[k]), int(tr[k]))
@@ -154,7 +155,7 @@ def _place_by_masks(grid_map: GridMap, n_agents: int, rng: np.random.Generator):
                 target_used[target[1], target[0]] = True
                 break
         else:
-            return scenario._complete_by_matching(grid_map, n_agents, 1.0, math.inf, rng, starts, targets)
+            return placement._complete_by_matching(grid_map, n_agents, 1.0, math.inf, rng, starts, targets)
     return np.array(starts, dtype=np.int64), np.array(targets, dtype=np.int64)
 
 
@@ -176,9 +177,9 @@ def test_placement_draws_equal_the_whole_grid_masks(size, density, map_seed, see
         want = _place_by_masks(gm, n, rng_old)
     except ValueError as err:
         with pytest.raises(ValueError, match=re.escape(str(err))):
-            scenario.place_random(gm, n, None, rng_new)
+            placement.place_random(gm, n, None, rng_new)
         return
-    got = scenario.place_random(gm, n, None, rng_new)
+    got = placement.place_random(gm, n, None, rng_new)
     np.testing.assert_array_equal(got[0], want[0])
     np.testing.assert_array_equal(got[1], want[1])
     assert rng_new.integers(2**62) == rng_old.integers(2**62)
@@ -242,7 +243,7 @@ def test_fields_in_use_survive_eviction(monkeypatch):
     held = expert.target_field(env.grid_map, tuple(env.world.target_cells[0]))
     held_moves = held.moves.copy()
     before_fields = env.world.field_moves.copy()
-    before = (env.world.expert_actions(), env.world.path_to_go())
+    before = (expert_actions(env.world), env.world.path_to_go())
     expert.FIELD_CACHE.max_bytes = 0  # only the live world's reservation (4 fields of env5) is left
     other = get_map("env3")
     for cell in other.free_cells[:50]:
@@ -251,7 +252,7 @@ def test_fields_in_use_survive_eviction(monkeypatch):
     cached = set(expert.FIELD_CACHE.keys())
     assert not any((env.grid_map.key, *map(int, t)) in cached for t in env.world.target_cells)
     np.testing.assert_array_equal(env.world.field_moves, before_fields)
-    np.testing.assert_array_equal(env.world.expert_actions(), before[0])
+    np.testing.assert_array_equal(expert_actions(env.world), before[0])
     np.testing.assert_array_equal(env.world.path_to_go(), before[1])
     np.testing.assert_array_equal(held.moves, held_moves)
     env.step({a: 0 for a in env.agents})  # still runs

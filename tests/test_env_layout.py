@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+import importlib
+
 import numpy as np
 
-from sb3_mapf.envs import OBS_LAYOUT, mapf_v0, observation
-from sb3_mapf.envs import _kernels as kernels
+from sb3_mapf.envs import OBS_LAYOUT, constants, mapf_v0, observation
 from sb3_mapf.envs import layout as L
 
 
@@ -49,7 +50,10 @@ def test_the_observation_table_is_the_layout() -> None:
 def test_the_kernels_write_where_the_layout_says() -> None:
     """The compiled kernels agree with the layout (numba bakes the offsets in), and the expert
     one-hot at ``OBS_LAYOUT.expert`` is the guide's action, the on-target flag at ``on_target``."""
-    assert kernels.compiled_layout() == kernels._LAYOUT
+    for name in constants.KERNEL_SOURCES:
+        if name.endswith(("kernels.py", "extras.py")):
+            module = importlib.import_module("sb3_mapf.envs." + name[:-3].replace("/", "."))
+            assert module.compiled_stamp() == constants.KERNEL_STAMP, name
     env = mapf_v0.parallel_env(n_agents=4, map_name="env2", guide="yield")
     obs, _ = env.reset(seed=3)
     for _ in range(5):

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from sb3_mapf.envs import ACTION_OFFSETS, BUILTIN_MAPS, GridMap, get_map, mapf_v0, random_map
+from sb3_mapf.envs.guides.astar import expert_actions
 
 EPS = 1e-7
 STEPS_PER_CASE = 280
@@ -43,7 +44,7 @@ def _policy(kind: str, env, rng: np.random.Generator, t: int) -> np.ndarray:
         env._fuzz_base = base
         return base if t % 2 == 0 else ((base - 1 + 4) % 8) + 1
     if kind == "expert":
-        return world.expert_actions()
+        return expert_actions(world)
     if kind == "stop":
         return np.zeros(n, dtype=int)
     raise ValueError(kind)

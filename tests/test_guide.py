@@ -10,8 +10,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from sb3_mapf.benchmark.scripted import EXPERT_SLICE, ExpertPolicy
-from sb3_mapf.envs import _kernels, mapf_v0
+from sb3_mapf.envs import mapf_v0
 from sb3_mapf.envs.actions import ACTION_DIRECTIONS
+from sb3_mapf.envs.guides import yield_kernels
+from sb3_mapf.envs.guides.astar import expert_actions
+from sb3_mapf.envs.guides.yield_guide import yield_actions
 from sb3_mapf.envs.maps import parse_map, random_map
 
 R, V = 0.3, 0.5  # the env's default disc radius and speed (cells)
@@ -21,7 +24,7 @@ def safe(i, target, pos, moving):
     pos = np.asarray(pos, dtype=np.float64)
     others = np.array([j for j in range(len(pos)) if j != i], dtype=np.int64)
     moving = np.asarray(moving)
-    return _kernels.yield_move_safe(i, target[0], target[1], pos, moving, R, V, others, len(others))
+    return yield_kernels.yield_move_safe(i, target[0], target[1], pos, moving, R, V, others, len(others))
 
 
 def test_margins_by_hand():
@@ -128,8 +131,8 @@ def test_observation_shows_the_guide():
         obs, _ = env.reset(seed=3)
         world = env.unwrapped.world
         for _ in range(30):
-            expert = world.expert_actions()
-            want = world.yield_actions(expert) if guide == "yield" else expert
+            expert = expert_actions(world)
+            want = yield_actions(world, expert) if guide == "yield" else expert
             got = [int(np.argmax(obs[a][EXPERT_SLICE])) for a in env.agents]
             assert got == want.tolist()
             obs, *_ = env.step({a: int(want[i]) for i, a in enumerate(env.agents)})
@@ -143,7 +146,7 @@ def test_astar_policy_stays_blind_on_a_yield_env():
     obs, _ = env.reset(seed=0)
     policy = ExpertPolicy("astar")
     policy.reset(env, 0)
-    assert list(policy(obs).values()) == env.unwrapped.world.expert_actions().tolist()
+    assert list(policy(obs).values()) == expert_actions(env.unwrapped.world).tolist()
     with pytest.raises(ValueError, match=r"guide must be one of \['astar', 'yield'\], got 'nope'"):
         ExpertPolicy("nope")
 

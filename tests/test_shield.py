@@ -10,6 +10,8 @@ from hypothesis import strategies as st
 from sb3_mapf.config import EnvConfig
 from sb3_mapf.envs import mapf_v0
 from sb3_mapf.envs.actions import N_ACTIONS
+from sb3_mapf.envs.guides.astar import expert_actions
+from sb3_mapf.envs.guides.yield_guide import yield_actions
 from sb3_mapf.envs.maps import random_map
 
 
@@ -29,7 +31,7 @@ def test_random_actions_behind_the_shield_never_collide(seed, n_agents, density,
     rng = np.random.default_rng(seed)
     while env.agents:
         proposed = rng.integers(N_ACTIONS, size=n_agents)
-        want = env.world.yield_actions(proposed)  # the state before the step, as the env shields it
+        want = yield_actions(env.world, proposed)  # the state before the step, as the env shields it
         _, _, _, _, infos = env.step(dict(zip(env.agents, proposed.tolist(), strict=True)))
         assert [infos[a]["executed_action"] for a in env.possible_agents] == want.tolist()
         assert all(i["collisions"] == 0 for i in infos.values()), infos
@@ -57,14 +59,14 @@ def test_shield_keeps_allowed_moves_and_matches_executing_them_by_hand():
     plain.reset(seed=3)
     rng = np.random.default_rng(3)
     while shielded.agents:
-        guide = shielded.world.yield_actions(shielded.world.expert_actions())
+        guide = yield_actions(shielded.world, expert_actions(shielded.world))
         _, _, _, _, infos = shielded.step(dict(zip(shielded.agents, guide.tolist(), strict=True)))
         assert [infos[a]["executed_action"] for a in shielded.possible_agents] == guide.tolist()
         np.testing.assert_array_equal(shielded.world.pos, _step(plain, guide))
         if not shielded.agents:
             break
         proposed = rng.integers(N_ACTIONS, size=6)
-        executed = shielded.world.yield_actions(proposed)
+        executed = yield_actions(shielded.world, proposed)
         shielded.step(dict(zip(shielded.agents, proposed.tolist(), strict=True)))
         np.testing.assert_array_equal(shielded.world.pos, _step(plain, executed))
 

@@ -9,14 +9,14 @@ import torch as th
 from bench_scripts import load
 from gymnasium import spaces
 
-from sb3_mapf import MADDPG, make_vec_env
+from sb3_mapf import MADDPG, make_env, make_vec_env
 from sb3_mapf.config import ExperimentConfig
 from sb3_mapf.envs import mapf_v0
 from sb3_mapf.envs.actions import N_ACTIONS
 from sb3_mapf.evaluation import evaluate
 from sb3_mapf.evaluation.evaluation import make_eval_env
 from sb3_mapf.maddpg.buffers import JointReplayBuffer
-from sb3_mapf.planners.teacher import TEACHERS, make_teacher
+from sb3_mapf.planners.teacher import TEACHERS, TeacherWrapper, make_teacher
 from sb3_mapf.training.train import eval_env_kwargs
 
 N_COPIES, N_AGENTS, OBS_DIM = 2, 3, 4
@@ -27,7 +27,7 @@ OBS_SPACE = spaces.Box(-1e3, 1e3, (OBS_DIM,), np.float32)
 @pytest.mark.parametrize(("map_name", "n"), [("env1", 4), ("random-32-32-10", 8)])
 def test_teacher_labels_are_a_planner(teacher, map_name, n):
     """Every agent following its label reaches its target, with no collision."""
-    env = mapf_v0.parallel_env(n_agents=n, map_name=map_name, teacher=teacher)
+    env = make_env("mapf_v0", n_agents=n, map_name=map_name, teacher=teacher)
     for seed in range(3):
         _, infos = env.reset(seed=seed)
         while env.agents:
@@ -41,7 +41,7 @@ def test_teacher_labels_are_a_planner(teacher, map_name, n):
 def test_teacher_is_not_in_the_observation():
     """The same seeded rollout with and without the teacher: identical observations, rewards, infos."""
     plain = mapf_v0.parallel_env(n_agents=4, map_name="env2")
-    taught = mapf_v0.parallel_env(n_agents=4, map_name="env2", teacher="pibt")
+    taught = make_env("mapf_v0", n_agents=4, map_name="env2", teacher="pibt")
     rng = np.random.default_rng(0)
     for seed in (0, 1):
         (obs_a, info_a), (obs_b, info_b) = plain.reset(seed=seed), taught.reset(seed=seed)
@@ -65,11 +65,11 @@ def test_evaluation_builds_no_teacher(monkeypatch, teacher):
 
     monkeypatch.setattr(type(make_teacher(teacher)), "act", refuse)
     with pytest.raises(AssertionError, match="asked during evaluation"):  # the patch is effective
-        mapf_v0.parallel_env(n_agents=3, teacher=teacher).reset(seed=0)
+        make_env("mapf_v0", n_agents=3, teacher=teacher).reset(seed=0)
     config = ExperimentConfig.model_validate({"env": {"teacher": teacher}})
     kwargs = eval_env_kwargs(config)
     assert kwargs["teacher"] == teacher  # the training env's arguments, teacher included ...
-    assert make_eval_env("env1", 3, **kwargs).teacher is None  # ... and the eval env drops it
+    assert not isinstance(make_eval_env("env1", 3, **kwargs), TeacherWrapper)  # ... and the eval env drops it
     result = evaluate(lambda obs: dict.fromkeys(obs, 0), ["env1"], 3, episodes=2, **kwargs)
     assert len(result.episodes) == 2
 
@@ -195,7 +195,7 @@ def test_teacher_options_errors():
     with pytest.raises(ValueError, match="teacher_rollout_prob must be"):
         MADDPG("MlpPolicy", venv, teacher_rollout_prob=1.5)
     with pytest.raises(ValueError, match="unknown teacher 'astar'"):
-        mapf_v0.parallel_env(teacher="astar")
+        make_env("mapf_v0", teacher="astar")
 
 
 def test_teacher_cost_quick_runs(capsys):

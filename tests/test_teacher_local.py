@@ -12,9 +12,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from sb3_mapf import make_env
 from sb3_mapf.config import ConfigError, load_config
 from sb3_mapf.envs import mapf_v0
 from sb3_mapf.envs.actions import ACTION_NAMES, N_ACTIONS
+from sb3_mapf.envs.guides.yield_guide import yield_actions
 from sb3_mapf.envs.maps import parse_map, random_map
 from sb3_mapf.planners.teacher import TEACHERS, LocalPIBT, make_teacher
 
@@ -28,7 +30,7 @@ def _open_map(width: int, height: int):
 def _env(width: int, height: int, starts, targets) -> mapf_v0.MAPFParallelEnv:
     scenario = {"starts": starts, "targets": targets}
     grid = _open_map(width, height)
-    return mapf_v0.parallel_env(n_agents=len(starts), map_name=grid, teacher="pibt-local", scenario=scenario)
+    return make_env("mapf_v0", n_agents=len(starts), map_name=grid, teacher="pibt-local", scenario=scenario)
 
 
 def _labels(infos: dict, agents: list[str]) -> list[str]:
@@ -51,7 +53,7 @@ def test_registered_and_built_by_name():
     assert "pibt-local" in TEACHERS
     teacher = make_teacher("pibt-local", seed=3)
     assert isinstance(teacher, LocalPIBT) and teacher.seed == 3 and teacher.recentre_steps == 0
-    env = mapf_v0.parallel_env(n_agents=3, teacher="pibt-local")
+    env = make_env("mapf_v0", n_agents=3, teacher="pibt-local")
     assert isinstance(env._teacher, LocalPIBT)
 
 
@@ -96,7 +98,7 @@ def test_no_team_recentring(teacher):
     (0.854, 0.854), homed on (0, 0), next cell (0, 1), NW ends at (0.5, 1.207), 0.29 from that centre,
     N at (0.854, 1.354), 0.38 from it."""
     scenario = {"starts": [(0, 0), (6, 1)], "targets": [(0, 2), (3, 1)]}
-    env = mapf_v0.parallel_env(n_agents=2, map_name=_open_map(7, 3), teacher=teacher, scenario=scenario)
+    env = make_env("mapf_v0", n_agents=2, map_name=_open_map(7, 3), teacher=teacher, scenario=scenario)
     _, infos = env.reset(seed=0)
     assert _labels(infos, env.possible_agents) == ["N", "W"]
     _, _, _, _, infos = env.step({"agent_0": ACTION_NAMES.index("NE"), "agent_1": 0})
@@ -122,14 +124,14 @@ def test_following_the_labels_never_collides(seed, n_agents, density, size, deto
     grid = random_map(size[0], size[1], density, seed=seed)
     if len(grid.free_cells) < 2 * n_agents + 2:
         return
-    env = mapf_v0.parallel_env(n_agents=n_agents, map_name=grid, max_steps=detour + 30, teacher="pibt-local")
+    env = make_env("mapf_v0", n_agents=n_agents, map_name=grid, max_steps=detour + 30, teacher="pibt-local")
     _, infos = env.reset(seed=seed)
     rng = np.random.default_rng(seed)
     for t in range(detour + 30):
         labels = [infos[a]["teacher_action"] for a in env.possible_agents]
         assert all(isinstance(v, int) and 0 <= v < N_ACTIONS for v in labels)
         if t < detour:  # random moves made safe by the yield rule (what the env's shield executes)
-            acts = env.world.yield_actions(rng.integers(N_ACTIONS, size=n_agents)).tolist()
+            acts = yield_actions(env.world, rng.integers(N_ACTIONS, size=n_agents)).tolist()
         else:
             acts = labels
         _, _, _, _, infos = env.step(dict(zip(env.possible_agents, acts, strict=True)))
@@ -140,7 +142,7 @@ def test_following_the_labels_never_collides(seed, n_agents, density, size, deto
 
 
 def test_seeded_episodes_repeat():
-    env = mapf_v0.parallel_env(n_agents=6, map_name="env2", teacher="pibt-local")
+    env = make_env("mapf_v0", n_agents=6, map_name="env2", teacher="pibt-local")
     runs = []
     for _ in range(2):
         _, infos = env.reset(seed=7)
@@ -159,7 +161,7 @@ def test_config_and_env_name_the_teachers():
         load_config(overrides=["env.teacher=pibt-locl"])
     allowed = "allowed: None, 'pibt', 'lacam', 'pibt-local'"
     with pytest.raises(ValueError, match=f"unknown teacher 'pibt-locl'; {allowed}"):
-        mapf_v0.parallel_env(teacher="pibt-locl")
+        make_env("mapf_v0", teacher="pibt-locl")
 
 
 def test_asked_before_reset_or_for_another_team():

@@ -4,7 +4,7 @@
   ignoring the other agents (what the observation's expert one-hot shows with the env's default
   ``guide="astar"``).
 * ``yield``: the yield guide followed: that move made safe against the agents each agent sees
-  (:meth:`~sb3_mapf.envs.world.World.yield_actions`; the one-hot with ``guide="yield"``).
+  (:func:`~sb3_mapf.envs.guides.yield_guide.yield_actions`; the one-hot with ``guide="yield"``).
 * ``random``: uniformly random actions (seeded per episode).
 
 Each is registered in :data:`sb3_mapf.methods.METHODS` by its factory ``make_policy(seed)``.
@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_mapf.envs.mapf_v0 import GUIDES
+from sb3_mapf.envs.guides import GUIDES, guide_actions
 from sb3_mapf.envs.observation import OBS_LAYOUT
 
 __all__ = ["ExpertPolicy", "RandomPolicy", "astar_policy", "yield_policy"]
@@ -50,9 +50,7 @@ class ExpertPolicy:
     def __call__(self, obs: dict[str, np.ndarray]) -> dict[str, int]:
         if self.world is None:
             return {a: int(np.argmax(np.asarray(o)[EXPERT_SLICE])) for a, o in obs.items()}
-        actions = self.world.expert_actions()
-        if self.guide == "yield":
-            actions = self.world.yield_actions(actions)
+        actions = guide_actions(self.world, self.guide)
         return {a: int(actions[i]) for i, a in enumerate(self.agents) if a in obs}
 
 

@@ -8,7 +8,7 @@ any start, computed once per target instead of once per agent per step.
 A field stores per free cell the number of straight and diagonal moves of a shortest path and
 the expert move there, in two ``uint16`` (4 bytes; ``uint32`` on maps whose paths may be longer
 than the 16-bit layout holds). The neighbour distances are derived from it per agent and step in
-the kernels (:mod:`sb3_mapf.envs._kernels`), and the expert path follows the stored moves.
+the kernels (:mod:`sb3_mapf.envs.field_kernels`), and the expert path follows the stored moves.
 
 Fields are cached by ``(map content, target cell)`` in a least-recently-used cache bounded in
 bytes (:class:`FieldCache`), so episodes on the same map reuse them while big maps stay bounded.
@@ -23,12 +23,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sb3_mapf.envs import _kernels
+from sb3_mapf.envs import field_kernels
 from sb3_mapf.envs.actions import ACTION_OFFSETS, N_ACTIONS
+from sb3_mapf.envs.constants import PATH_HORIZON
 from sb3_mapf.envs.maps import GridMap
 
-#: Number of expert path cells per start cell (what the lattice can show).
-PATH_HORIZON = _kernels.PATH_HORIZON
 #: Environment variable that sets the default byte bound of the process-wide cache, in MiB.
 CACHE_ENV_VAR = "SB3_MAPF_FIELD_CACHE_MB"
 #: Default byte bound of the process-wide cache (per process: every vec-env worker has its own).
@@ -121,13 +120,13 @@ def _count_dtype(grid_map: GridMap) -> np.dtype:
 
 def search(grid_map: GridMap, row: int, col: int, out: np.ndarray) -> float:
     """Fill ``out`` ``(F, 2)`` (zeroed) with the field of ``(row, col)``: the move counts of the shortest
-    paths and the expert moves (:func:`~sb3_mapf.envs._kernels.octile_field`); returns the largest
+    paths and the expert moves (:func:`~sb3_mapf.envs.field_kernels.octile_field`); returns the largest
     finite distance."""
     index, mask = cell_index(grid_map), move_mask(grid_map)
     room = out.shape[0] + 16  # a search pushes about one entry per cell; 4 per cell always suffice
     while True:
         queues = (np.empty(room, np.int32), np.empty(room), np.empty(room, np.int32), np.empty(room))
-        ecc = _kernels.octile_field(mask, index, row, col, out, *queues)
+        ecc = field_kernels.octile_field(mask, index, row, col, out, *queues)
         if ecc >= 0.0:
             return ecc
         out[:] = 0
@@ -163,7 +162,7 @@ class TargetField:
         dist = np.empty((h, w))
         action = np.empty((h, w), dtype=np.int8)
         path = np.empty((h * w, PATH_HORIZON), dtype=np.int32)
-        _kernels.field_tables(
+        field_kernels.field_tables(
             self.moves, cell_index(self.grid_map), move_mask(self.grid_map), dist, action, path
         )
         return dist, action, path
@@ -172,7 +171,7 @@ class TargetField:
     def distance(self) -> np.ndarray:
         """``(H, W)`` float64 path length to the target (``inf`` if blocked or unreachable), on demand."""
         dist = np.empty((self.grid_map.height, self.grid_map.width))
-        _kernels.field_distance_table(self.moves, cell_index(self.grid_map), dist)
+        field_kernels.field_distance_table(self.moves, cell_index(self.grid_map), dist)
         return dist
 
     @property

@@ -7,10 +7,10 @@ Environment section for the observation table, reward units and maps.
 
 from __future__ import annotations
 
-import math
 import os
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -18,120 +18,69 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec, parallel_to_aec_wrapper
 
-from sb3_mapf.envs import _kernels as kernels
+from sb3_mapf.envs.action_input import parse_actions
 from sb3_mapf.envs.actions import N_ACTIONS
-from sb3_mapf.envs.layout import OBS_LAYOUT, PERSONAL_SIZE, check_extras, obs_layout, observation_bounds
+from sb3_mapf.envs.guides import GUIDES, SHIELDS, guide_actions, shield_actions
+from sb3_mapf.envs.layout import OBS_LAYOUT, PERSONAL_SIZE, obs_layout, observation_bounds
 from sb3_mapf.envs.maps import GridMap, get_map
 from sb3_mapf.envs.observation import build_observations
-from sb3_mapf.envs.observation_extras import extend_observations
+from sb3_mapf.envs.observation.extras import extend_observations
+from sb3_mapf.envs.options import (
+    AUTO_MIN_STEPS,
+    AUTO_STEPS_PER_PATH,
+    EnvOptions,
+    EpisodeOptions,
+    GuidanceOptions,
+    ObservationOptions,
+    PhysicsOptions,
+    RewardOptions,
+    Scenarios,
+    TeamOptions,
+    auto_max_steps,
+    check_range,
+)
+from sb3_mapf.envs.physics import world_class
+from sb3_mapf.envs.placement import check_capacity, place_random
 from sb3_mapf.envs.rendering import HumanViewer, Trajectory, render_rgb, save_trajectory_png
-from sb3_mapf.envs.rewards import EQ19_TERMS, REWARD_TERMS, RewardWeights, terminal_completion
-from sb3_mapf.envs.scenario import Scenario, check_capacity, place_random, resolve_scenario
-from sb3_mapf.envs.world import World
+from sb3_mapf.envs.rewards import (
+    REWARD_TERMS,
+    EpisodeCounters,
+    RewardWeights,
+    StepFacts,
+    account,
+    terminal_completion,
+)
+from sb3_mapf.envs.scenario import resolve_scenario
 
-#: Values of the ``guide`` argument (what the observation's expert one-hot shows).
-GUIDES = ("astar", "yield")
-#: Safety shields understood by ``mapf_v0(shield=...)``.
-SHIELDS = ("yield",)
 #: Reset options understood by ``reset(options=...)``.
 RESET_OPTIONS = ("map_name", "start_target_range", "scenario", "scenario_offset")
-#: ``max_steps="auto"``: the step limit is ``max(AUTO_MIN_STEPS, ceil(AUTO_STEPS_PER_PATH * L / max_speed))``
-#: for the longest start-target shortest path ``L`` (cells) of the episode. ``L / max_speed`` steps is
-#: the straight run at full speed; 2.5 times that leaves room to wait and detour. The floor is the
-#: paper's 200 steps, and on the built-in maps (longest shortest path 37.8 cells, env5) with the
-#: default ``max_speed=0.5`` the limit is exactly 200 for every episode.
-AUTO_MIN_STEPS = 200
-AUTO_STEPS_PER_PATH = 2.5
-Scenarios = Mapping[str, Sequence] | str | os.PathLike | Scenario
-
-
-def auto_max_steps(path_lengths: Sequence[float] | np.ndarray, max_speed: float) -> int:
-    """The ``max_steps="auto"`` limit of an episode whose shortest paths are ``path_lengths`` cells."""
-    longest = float(np.max(path_lengths)) if len(path_lengths) else 0.0
-    return max(AUTO_MIN_STEPS, math.ceil(AUTO_STEPS_PER_PATH * longest / max_speed))
-
-
-def _observation_bounds(extras: tuple[str, ...] = ()) -> tuple[np.ndarray, np.ndarray]:
-    """The observation space's bounds, part by part from :func:`sb3_mapf.envs.layout.observation_bounds`."""
-    return observation_bounds(extras)
-
-
-def _check_range(value: Any) -> tuple[float, float] | None:
-    if value is None:
-        return None
-    try:
-        lo, hi = (float(v) for v in value)
-    except (TypeError, ValueError):
-        raise ValueError(
-            f"start_target_range must be None or a pair (lo, hi) of path lengths in cells, got {value!r}"
-        ) from None
-    if not (lo >= 0 and hi >= lo) or math.isnan(lo) or math.isnan(hi):
-        raise ValueError(f"start_target_range must satisfy 0 <= lo <= hi, got {value!r}")
-    return lo, hi
 
 
 class MAPFParallelEnv(ParallelEnv):
     """Discs that must each reach their own target on an occupancy grid.
 
-    :param n_agents: number of agents (>= 1)
-    :param map_name: built-in map name (``env1`` ... ``env5``, ``unknown``), a shipped MovingAI map
-        (``random-32-32-10``, ...), a generated map name (``room-32-32-4-s0``, see
-        :func:`~sb3_mapf.envs.maps.get_map`), a path to a MovingAI ``.map`` file, or a
-        :class:`~sb3_mapf.envs.maps.GridMap`
-    :param max_steps: steps before truncation: an integer >= 1, or ``"auto"`` (``None`` means the same)
-        for a limit that follows each episode:
-        ``max(200, ceil(2.5 * longest start-target shortest path / max_speed))``
-        (:data:`AUTO_MIN_STEPS`, :data:`AUTO_STEPS_PER_PATH`), so big maps are not cut off by a limit
-        made for 16x16 maps; on the built-in maps at the default speed it is the paper's 200.
-        The attribute ``max_steps`` is the current episode's limit (set by ``reset``).
-    :param reward_weights: the Eq. 19 weights (default: the paper's)
-    :param dt: simulated seconds per step (only scales reported times)
-    :param max_speed: cells per step, in (0, 1)
-    :param agent_radius: disc radius, cells, in (0, 0.5)
-    :param goal_tolerance: on target = centre within this many cells of the target centre, in (0, 0.5]
-    :param cell_size: metres per cell (reward units and reporting)
-    :param start_target_range: ``(lo, hi)`` shortest-path length in cells between each agent's
-        start and target for random episodes, ``None`` for any
-    :param scenario: fixed episode: ``{"starts": [(col, row), ...], "targets": [(col, row), ...]}`` in
-        the env's frame (row 0 at the bottom), or a MovingAI ``.scen`` file (a path, a shipped name
-        such as ``"random-32-32-10-random-1"``, or a :class:`~sb3_mapf.envs.scenario.Scenario`) whose
-        agents ``scenario_offset`` ... ``scenario_offset + n_agents - 1`` are used (agents start at
-        the cell centres); ``None`` for random episodes
-    :param scenario_offset: first agent line used of a scenario file (0: the field's first ``K``)
-    :param success_discount: discount gamma of the learner, in [0, 1): when all agents reach their
-        targets (termination) each also gets ``r * gamma / (1 - gamma)``, the value of waiting on
-        target for ever, so that arriving is never worse than hovering (see
-        :mod:`sb3_mapf.envs.rewards`); ``None``: plain Eq. 19
-    :param guide: what the expert one-hot of the observation (``OBS_LAYOUT.expert``) and the reward's
-        expert-direction term refer to: ``"astar"`` the first move of the agent's own shortest path,
-        blind to the other agents (the paper); ``"yield"`` that move made safe against the agents
-        the agent sees (:meth:`~sb3_mapf.envs.world.World.yield_actions`, a decentralized rule under
-        which agents that all follow it never collide)
-    :param teacher: a centralized teacher for training (:mod:`sb3_mapf.planners.teacher`): ``"pibt"``
-        (one PIBT step from the agents' cells, cheap at every step), ``"lacam"`` (a complete LaCAM
-        plan, replanned when the world leaves it) or ``"pibt-local"`` (one PIBT step from each
-        robot's own cell at every step, no team re-centring). After every reset and step its action
-        for each agent, computed from the whole world state, is ``infos[agent]["teacher_action"]``
-        (an int). Nothing of it enters the observation. ``None`` (default): no teacher, no such info
-    :param obs_extras: optional 9x9 channels appended after the paper's 279 values, names from
-        :data:`~sb3_mapf.envs.layout.OBS_EXTRAS` (``"cost_to_go"``, ``"neighbour_motion"``, see
-        :mod:`sb3_mapf.envs.observation_extras`); ``env.obs_layout`` names their slices. ``()``
-        (default): the paper's observation
-    :param max_accel: robot dynamics (:mod:`sb3_mapf.envs.dynamics`): acceleration limit per axis,
-        cells/step^2 (``a [m/s^2] = max_accel * cell_size / dt^2``); ``None`` or ``inf``: none (the
-        kinematic world)
-    :param action_delay: actuation delay, steps: an integer >= 0, or ``(lo, hi)`` to draw each
-        agent's delay per episode from ``lo ... hi`` with the env's seeded random stream
-    :param obs_noise: std (cells) of Gaussian noise on the positions the observations and the guide
-        see; the true positions drive the physics, the reward's goal and collision terms, infos and
-        pictures (its expert-direction term refers to the guide shown)
-    :param shield: ``"yield"``: the env executes the given actions made safe by the yield rule
-        (:meth:`~sb3_mapf.envs.world.World.yield_actions` with them as the proposed moves: an agent
-        keeps its action when the rule, from what its 9x9 window shows, allows it, else takes the
-        allowed move of least potential), so no collision happens, still decentralized; the executed
-        action of each agent is ``infos[agent]["executed_action"]`` (an int) after every step, and
-        the reward is that of the executed action. ``None`` (default): the actions as given
+    The options come in typed groups (:mod:`sb3_mapf.envs.options`, each checks its own values), or as
+    the flat keyword arguments that map into them (:data:`~sb3_mapf.envs.options.FLAT_ARGUMENTS`:
+    ``n_agents``, ``map_name``, ``max_speed``, ... as documented on each group); not both for one group.
+    Every argument is keyword-only. The env knows nothing of planners: the centralized teacher of
+    training is a wrapper (``make_vec_env(..., teacher=...)``).
+
+    :param episodes: the map and its episodes (:class:`~sb3_mapf.envs.options.EpisodeOptions`:
+        ``map_name``, ``max_steps``, ``start_target_range``, ``scenario``, ``scenario_offset``); the
+        attribute ``max_steps`` is the current episode's limit (set by ``reset``, see :func:`auto_max_steps`)
+    :param team: :class:`~sb3_mapf.envs.options.TeamOptions` (``n_agents``)
+    :param physics: :class:`~sb3_mapf.envs.options.PhysicsOptions` (``max_speed``, ``agent_radius``,
+        ``goal_tolerance``, ``dt``, ``cell_size``, ``max_accel``, ``action_delay``, ``obs_noise``; its
+        ``model`` picks the World of :data:`~sb3_mapf.envs.physics.PHYSICS`)
+    :param observation: :class:`~sb3_mapf.envs.options.ObservationOptions` (``obs_extras``);
+        ``env.obs_layout`` names the slices
+    :param reward: :class:`~sb3_mapf.envs.options.RewardOptions` (``reward_weights``, ``success_discount``)
+    :param guidance: :class:`~sb3_mapf.envs.options.GuidanceOptions` (``guide``: what the expert one-hot
+        shows; ``shield="yield"``: the env executes the given actions made safe by the yield rule, the
+        executed action of each agent is ``infos[agent]["executed_action"]`` and the reward is that of
+        the executed action)
     :param render_mode: ``None``, ``"rgb_array"`` or ``"human"``
+    :param flat: the flat keyword arguments
     """
 
     metadata = {
@@ -150,118 +99,66 @@ class MAPFParallelEnv(ParallelEnv):
 
     def __init__(
         self,
-        n_agents: int = 3,
-        map_name: str | os.PathLike | GridMap = "env1",
-        max_steps: int | str | None = "auto",
-        reward_weights: RewardWeights | None = None,
-        dt: float = 0.01,
-        max_speed: float = 0.5,
-        agent_radius: float = 0.3,
-        goal_tolerance: float = 0.3,
-        cell_size: float = 0.1,
-        start_target_range: tuple[float, float] | None = None,
-        scenario: Scenarios | None = None,
-        scenario_offset: int = 0,
-        success_discount: float | None = 0.95,
-        guide: str = "astar",
-        teacher: str | None = None,
-        obs_extras: Sequence[str] = (),
-        max_accel: float | None = None,
-        action_delay: int | tuple[int, int] = 0,
-        obs_noise: float = 0.0,
-        shield: str | None = None,
+        *,
+        episodes: EpisodeOptions | None = None,
+        team: TeamOptions | None = None,
+        physics: PhysicsOptions | None = None,
+        observation: ObservationOptions | None = None,
+        reward: RewardOptions | None = None,
+        guidance: GuidanceOptions | None = None,
         render_mode: str | None = None,
+        **flat: Any,
     ) -> None:
-        if isinstance(n_agents, bool) or not isinstance(n_agents, (int, np.integer)):
-            raise TypeError(f"n_agents must be an integer >= 1, got {n_agents!r}")
-        if n_agents < 1:
-            raise ValueError(f"n_agents must be >= 1, got {n_agents}")
-        if max_steps is None:
-            max_steps = "auto"
-        if max_steps != "auto" and (
-            isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer)) or max_steps < 1
-        ):
-            raise ValueError(f"max_steps must be an integer >= 1, 'auto' or None, got {max_steps!r}")
-        for name, value, lo, hi, hi_ok in (
-            ("max_speed", max_speed, 0.0, 1.0, False),
-            ("agent_radius", agent_radius, 0.0, 0.5, False),
-            ("goal_tolerance", goal_tolerance, 0.0, 0.5, True),
-        ):
-            if not isinstance(value, (int, float, np.floating, np.integer)) or not (
-                lo < value < hi or (hi_ok and value == hi)
-            ):
-                raise ValueError(f"{name} must be in (0, {hi}{']' if hi_ok else ')'} cells, got {value!r}")
-        for name, value in (("dt", dt), ("cell_size", cell_size)):
-            if not isinstance(value, (int, float, np.floating, np.integer)) or not (0 < value < math.inf):
-                raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+        groups = {"episodes": episodes, "team": team, "physics": physics, "observation": observation}
+        options = EnvOptions.build({**groups, "reward": reward, "guidance": guidance}, flat)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}"
             )
-
-        if success_discount is not None and (
-            isinstance(success_discount, bool)
-            or not isinstance(success_discount, (int, float, np.integer, np.floating))
-            or not 0.0 <= success_discount < 1.0
-        ):
-            raise ValueError(f"success_discount must be None or a number in [0, 1), got {success_discount!r}")
-        self.success_discount = None if success_discount is None else float(success_discount)
-        if guide not in GUIDES:
-            raise ValueError(f"guide must be one of {list(GUIDES)}, got {guide!r}")
-        self.guide = guide
-        if shield is not None and shield not in SHIELDS:
-            raise ValueError(f"shield must be None or one of {list(SHIELDS)}, got {shield!r}")
-        self.shield = shield
-        self.teacher = teacher
-        self._teacher = None
-        if teacher is not None:
-            from sb3_mapf.planners.teacher import make_teacher  # the planners import the env's modules
-
-            self._teacher = make_teacher(teacher)
-        self.n_agents = int(n_agents)
+        #: the options, one group each (:class:`~sb3_mapf.envs.options.EnvOptions`)
+        self.options = options
+        ph = options.physics
+        self.success_discount = options.reward.success_discount
+        self.guide = options.guidance.guide
+        self.shield = options.guidance.shield
+        self.n_agents = options.team.n_agents
         #: the argument (``"auto"`` or an int); ``max_steps`` is the current episode's limit
-        self.max_steps_setting: int | str = max_steps if max_steps == "auto" else int(max_steps)
-        self.max_steps = AUTO_MIN_STEPS if max_steps == "auto" else int(max_steps)
-        self.reward_weights = reward_weights
-        self.dt = float(dt)
-        self.max_speed = float(max_speed)
-        self.agent_radius = float(agent_radius)
-        self.goal_tolerance = float(goal_tolerance)
-        self.cell_size = float(cell_size)
+        self.max_steps_setting: int | str = options.episodes.max_steps
+        self.max_steps = AUTO_MIN_STEPS if self.max_steps_setting == "auto" else self.max_steps_setting
+        self.reward_weights = options.reward.weights
+        self.dt, self.max_speed, self.cell_size = ph.dt, ph.max_speed, ph.cell_size
+        self.agent_radius, self.goal_tolerance = ph.agent_radius, ph.goal_tolerance
+        self.max_accel, self.action_delay, self.obs_noise = ph.max_accel, ph.action_delay, ph.obs_noise
         self.render_mode = render_mode
         self.possible_agents = [f"agent_{i}" for i in range(self.n_agents)]
         self.agents: list[str] = []
-        self.obs_extras = check_extras(obs_extras)
+        self.obs_extras = options.observation.extras
         self.obs_layout = obs_layout(self.obs_extras)
-        low, high = _observation_bounds(self.obs_extras)
+        low, high = observation_bounds(self.obs_extras)
         self._obs_space = spaces.Box(low, high, dtype=np.float32)
         self._act_space = spaces.Discrete(N_ACTIONS)
         self._obs_spaces = {a: self._obs_space for a in self.possible_agents}
         self._act_spaces = {a: self._act_space for a in self.possible_agents}
         self._agent_index = {a: i for i, a in enumerate(self.possible_agents)}
 
-        grid_map = get_map(map_name)
-        self._start_target_range = _check_range(start_target_range)
+        grid_map = get_map(options.episodes.map_name)
+        self._start_target_range = options.episodes.start_target_range
         check_capacity(grid_map, self.n_agents)
-        self.world = World(
+        self.world = world_class(ph.model)(
             grid_map,
             self.n_agents,
             self.max_speed,
             self.agent_radius,
             self.goal_tolerance,
-            max_accel=max_accel,
-            action_delay=action_delay,
-            obs_noise=obs_noise,
+            max_accel=self.max_accel,
+            action_delay=self.action_delay,
+            obs_noise=self.obs_noise,
         )
-        self.max_accel = self.world.max_accel
-        self.action_delay = self.world.action_delay
-        self.obs_noise = self.world.obs_noise
-        self._set_scenario(scenario, scenario_offset, grid_map)
+        self._set_scenario(options.episodes.scenario, options.episodes.scenario_offset, grid_map)
         if self._scenario is None:
             # fail now, not at reset: placement finds a team whenever one exists, so one seed tells
             place_random(grid_map, self.n_agents, self._start_target_range, np.random.default_rng(0))
         self._rng = np.random.default_rng()
-        self._episodes = 0
         self._pending: dict[str, Any] = {}
         self._viewer: HumanViewer | None = HumanViewer() if render_mode == "human" else None
         self._t = 0
@@ -292,6 +189,9 @@ class MAPFParallelEnv(ParallelEnv):
             raise TypeError(f"reward_weights must be a RewardWeights, got {type(value).__name__}")
         self._reward_weights = value
         self._weights = np.array(value.as_tuple(), dtype=np.float64)
+        options = self.__dict__.get("options")
+        if options is not None and options.reward.weights is not value:  # the groups say what is in force
+            self.options = replace(options, reward=replace(options.reward, weights=value))
 
     @property
     def grid_map(self) -> GridMap:
@@ -324,7 +224,7 @@ class MAPFParallelEnv(ParallelEnv):
         """
         grid_map = get_map(map_name) if map_name is not None else self.world.grid_map
         rng_range = (
-            _check_range(start_target_range) if start_target_range is not None else self._start_target_range
+            check_range(start_target_range) if start_target_range is not None else self._start_target_range
         )
         check_capacity(grid_map, self.n_agents)
         if self._scenario is not None and map_name is not None:
@@ -385,10 +285,7 @@ class MAPFParallelEnv(ParallelEnv):
         n = self.n_agents
         self.agents = list(self.possible_agents)
         self._t = 0
-        self._coll_agents = np.zeros(n, dtype=np.int64)
-        self._coll_walls = np.zeros(n, dtype=np.int64)
-        self._path_length = np.zeros(n)
-        self._time_to_target = np.full(n, np.inf)
+        self._counters = EpisodeCounters.zeros(n)
         self._shortest = world.path_to_go().tolist()
         if self.max_steps_setting == "auto":
             self.max_steps = auto_max_steps(self._shortest, self.max_speed)
@@ -396,26 +293,13 @@ class MAPFParallelEnv(ParallelEnv):
         self._history = [world.pos.copy()]
         obs, _ = self._observe()
         zero_terms = dict.fromkeys(REWARD_TERMS, 0.0)
-        infos = self._infos([dict(zero_terms) for _ in range(n)])
-        if self._teacher is not None:
-            # the teacher's tie-breaking follows the episode seed, so seeded runs repeat
-            self._teacher.reset(self, self._episodes if seed is None else int(seed))
-            self._episodes += 1
-            self._label(infos)
+        zero_rows = [dict(zero_terms) for _ in range(n)]
+        infos = self._counters.infos(self.possible_agents, world.on_target, self._shortest, zero_rows)
         return {a: obs[i] for i, a in enumerate(self.agents)}, infos
-
-    def _label(self, infos: dict[str, dict]) -> None:
-        """Write the teacher's action for every agent at the current world state into ``infos``."""
-        labels = self._teacher.act(self.world).tolist()
-        for i, a in enumerate(self.possible_agents):
-            infos[a]["teacher_action"] = labels[i]
 
     def _guide_actions(self) -> np.ndarray:
         """The guide's action per agent at the current state (what the observation shows)."""
-        expert = self.world.expert_actions()
-        if self.guide == "yield":
-            return self.world.yield_actions(expert)
-        return expert
+        return guide_actions(self.world, self.guide)
 
     def _observe(self) -> tuple[np.ndarray, np.ndarray]:
         """Observations from the seen positions, clearances (the reward's) from the true ones."""
@@ -438,79 +322,14 @@ class MAPFParallelEnv(ParallelEnv):
         """The optional channels (``obs_extras``) after the paper's values, from the same positions."""
         return extend_observations(self.world, obs, self.obs_layout) if self.obs_extras else obs
 
-    def _infos(self, terms: list[dict]) -> dict[str, dict]:
-        on = self.world.on_target.tolist()
-        ttt = self._time_to_target.tolist()
-        ca = self._coll_agents.tolist()
-        cw = self._coll_walls.tolist()
-        pl = self._path_length.tolist()
-        sp = self._shortest
-        return {
-            a: {
-                "on_target": on[i],
-                "time_to_target": ttt[i],
-                "collisions": ca[i] + cw[i],
-                "collisions_agents": ca[i],
-                "collisions_walls": cw[i],
-                "path_length": pl[i],
-                "shortest_path_length": sp[i],
-                "reward_terms": terms[i],
-            }
-            for i, a in enumerate(self.possible_agents)
-        }
-
     # ------------------------------------------------------------------ step
-    def _parse_actions(self, actions: Mapping[str, Any]) -> np.ndarray:
-        if not isinstance(actions, Mapping):
-            raise ValueError(
-                f"actions must be a dict {{agent: int in [0, {N_ACTIONS - 1}]}}, got {type(actions).__name__}"
-            )
-        agents = self.agents
-        try:
-            values = [actions[a] for a in agents]
-            # bool is an int subclass that numpy would silently turn into 0/1
-            acts = np.array(values) if bool not in map(type, values) else np.empty(0)
-        except KeyError:
-            missing = [a for a in agents if a not in actions]
-            raise ValueError(f"missing actions for agents {missing}; every live agent needs one") from None
-        except (ValueError, OverflowError):  # ragged input, or an integer beyond int64
-            acts = np.empty(0)
-        if len(actions) != len(agents):
-            unknown = sorted(str(a) for a in actions if a not in self._agent_index)
-            raise ValueError(f"actions for unknown agents {unknown}; agents are {agents}")
-        if acts.dtype.kind not in "iu" or acts.shape != (len(agents),):
-            acts = np.array([self._check_one(a, actions[a]) for a in agents], dtype=np.int64)
-        elif acts.dtype != np.int64:
-            acts = acts.astype(np.int64)
-        i = kernels.first_bad_action(acts, N_ACTIONS)
-        if i >= 0:
-            raise ValueError(
-                # the value as given: a uint64 beyond int64 shows wrapped in acts
-                f"action for {agents[i]} must be an integer in [0, {N_ACTIONS - 1}], "
-                f"got {actions[agents[i]]!r}"
-            )
-        return acts
-
-    @staticmethod
-    def _check_one(agent: str, value: Any) -> int:
-        v = value
-        if isinstance(v, np.ndarray) and v.size == 1:
-            v = v.reshape(()).item() if v.dtype.kind in "iu" else v
-        if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) or not 0 <= v < N_ACTIONS:
-            # the range check here, not after the int64 cast: 2**70 would overflow the cast
-            raise ValueError(
-                f"action for {agent} must be an integer in [0, {N_ACTIONS - 1}], "
-                f"got {value!r} ({type(value).__name__})"
-            )
-        return int(v)
-
     def step(self, actions: Mapping[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
         if not self.agents:
             raise RuntimeError("mapf_v0: the episode is over (or reset() was never called); call reset()")
-        acts = self._parse_actions(actions)
+        acts = parse_actions(actions, self.agents, self._agent_index)
         world = self.world
         if self.shield is not None:  # from the state before the move, as the agents saw it
-            acts = world.yield_actions(acts)
+            acts = shield_actions(world, self.shield, acts)
         on_before = world.on_target
         expert_before = self._expert
         world.step(acts)
@@ -519,28 +338,9 @@ class MAPFParallelEnv(ParallelEnv):
         obs, min_gap = self._observe()
         self._history.append(world.pos)
         n = self.n_agents
-        terms = np.empty((n, len(EQ19_TERMS)))
-        total = np.empty(n)
-        n_on = kernels.account(
-            world.pos,
-            world.vel,
-            world.target_cells,
-            world.wall_hit,
-            world.agent_hit,
-            world.on_target,
-            self._t * self.dt,
-            self._coll_agents,
-            self._coll_walls,
-            self._path_length,
-            self._time_to_target,
-            min_gap,
-            acts,
-            expert_before,
-            on_before,
-            self._weights,
-            self.cell_size,
-            terms,
-            total,
+        facts = StepFacts(self._t * self.dt, min_gap, acts, expert_before, on_before)
+        terms, total, n_on = account(
+            world, self._counters, facts, weights=self._weights, cell_size=self.cell_size
         )
         terminated = n_on == n
         if terminated and self.success_discount is not None:
@@ -562,12 +362,10 @@ class MAPFParallelEnv(ParallelEnv):
         rew_d = dict(zip(agents, reward, strict=True))
         term_d = dict.fromkeys(agents, terminated)
         trunc_d = dict.fromkeys(agents, truncated)
-        infos = self._infos(term_rows)
+        infos = self._counters.infos(self.possible_agents, world.on_target, self._shortest, term_rows)
         if self.shield is not None:
             for a, executed in zip(self.possible_agents, acts.tolist(), strict=True):
                 infos[a]["executed_action"] = executed
-        if self._teacher is not None:
-            self._label(infos)
         if terminated or truncated:
             self.agents = []
         if self.render_mode == "human":

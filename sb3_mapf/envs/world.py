@@ -3,7 +3,7 @@
 Units: positions in grid cells (x right, y up, cell ``(col, row)`` spans
 ``[col, col + 1) x [row, row + 1)``), speeds in cells per step.
 
-One step, for all agents at once (compiled loops in :mod:`~sb3_mapf.envs._kernels`; an agent meets
+One step, for all agents at once (compiled loops in :mod:`~sb3_mapf.envs.physics.kernels`; an agent meets
 only the agents in the cells around its own, through per-cell buckets, so a step costs
 O(N x neighbours), not O(N^2)):
 
@@ -37,17 +37,14 @@ import math
 
 import numpy as np
 
-from sb3_mapf.envs import _dynamics_kernels, _kernels
-from sb3_mapf.envs.actions import ACTION_DIRECTIONS, ACTION_OFFSETS
+from sb3_mapf.envs import field_kernels
+from sb3_mapf.envs.actions import ACTION_DIRECTIONS
 from sb3_mapf.envs.dynamics import check_action_delay, check_max_accel, check_obs_noise
 from sb3_mapf.envs.expert import FIELD_CACHE, allowed_moves, cell_index, field_nbytes, move_mask
 from sb3_mapf.envs.layout import RAY_CAP, WINDOW_RADIUS
 from sb3_mapf.envs.maps import GridMap
 from sb3_mapf.envs.memory_budget import check_map_fits
-
-#: Back-off weight and range (cells) of the ``yield`` guide (measured in docs/LEARNING.md).
-YIELD_BACKOFF = 0.8
-YIELD_BACKOFF_RANGE = 2.5
+from sb3_mapf.envs.physics import drive_kernels, kernels
 
 
 class MapTables:
@@ -75,7 +72,7 @@ class MapTables:
         # Free run (cells, capped) from each cell along each of the 8 move directions,
         # diagonal steps following the no-corner-cutting rule.
         self.ray_runs = np.empty((h, w, 8), dtype=np.uint8)
-        _kernels.ray_runs(self.move_mask, int(np.ceil(RAY_CAP)) + 1, self.ray_runs)
+        field_kernels.ray_runs(self.move_mask, int(np.ceil(RAY_CAP)) + 1, self.ray_runs)
         self.diag = float(np.hypot(w, h))
         self.size = np.array([w, h], dtype=np.float64)
 
@@ -202,7 +199,7 @@ class World:
         self._make_buckets()
 
     def _make_buckets(self) -> None:
-        # Scratch space of the cell buckets (see _kernels.fill_buckets), sized for this map and team.
+        # Scratch space of the cell buckets (see physics.kernels.fill_buckets), sized for this map and team.
         n = self.n_agents
         self.buckets = (
             np.full(self.grid_map.height * self.grid_map.width, -1, dtype=np.int64),
@@ -276,7 +273,7 @@ class World:
         delta = np.ascontiguousarray(delta, dtype=np.float64)
         out = np.empty_like(pos)
         hit = np.empty(len(pos), dtype=bool)
-        _kernels.resolve_walls(pos, delta, self.tables.padded, self.tables.pad, self.radius, out, hit)
+        kernels.resolve_walls(pos, delta, self.tables.padded, self.tables.pad, self.radius, out, hit)
         return out, hit
 
     def executed_actions(self, actions: np.ndarray) -> np.ndarray:
@@ -333,7 +330,7 @@ class World:
             disp = np.empty((n, 2))
             drive_vel = np.empty((n, 2))
             commands = self.moves[executed]
-            _dynamics_kernels.drive_step(self.drive_vel, commands, self.max_accel, disp, drive_vel)
+            drive_kernels.drive_step(self.drive_vel, commands, self.max_accel, disp, drive_vel)
             self._physics(self._arange, disp)  # agent i makes "move" i: its own displacement
             # A wall stops the axis it shortened, an undone overlap the whole drive.
             drive_vel[np.abs(self.vel - disp) > 1e-12] = 0.0
@@ -351,7 +348,7 @@ class World:
         agent_hit = np.empty(n, dtype=bool)
         on_target = np.empty(n, dtype=bool)
         tables = self.tables
-        _kernels.physics_step(
+        kernels.physics_step(
             self.pos,
             actions,
             moves,
@@ -380,146 +377,10 @@ class World:
         """``(N, 2)`` ``(col, row)`` cell of each agent's centre."""
         return np.floor(self.pos).astype(np.intp)
 
-    def expert_actions(self, at: np.ndarray | None = None) -> np.ndarray:
-        """The expert's action for each agent where its choice will act (:meth:`acting_positions`:
-        where it is seen, :attr:`seen_pos`, unless its actions are delayed), or at ``at`` ``(N, 2)``
-        (on target judged there too).
-
-        The grid expert's move from the agent's cell (``TargetField.action``) when the agent's
-        square can make it. Otherwise (the square pokes into a neighbouring row or column
-        beside a wall, or the agent is in its target cell but not yet on target) the action
-        whose wall-resolved result minimises the continuous potential
-        ``min_n |p - centre(n)| + distance(n)`` over the cell and its allowed neighbours
-        (ties: lowest action index), among the moves no wall shortens; a wall-sliding move
-        only when no free move makes progress. ``0`` once on target.
-        """
-        out = np.empty(self.n_agents, dtype=np.int64)
-        tables = self.tables
-        on_target = self.on_target
-        if at is None and self.action_delay[1] > 0:
-            at = self.acting_positions()
-        if at is None:
-            at = self.seen_pos
-        else:
-            at = np.ascontiguousarray(at, dtype=np.float64)
-            d = self.target_pos - at
-            on_target = (d * d).sum(axis=1) <= self.goal_tolerance**2
-        _kernels.expert_actions(
-            at,
-            self.target_cells,
-            on_target,
-            self.field_moves,
-            tables.cell_index,
-            tables.move_mask,
-            ACTION_OFFSETS,
-            self.moves,
-            tables.padded,
-            tables.pad,
-            self.radius,
-            out,
-        )
-        return out
-
-    def yield_actions(
-        self, expert: np.ndarray, backoff: float = YIELD_BACKOFF, backoff_range: float = YIELD_BACKOFF_RANGE
-    ) -> np.ndarray:
-        """The expert's moves made safe against the other agents each agent sees (the ``yield`` guide).
-
-        A decentralized rule: agent ``i`` uses only its own expert move and distance field and the
-        positions and last displacements of the agents inside its 9x9 window, all of which its
-        observation holds. Pairs are ranked by position (the one further right, then further up,
-        has priority), which both agents of a pair see alike. Agent ``i`` may end its step at
-        ``p'`` only if no wall shortens the move and, for every visible agent ``j`` at ``p_j``,
-        ``|p' - p_j| >= 2 r + m`` with ``m = max_speed`` when ``j`` has priority and moved last step
-        (it may come closer by that much) or when ``j`` does not and ``i`` itself stood still
-        (a restarting agent gives way), else ``m = 0``. Staying is always allowed. If every agent
-        follows the rule no two discs ever overlap (the pair cases are checked in the tests), so
-        there is no collision of any kind. An agent takes its expert move when that is allowed;
-        otherwise the allowed move (or stay) of least potential ``min_n |p' - centre(n)| + distance(n)``
-        where an off-target agent subtracts ``backoff`` x the distance from ``p'`` to the nearest
-        agent of priority within ``backoff_range`` cells, so that in a head-on meeting the lower
-        one backs out of the way instead of both waiting for ever.
-
-        **With robot dynamics** (:attr:`dynamic`: an acceleration limit or a delay) a choice acts
-        late and a ``stop`` does not stop at once, so the rule compares futures instead of end
-        positions: the *future* of an action (:meth:`futures`) is the agent's positions at the ends
-        of the next :attr:`horizon` steps when it executes its queued actions, then the action, then
-        ``stop`` until it stands still; its *fallback* is the future of ``stop``. Of each pair, one
-        agent, the *carrier*, may choose an action only if its future keeps ``2 r`` from all 9
-        futures of the other at every step end; the other only if its future keeps ``2 r`` from the
-        carrier's fallback. The carrier is the lower agent while the higher one is under way (its
-        drive moves or its queue holds a move), else the higher one. No wall may shorten a
-        future. Invariant: no two fallbacks ever come within ``2 r`` (true at rest at the start),
-        and every allowed choice keeps it, so under the rule no two discs overlap and no wall is hit,
-        whatever the delays and the limit: the margin is the stopping distance
-        ``v^2 / (2 max_accel)`` and the delay's ``d * v`` of both agents, computed, not bounded. The
-        rule then reads, besides positions, the neighbours' drive velocities and queued commands
-        (what robots that broadcast their commands share). The expert move it starts from is the
-        one at the position where the choice will act (:meth:`acting_positions`), and the potential
-        is taken there too.
-
-        :param expert: ``(N,)`` the expert actions at the current positions (:meth:`expert_actions`)
-        :param backoff: weight of the back-off term (0 turns it off)
-        :param backoff_range: cells within which an agent of priority counts for the back-off term
-        :return: ``(N,)`` int64 actions
-        """
-        out = np.empty(self.n_agents, dtype=np.int64)
-        tables = self.tables
-        expert = np.ascontiguousarray(expert, dtype=np.int64)
-        if self.dynamic:
-            fut, wall = self.futures()
-            busy = (self.drive_vel != 0.0).any(axis=1) | (
-                (self.queue != 0) & (np.arange(self.queue.shape[1]) < self.delays[:, None])
-            ).any(axis=1)
-            # two futures can meet only within 2 r + both agents' travel (at most sqrt 2 s per step)
-            reach = 2.0 * self.radius + 2.0 * math.sqrt(2.0) * self.max_speed * self.horizon
-            _dynamics_kernels.yield_actions_dynamic(
-                self.seen_pos,
-                busy,
-                self.on_target,
-                expert,
-                fut,
-                wall,
-                self.delays,
-                self.field_moves,
-                tables.cell_index,
-                tables.move_mask,
-                ACTION_OFFSETS,
-                self.radius,
-                reach,
-                float(backoff),
-                float(backoff_range),
-                *self.buckets,
-                self.grid_map.width,
-                self.pairwise,
-                out,
-            )
-            return out
-        _kernels.yield_actions(
-            self.seen_pos,
-            self.vel,
-            self.on_target,
-            expert,
-            self.field_moves,
-            tables.cell_index,
-            tables.move_mask,
-            ACTION_OFFSETS,
-            self.moves,
-            tables.padded,
-            tables.pad,
-            self.radius,
-            self.max_speed,
-            float(backoff),
-            float(backoff_range),
-            *self.buckets,
-            self.pairwise,
-            out,
-        )
-        return out
-
     def futures(self) -> tuple[np.ndarray, np.ndarray]:
-        """Each agent's future for each action (see :meth:`yield_actions`), from where it is seen, its
-        drive velocity and its queue: ``(N, 9, horizon, 2)`` step-end positions and an ``(N, 9)`` mask
+        """Each agent's future for each action (see the yield guide,
+        :func:`~sb3_mapf.envs.guides.yield_guide.yield_actions`), from where it is seen, its drive
+        velocity and its queue: ``(N, 9, horizon, 2)`` step-end positions and an ``(N, 9)`` mask
         of futures a wall shortens. Computed once per state."""
         if self._futures is None:
             n = self.n_agents
@@ -527,7 +388,7 @@ class World:
             wall = np.empty((n, len(self.moves)), dtype=bool)
             accel = math.inf if self.max_accel is None else self.max_accel
             tables = self.tables
-            _dynamics_kernels.futures(
+            drive_kernels.futures(
                 np.ascontiguousarray(self.seen_pos),
                 np.ascontiguousarray(self.drive_vel, dtype=np.float64),
                 self.queue,
@@ -559,11 +420,11 @@ class World:
         """``(N,)`` int64: the first move of each agent's shortest path from the cell its centre is in
         (the grid expert, blind to the others; 0 on the target cell)."""
         out = np.empty(self.n_agents, dtype=np.int64)
-        _kernels.stored_moves_at(self.field_moves, self.tables.cell_index, self.cells, out)
+        field_kernels.stored_moves_at(self.field_moves, self.tables.cell_index, self.cells, out)
         return out
 
     def path_to_go(self) -> np.ndarray:
         """Expert path length (cells) from each agent's cell to its target."""
         out = np.empty(self.n_agents)
-        _kernels.field_distances_at(self.field_moves, self.tables.cell_index, self.cells, out)
+        field_kernels.field_distances_at(self.field_moves, self.tables.cell_index, self.cells, out)
         return out

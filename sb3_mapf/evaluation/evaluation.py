@@ -58,11 +58,12 @@ def as_policy(obj: Any, deterministic: bool = True) -> Policy:
 
 
 def make_eval_env(map_name: str, n_agents: int, **env_kwargs: Any) -> Any:
-    """A raw ``mapf_v0`` ParallelEnv for evaluation, always without a centralized teacher (``teacher``
-    is dropped): what is evaluated acts from its observations alone."""
+    """A raw ``mapf_v0`` ParallelEnv for evaluation, always without a centralized teacher (a ``teacher``
+    of the training env's arguments is dropped, no wrapper): what is evaluated acts from its
+    observations alone."""
     from sb3_mapf.envs import mapf_v0
 
-    env_kwargs = {**env_kwargs, "teacher": None}
+    env_kwargs = {k: v for k, v in env_kwargs.items() if k != "teacher"}
     return mapf_v0.parallel_env(n_agents=n_agents, map_name=map_name, **env_kwargs)
 
 

@@ -4,7 +4,7 @@ One home for what the MADDPG family (:class:`~sb3_mapf.maddpg.matd3.MATD3`) and 
 pretraining of the shared SB3 learners (:mod:`sb3_mapf.training.pretrain`) both read, so that
 ``bc_source`` means the same everywhere: ``"guide"`` is the observation's guide one-hot
 (``env.obs_layout.expert``), ``"teacher"`` the centralized planner's ``info["teacher_action"]`` that
-``mapf_v0(teacher=...)`` writes (the infos of a step label the observation that step returns, the
+``make_vec_env(..., teacher=...)`` writes (the infos of a step label the observation that step returns, the
 reset's infos the first one).
 """
 

@@ -129,7 +129,7 @@ class MATD3(OffPolicyAlgorithm):
     :param bc_coef: weight of the same cross-entropy added to every actor loss, scaled by ``mean |Q|`` of
         the batch as in TD3+BC (Fujimoto & Gu 2021) so that it does not depend on the reward scale
     :param bc_source: what the three options above imitate: ``"guide"`` the observation's
-        ``expert_action_slice``; ``"teacher"`` the env's centralized teacher (``mapf_v0(teacher=...)``):
+        ``expert_action_slice``; ``"teacher"`` the centralized teacher (``make_vec_env(teacher=...)``):
         the warm-up takes ``info["teacher_action"]`` of the current state, behaviour cloning uses the
         buffer's teacher labels of the next observations (states the rollouts visited, DAgger-style;
         the buffer is built with ``teacher=True``)
@@ -428,7 +428,7 @@ class MATD3(OffPolicyAlgorithm):
         if labels is None or not (labels >= 0).any():
             raise ValueError(
                 "bc_source='teacher' and teacher_rollout_prob need an env with a centralized teacher "
-                f"(mapf_v0 teacher= one of {', '.join(map(repr, TEACHERS))}; config env.teacher); this "
+                f"(make_vec_env teacher= one of {', '.join(map(repr, TEACHERS))}; config env.teacher); this "
                 "env gives no info['teacher_action']"
             )
         return labels

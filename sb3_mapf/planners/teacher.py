@@ -1,8 +1,10 @@
 """The centralized teacher of training: a planner's action for every agent at any world state.
 
 A teacher sees the whole map and team (knowledge no robot has) and labels the states a learner's own
-rollouts visit (DAgger-style). ``mapf_v0(teacher=...)`` asks it after every reset and step and writes
-its action to ``infos[agent]["teacher_action"]``; nothing of it reaches the observation.
+rollouts visit (DAgger-style). :class:`TeacherWrapper` (a PettingZoo wrapper around ``mapf_v0``, what
+``make_vec_env(..., teacher=...)`` and ``make_env(..., teacher=...)`` apply) asks it after every reset
+and step and writes its action to ``infos[agent]["teacher_action"]``; nothing of it reaches the
+observation, and the env itself knows nothing of planners.
 
 * ``"pibt"``: :class:`OneStepPIBT`, one PIBT step (Okumura et al. 2022, ``pymapf``'s ``pibt_step``)
   from the agents' current cells, with PIBT's priorities carried from step to step as in iterative
@@ -27,6 +29,7 @@ import time
 from typing import Any, Protocol
 
 import numpy as np
+from pettingzoo.utils.wrappers import BaseParallelWrapper
 from pymapf.algorithms import pibt_step
 from pymapf.algorithms.search import distance_table
 
@@ -40,14 +43,16 @@ from sb3_mapf.planners.tracking import (
     steps_per_cell,
 )
 
-__all__ = ["TEACHERS", "LocalPIBT", "OneStepPIBT", "Teacher", "make_teacher"]
+__all__ = ["TEACHERS", "LocalPIBT", "OneStepPIBT", "Teacher", "TeacherWrapper", "make_teacher"]
 
-#: Values of ``mapf_v0``'s ``teacher`` argument (besides ``None``); the one list of them.
+#: Values of the ``teacher`` argument of ``make_vec_env`` / ``make_env`` / :class:`TeacherWrapper`
+#: (besides ``None``); the one list of them.
 TEACHERS = ("pibt", "lacam", "pibt-local")
 
 
 class Teacher(Protocol):
-    """What ``mapf_v0`` asks of a teacher: ``reset`` after every env reset, then ``act`` at every state."""
+    """What :class:`TeacherWrapper` asks of a teacher: ``reset`` after every env reset, then ``act`` at
+    every state."""
 
     #: Labels given while re-centring the team (some robot off a cell centre, the others told to wait).
     recentre_steps: int
@@ -146,7 +151,7 @@ class LocalPIBT:
     higher PIBT priority moves first), so a team that follows them never collides.
 
     Each call plans a fresh step and advances the priorities and the tie-breaking stream, so it is
-    asked once per state (as ``mapf_v0`` does after every reset and step).
+    asked once per state (as :class:`TeacherWrapper` does after every reset and step).
 
     :param seed: PIBT's tie-breaking seed (combined with the episode seed at ``reset``)
     """
@@ -251,3 +256,43 @@ def make_teacher(name: str, seed: int = 0) -> Teacher:
     if name == "pibt-local":
         return LocalPIBT(seed=seed)
     raise ValueError(f"unknown teacher {name!r}; allowed: None, {', '.join(map(repr, TEACHERS))}")
+
+
+class TeacherWrapper(BaseParallelWrapper):
+    """``mapf_v0`` with a centralized teacher: after every reset and step, the teacher's action for each
+    agent, computed from the whole world state, is ``infos[agent]["teacher_action"]`` (an int).
+
+    Observations, rewards and the other infos are the env's own. The teacher's tie-breaking follows the
+    episode seed (the reset seed, else the count of earlier episodes), so seeded runs repeat.
+
+    :param env: a ``mapf_v0`` ParallelEnv (or a wrapper of one)
+    :param teacher: one of :data:`TEACHERS`: ``"pibt"`` (one PIBT step from the agents' cells, cheap at
+        every step), ``"lacam"`` (a complete LaCAM plan, replanned when the world leaves it) or
+        ``"pibt-local"`` (one PIBT step from each robot's own cell at every step, no team re-centring)
+    """
+
+    def __init__(self, env: Any, teacher: str) -> None:
+        self._teacher = make_teacher(teacher)
+        super().__init__(env)
+        #: the teacher's name
+        self.teacher = teacher
+        self._episodes = 0
+
+    def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
+        obs, infos = self.env.reset(seed=seed, options=options)
+        self._teacher.reset(self, self._episodes if seed is None else int(seed))
+        self._episodes += 1
+        self._label(infos)
+        return obs, infos
+
+    def step(self, actions: dict) -> tuple[dict, dict, dict, dict, dict]:
+        obs, rewards, terminations, truncations, infos = self.env.step(actions)
+        self._label(infos)
+        return obs, rewards, terminations, truncations, infos
+
+    def _label(self, infos: dict[str, dict]) -> None:
+        """Write the teacher's action for every agent at the current world state into ``infos``."""
+        raw = self.env.unwrapped
+        labels = self._teacher.act(raw.world).tolist()
+        for i, a in enumerate(raw.possible_agents):
+            infos[a]["teacher_action"] = labels[i]

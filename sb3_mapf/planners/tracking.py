@@ -63,8 +63,8 @@ import math
 import numpy as np
 from numba import njit
 
-from sb3_mapf.envs import _kernels
 from sb3_mapf.envs.actions import ACTION_DIRECTIONS, N_ACTIONS
+from sb3_mapf.envs.physics import kernels as physics_kernels
 
 __all__ = [
     "CENTRE_TOL",
@@ -317,7 +317,7 @@ def _safe_actions(pos, actions, order, moves, padded, pad, r, out):
     new = np.empty((n, 2))
     for i in range(n):
         a = actions[i]
-        x1, y1, hit = _kernels.resolve_walls_one(
+        x1, y1, hit = physics_kernels.resolve_walls_one(
             pos[i, 0], pos[i, 1], moves[a, 0], moves[a, 1], padded, pad, r
         )
         if hit:

@@ -59,7 +59,7 @@ DQFD_MARGIN = 0.8
 
 _NOT_DISCRETE = "behaviour-cloning pretraining needs a Discrete action space, got {}"
 _NO_TEACHER = (
-    "bc_source='teacher' needs an env with a centralized teacher (mapf_v0 teacher= one of "
+    "bc_source='teacher' needs an env with a centralized teacher (make_vec_env teacher= one of "
     f"{', '.join(map(repr, TEACHERS))}; config env.teacher); this env gives no info['teacher_action']"
 )
 

@@ -30,6 +30,7 @@ def make_engine_env(engine: str, map_name: str, n_agents: int, dynamics: MujocoD
 
     :raises ValueError: for an unknown engine, naming the allowed ones
     """
+    env_kwargs.pop("teacher", None)  # a wrapper of training envs, never of what is validated
     if engine == "train":
         from sb3_mapf.envs import mapf_v0
 

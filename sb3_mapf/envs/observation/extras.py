@@ -23,7 +23,8 @@ import math
 import numpy as np
 from numba import njit
 
-from sb3_mapf.envs._kernels import field_distance
+from sb3_mapf.envs.constants import KERNEL_STAMP, drop_stale_cache
+from sb3_mapf.envs.field_kernels import field_distance
 from sb3_mapf.envs.layout import (
     COST_TO_GO_SCALE,
     NEIGHBOUR_RANGE,
@@ -99,3 +100,12 @@ def extend_observations(world: World, obs: np.ndarray, layout: ObsLayout) -> np.
     if layout.neighbour_motion is not None:
         neighbour_motion(world.pos, world.vel, out, layout.neighbour_motion.start)
     return out
+
+
+@njit(cache=True)
+def compiled_stamp():
+    """The :data:`~sb3_mapf.envs.constants.KERNEL_STAMP` this module's kernels were compiled with."""
+    return KERNEL_STAMP
+
+
+drop_stale_cache(globals(), compiled_stamp)

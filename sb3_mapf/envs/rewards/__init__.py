@@ -15,7 +15,8 @@
 - ``r_stop = -k5`` when the agent chose action 0 (stop) while **not** on its target
   (stopping on the target is what it should do, so it is not punished there).
 
-The env computes the terms in ``_kernels.account``; ``infos[agent]["reward_terms"]`` holds
+The env computes the terms with :func:`account` (its loop: :mod:`~sb3_mapf.envs.rewards.kernels`);
+``infos[agent]["reward_terms"]`` holds
 the five *weighted* terms (``goal = s1 * exp(...)``, ``collision = s2 * c_i``, ...) and
 ``terminal`` (below), which sum to the agent's reward.
 
@@ -33,8 +34,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import astuple, dataclass, fields
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+from sb3_mapf.envs.rewards import kernels
+
+if TYPE_CHECKING:  # the weights are read by the config, which needs no world
+    from sb3_mapf.envs.world import World
 
 #: The five terms of Eq. 19, in the order the kernel computes them.
 EQ19_TERMS: tuple[str, ...] = ("goal", "collision", "collision_force", "dir", "stop")
@@ -86,3 +93,111 @@ class RewardWeights:
 
     def as_tuple(self) -> tuple[float, ...]:
         return astuple(self)
+
+
+@dataclass
+class EpisodeCounters:
+    """The per-agent counters of an episode that :func:`account` updates in place (the infos' values).
+
+    :param coll_agents: agent collisions so far (int64)
+    :param coll_walls: wall collisions so far (int64)
+    :param path_length: cells travelled
+    :param time_to_target: simulated seconds of first arrival (``inf`` before)
+    """
+
+    coll_agents: np.ndarray
+    coll_walls: np.ndarray
+    path_length: np.ndarray
+    time_to_target: np.ndarray
+
+    @classmethod
+    def zeros(cls, n_agents: int) -> EpisodeCounters:
+        """The counters of a fresh episode of ``n_agents`` agents."""
+        return cls(
+            np.zeros(n_agents, dtype=np.int64),
+            np.zeros(n_agents, dtype=np.int64),
+            np.zeros(n_agents),
+            np.full(n_agents, np.inf),
+        )
+
+    def infos(
+        self, agents: list[str], on_target: np.ndarray, shortest: list[float], terms: list[dict]
+    ) -> dict[str, dict]:
+        """The env's per-agent infos: the counters, the on-target flags, the shortest path lengths
+        (cells, at reset) and each agent's reward terms."""
+        on = on_target.tolist()
+        ttt = self.time_to_target.tolist()
+        ca = self.coll_agents.tolist()
+        cw = self.coll_walls.tolist()
+        pl = self.path_length.tolist()
+        return {
+            a: {
+                "on_target": on[i],
+                "time_to_target": ttt[i],
+                "collisions": ca[i] + cw[i],
+                "collisions_agents": ca[i],
+                "collisions_walls": cw[i],
+                "path_length": pl[i],
+                "shortest_path_length": shortest[i],
+                "reward_terms": terms[i],
+            }
+            for i, a in enumerate(agents)
+        }
+
+
+@dataclass(frozen=True)
+class StepFacts:
+    """What the reward of a step reads besides the world after it.
+
+    :param time_now: simulated seconds at the end of the step
+    :param min_gap: ``(N,)`` each disc's clearance to the nearest disc or wall (cells)
+    :param actions: ``(N,)`` int64 actions executed
+    :param expert_before: ``(N,)`` the guide's actions shown before the step
+    :param on_before: ``(N,)`` on-target flags before the step
+    """
+
+    time_now: float
+    min_gap: np.ndarray
+    actions: np.ndarray
+    expert_before: np.ndarray
+    on_before: np.ndarray
+
+
+def account(
+    world: World, counters: EpisodeCounters, facts: StepFacts, *, weights: np.ndarray, cell_size: float
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """Update ``counters`` with the step the world just made, then compute its Eq. 19 terms.
+
+    :param world: the world after the step
+    :param counters: the episode's counters (updated in place)
+    :param facts: the step's clearances, actions and the state before it
+    :param weights: ``(k1, k2, k3, k4, k5, s1, s2)`` float64 (:meth:`RewardWeights.as_tuple`)
+    :param cell_size: metres per cell
+    :return: ``terms`` ``(N, 5)`` (weighted :data:`EQ19_TERMS`), ``total`` ``(N,)`` and the number of
+        agents on target
+    """
+    n = world.n_agents
+    terms = np.empty((n, len(EQ19_TERMS)))
+    total = np.empty(n)
+    n_on = kernels.account(
+        world.pos,
+        world.vel,
+        world.target_cells,
+        world.wall_hit,
+        world.agent_hit,
+        world.on_target,
+        facts.time_now,
+        counters.coll_agents,
+        counters.coll_walls,
+        counters.path_length,
+        counters.time_to_target,
+        facts.min_gap,
+        facts.actions,
+        facts.expert_before,
+        facts.on_before,
+        weights,
+        cell_size,
+        terms,
+        total,
+    )
+    return terms, total, int(n_on)

@@ -36,9 +36,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from sb3_mapf.envs import _kernels
 from sb3_mapf.envs.actions import ACTION_DIRECTIONS
 from sb3_mapf.envs.layout import OBS_LAYOUT, OBS_SIZE, PERSONAL_SIZE, ObsLayout
+from sb3_mapf.envs.observation import kernels
 from sb3_mapf.envs.world import World
 
 __all__ = ["OBS_LAYOUT", "OBS_SIZE", "PERSONAL_SIZE", "ObsLayout", "build_observations"]
@@ -60,7 +60,7 @@ def build_observations(world: World, expert: np.ndarray) -> tuple[np.ndarray, np
     tables = world.tables
     obs = np.empty((n, OBS_SIZE), dtype=np.float32)
     min_gap = np.empty(n)
-    _kernels.observe(
+    kernels.observe(
         world.pos,
         world.vel,
         world.last_action,

@@ -1,0 +1,49 @@
+"""The guides: what the observation's expert one-hot shows, and the shields that make actions safe.
+
+* ``"astar"`` (:mod:`~sb3_mapf.envs.guides.astar`): the first move of the agent's own shortest path,
+  blind to the other agents (the paper).
+* ``"yield"`` (:mod:`~sb3_mapf.envs.guides.yield_guide`): that move made safe against the agents the
+  agent sees, a decentralized rule under which agents that all follow it never collide.
+
+A shield executes proposed actions made safe: ``"yield"`` is the yield rule with the agents' own
+actions as the proposed moves. A new guide or shield is one module here and one entry below.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sb3_mapf.envs.guides import astar, yield_guide
+from sb3_mapf.envs.world import World
+
+__all__ = ["GUIDES", "SHIELDS", "guide_actions", "shield_actions"]
+
+#: Values of ``mapf_v0``'s ``guide`` argument (what the observation's expert one-hot shows).
+GUIDES = ("astar", "yield")
+#: Safety shields understood by ``mapf_v0(shield=...)``.
+SHIELDS = ("yield",)
+
+
+def guide_actions(world: World, guide: str) -> np.ndarray:
+    """The guide's action per agent at the world's current state (what the observation shows).
+
+    :param world: the world
+    :param guide: one of :data:`GUIDES`
+    """
+    # module attributes, looked up per call: a test can put a reference implementation in their place
+    expert = astar.expert_actions(world)
+    if guide == "yield":
+        return yield_guide.yield_actions(world, expert)
+    return expert
+
+
+def shield_actions(world: World, shield: str, actions: np.ndarray) -> np.ndarray:
+    """The ``actions`` ``(N,)`` the shield lets the agents execute, from the state before the move.
+
+    :param world: the world
+    :param shield: one of :data:`SHIELDS`
+    :param actions: the proposed int64 actions
+    """
+    if shield == "yield":
+        return yield_guide.yield_actions(world, actions)
+    raise ValueError(f"shield must be None or one of {list(SHIELDS)}, got {shield!r}")
