@@ -171,8 +171,8 @@ class GuidanceMixin:
             # the names of the teachers live with the planners, which this package does not import
             raise ValueError(
                 "bc_source='teacher' and teacher_rollout_prob need an env with a centralized teacher "
-                "(mapf_v0 teacher= a name of sb3_mapf.planners.teacher.TEACHERS; config env.teacher); this "
-                "env gives no info['teacher_action']"
+                "(make_vec_env teacher= a name of sb3_mapf.planners.teacher.TEACHERS; config env.teacher); "
+                "this env gives no info['teacher_action']"
             )
         return labels
 

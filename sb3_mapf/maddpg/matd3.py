@@ -85,7 +85,7 @@ class MATD3(GuidanceMixin, OffPolicyAlgorithm):
     :param bc_coef: weight of the same cross-entropy added to every actor loss, scaled by ``mean |Q|`` of
         the batch as in TD3+BC (Fujimoto & Gu 2021) so that it does not depend on the reward scale
     :param bc_source: what the three options above imitate: ``"guide"`` the observation's
-        ``expert_action_slice``; ``"teacher"`` the env's centralized teacher (``mapf_v0(teacher=...)``):
+        ``expert_action_slice``; ``"teacher"`` the centralized teacher (``make_vec_env(teacher=...)``):
         the warm-up takes ``info["teacher_action"]`` of the current state, behaviour cloning uses the
         buffer's teacher labels of the next observations (states the rollouts visited, DAgger-style;
         the buffer is built with ``teacher=True``)
