@@ -1,7 +1,7 @@
 # The field's benchmark on a bigger map with bigger teams: random-64-64-10 (3 687 free cells) with
 # K = 128, 256 and 512 agents, the centralized planners beside the yield guide.
 #
-#   sb3-mapf benchmark --config configs/movingai-large.yaml --results docs/MOVINGAI_LARGE.md
+#   sb3-mapf benchmark --config configs/movingai-large.yaml --results docs/results/MOVINGAI_LARGE.md
 #
 # pymapf's planners are pure Python: at K >= 256 its per-agent distance tables dominate the planning
 # time (docs/PLANNERS.md), so this runs few episodes.

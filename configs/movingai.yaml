@@ -1,7 +1,7 @@
 # The field's benchmark: MovingAI maps and scenarios (Stern et al. 2019), teams of K = 8 ... 128, the
-# success rate of every method against K per map (docs/MOVINGAI.md has the run and how to read it).
+# success rate of every method against K per map (docs/results/MOVINGAI.md has the run and how to read it).
 #
-#   sb3-mapf benchmark --config configs/movingai.yaml --results docs/MOVINGAI.md
+#   sb3-mapf benchmark --config configs/movingai.yaml --results docs/results/MOVINGAI.md
 #
 # Methods: the blind A* expert and the yield guide (local rules), ORCA (the robotics baseline: each
 # robot on its shortest path with reciprocal collision avoidance), and the centralized planners PIBT

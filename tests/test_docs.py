@@ -12,7 +12,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
-PAGES = sorted((ROOT / "docs").glob("*.md"))
+PAGES = sorted((ROOT / "docs").rglob("*.md"))  # guides, results/, journal/
 LINK = re.compile(r"\]\(([^)\s]+)\)")
 
 
@@ -28,7 +28,7 @@ def test_readme_is_short_and_every_section_links_to_its_page():
         assert re.search(r"\]\((docs/|tune/)", section), f"section {section.splitlines()[0]!r} links no page"
 
 
-@pytest.mark.parametrize("page", [README, *PAGES], ids=lambda p: p.name)
+@pytest.mark.parametrize("page", [README, *PAGES], ids=lambda p: str(p.relative_to(ROOT)))
 def test_relative_links_resolve(page: Path):
     for target in LINK.findall(page.read_text()):
         if re.match(r"[a-z]+:", target) or target.startswith("#"):
@@ -37,13 +37,13 @@ def test_relative_links_resolve(page: Path):
         assert path.exists(), f"{page.name}: link to {target} does not exist"
 
 
-@pytest.mark.parametrize("page", [README, *PAGES], ids=lambda p: p.name)
+@pytest.mark.parametrize("page", [README, *PAGES], ids=lambda p: str(p.relative_to(ROOT)))
 def test_no_page_speaks_of_issue_numbers(page: Path):
     found = re.findall(r"(?i)\bissues?[ -]?#?\d+", page.read_text())
     assert not found, f"{page.name}: tracker labels {found}"
 
 
-@pytest.mark.parametrize("page", [README, *PAGES], ids=lambda p: p.name)
+@pytest.mark.parametrize("page", [README, *PAGES], ids=lambda p: str(p.relative_to(ROOT)))
 def test_python_examples_parse_and_import_what_they_name(page: Path):
     for block in _python_blocks(page.read_text()):
         tree = ast.parse(block)  # a syntax error in an example fails here

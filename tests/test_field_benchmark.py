@@ -62,8 +62,8 @@ def test_field_benchmark_writes_the_page_and_the_plot(tmp_path, capsys):
     from sb3_mapf.benchmark.hand_written import MARKER
     from sb3_mapf.cli import main
 
-    results = tmp_path / "docs" / "MOVINGAI.md"
-    results.parent.mkdir()
+    results = tmp_path / "docs" / "results" / "MOVINGAI.md"
+    results.parent.mkdir(parents=True)
     notes = f"{MARKER}\n## Notes\n\nWritten by hand.\n"
     results.write_text("# an old run\n\n| stale | table |\n\n" + notes)
     code = main(

@@ -1,4 +1,4 @@
-"""docs/PAPER.md's tables: the paper's Tables 3-4 beside ours, read from finished run directories."""
+"""docs/results/PAPER.md's tables: the paper's Tables 3-4 beside ours, read from finished run directories."""
 
 from __future__ import annotations
 
@@ -94,3 +94,22 @@ def test_main_writes_the_page_and_figure(tmp_path):
     assert "| s0 | 3,000 | 50 | 9 | 2 |" in page and "| env1 | ours | 0.200 |" in page
     assert (tmp_path / "f.png").stat().st_size > 1000
     assert paper_figure([read_run(tmp_path / "s0")], tmp_path / "g.png").is_file()
+
+
+def test_the_page_names_its_command_links_its_figure_and_keeps_the_notes(tmp_path, capsys):
+    from sb3_mapf.benchmark.hand_written import MARKER
+
+    _write_run(tmp_path / "s0", 0.2, 0.1)
+    page = tmp_path / "docs" / "results" / "PAPER.md"
+    page.parent.mkdir(parents=True)
+    notes = f"{MARKER}\n## The claim\n\nWritten by hand.\n"
+    page.write_text("# an old run\n\n| stale | table |\n\n" + notes)
+    figure = tmp_path / "docs" / "results" / "curves.png"
+    main([str(tmp_path / "s0"), "--out", str(page), "--figure", str(figure)])
+    text = page.read_text()
+    assert text.startswith("# The paper's claim, at the paper's budget\n")
+    command = f"python -m sb3_mapf.benchmark.paper_page {tmp_path / 's0'} --out {page} --figure {figure}"
+    assert f"- Command: `{command}`" in text
+    assert "](curves.png)" in text and figure.is_file()  # linked relative to the page
+    assert text.endswith("\n\n" + notes) and "stale" not in text
+    assert f"page: {page}" in capsys.readouterr().out

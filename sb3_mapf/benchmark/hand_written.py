@@ -1,10 +1,12 @@
-"""Hand-written text on a generated results page, kept when ``sb3-mapf benchmark --results`` rewrites it.
+"""Hand-written text on a generated results page, kept when the page's command rewrites it.
 
-A page such as ``docs/MOVINGAI.md`` is the benchmark's generated tables followed by notes written by
-hand (what the run shows and does not). Everything from the line :data:`MARKER` to the end of the
-old page is hand-written: a rerun writes the new generated part and appends that text unchanged, so
-the notes are not lost (their figures may then need updating by hand: they quote the old run).
-A page without the marker is replaced whole, as before.
+A results page under ``docs/results/`` (``MOVINGAI.md``, ``RESULTS.md``, ``PAPER.md``, ...) is the
+generated tables of one command (``sb3-mapf benchmark --results PAGE``,
+``python -m sb3_mapf.benchmark.paper_page ... --out PAGE``) followed by notes written by hand (what
+the run shows and does not). Everything from the line :data:`MARKER` to the end of the old page is
+hand-written: a rerun writes the new generated part and appends that text unchanged, so the notes
+are not lost (their figures may then need updating by hand: they quote the old run). A page without
+the marker is replaced whole.
 """
 
 from __future__ import annotations
@@ -12,7 +14,7 @@ from __future__ import annotations
 __all__ = ["MARKER", "keep_hand_written"]
 
 #: The line that starts a page's hand-written part.
-MARKER = "<!-- hand-written below: `sb3-mapf benchmark --results` keeps everything from this line on -->"
+MARKER = "<!-- hand-written below: regenerating this page keeps everything from this line on -->"
 
 
 def keep_hand_written(generated: str, old: str | None) -> str:

@@ -25,7 +25,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--out-dir", type=Path, default=Path("runs/benchmark"), help="runs and tables go here"
     )
     parser.add_argument(
-        "--results", type=Path, default=None, help="also write the results page here (docs/RESULTS.md)"
+        "--results",
+        type=Path,
+        default=None,
+        help="also write the results page here (docs/results/RESULTS.md; its hand-written part is kept)",
     )
     parser.add_argument("--maps", nargs="+", default=None, help="evaluation maps (default: eval.maps)")
     parser.add_argument(

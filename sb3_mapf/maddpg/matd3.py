@@ -115,8 +115,8 @@ class MATD3(OffPolicyAlgorithm):
         (Box actions without ``action_noise``, and the 9 outputs in ``gaussian_argmax``)
     :param action_scheme: relaxation of Discrete actions, a key of
         :data:`~sb3_mapf.maddpg.action_schemes.ACTION_SCHEMES`: ``"gumbel_softmax"`` (default, chosen by
-        ``benchmarks/discrete_relaxation.py``, see docs/TRAIN_BENCHMARK.md) or ``"gaussian_argmax"`` (the
-        paper's); ignored for Box actions
+        ``benchmarks/discrete_relaxation.py``, see docs/results/DISCRETE_RELAXATION.md) or
+        ``"gaussian_argmax"`` (the paper's); ignored for Box actions
     :param gumbel_temperature: temperature of the Gumbel-softmax samples
     :param expert_action_slice: ``(start, stop)`` of a guide action inside each agent's observation (a
         one-hot or score vector over the Discrete actions); its argmax is the guide's action. Needed by
