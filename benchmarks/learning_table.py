@@ -1,4 +1,4 @@
-"""Aggregate ``eval.json`` files of several runs (seeds) into mean ± std tables, for docs/LEARNING.md.
+"""Aggregate ``eval.json`` files of several runs (seeds) into mean ± std tables, for docs/journal/.
 
 Usage::
 

@@ -1,4 +1,4 @@
-# The recipe in small (configs/recipe.yaml, docs/LEARNING.md): 3 robots trained through the five
+# The recipe in small (configs/recipe.yaml, docs/journal/2026-12-13-yield-guide-recipe.md): 3 robots trained through the five
 # maps env1 -> env5 with the yield guide, then evaluated with 3 and 4 robots on the maps with walls
 # and drawn with 4 robots on env4 (a corridor and a 1-wide door). About 2 minutes on 2 CPU cores.
 #   * env.guide: yield -- the observation's expert one-hot (OBS_LAYOUT.expert) is the A* move made safe

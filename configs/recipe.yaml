@@ -1,4 +1,4 @@
-# The recipe that meets the learning targets on 2 CPU cores in a few minutes (docs/LEARNING.md has
+# The recipe that meets the learning targets on 2 CPU cores in a few minutes (docs/journal/2026-12-13-yield-guide-recipe.md has
 # the measurements): 3 robots trained through env1 -> env5, evaluated with 3, 4 and 6 on env1-env5
 # + unknown.
 #

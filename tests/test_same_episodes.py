@@ -51,7 +51,8 @@ def test_different_episodes_refused():
 
 
 def test_the_script_prints_the_counts(tmp_path):
-    # the command line as docs/LEARNING.md runs it, on two hand-made evaluations of the same episodes
+    # the command line as docs/journal/2026-12-16-rl-after-imitation.md runs it, on two hand-made
+    # evaluations of the same episodes
     import os
     import subprocess
     import sys

@@ -45,7 +45,8 @@ from sb3_mapf.envs.layout import RAY_CAP, WINDOW_RADIUS
 from sb3_mapf.envs.maps import GridMap
 from sb3_mapf.envs.memory_budget import check_map_fits
 
-#: Back-off weight and range (cells) of the ``yield`` guide (measured in docs/LEARNING.md).
+#: Back-off weight and range (cells) of the ``yield`` guide (measured in
+#: docs/journal/2026-12-13-yield-guide-recipe.md).
 YIELD_BACKOFF = 0.8
 YIELD_BACKOFF_RANGE = 2.5
 

@@ -15,9 +15,9 @@ its action to ``infos[agent]["teacher_action"]``; nothing of it reaches the obse
 
 ``"pibt"`` and ``"lacam"`` track their plan synchronously with the env's actions: while some robot is
 off a cell centre they re-centre it and tell every centred robot to wait (under DAgger almost all
-their labels are such waits, see ``docs/LEARNING.md``). ``"pibt-local"`` never re-centres the team,
-so a robot's label depends on its own position and the planner's view, not on other robots'
-alignment. Figures: ``benchmarks/teacher_cost.py``.
+their labels are such waits, see ``docs/journal/2026-12-16-imitating-the-teacher.md``).
+``"pibt-local"`` never re-centres the team, so a robot's label depends on its own position and the
+planner's view, not on other robots' alignment. Figures: ``benchmarks/teacher_cost.py``.
 """
 
 from __future__ import annotations
