@@ -6,6 +6,7 @@ import ast
 import importlib
 import importlib.util
 import re
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -20,21 +21,33 @@ def _python_blocks(text: str) -> list[str]:
     return re.findall(r"```python\n(.*?)```", text, re.S)
 
 
-def test_readme_is_short_and_every_section_links_to_its_page():
-    assert README.stat().st_size <= 10_500, "README.md over ~10 KB: move reference material into docs/"
+def test_every_readme_section_links_to_its_page():  # its size and commands: tests/test_doc_kinds.py
     sections = re.split(r"(?m)^## ", README.read_text())[1:]
     assert sections
     for section in sections:
         assert re.search(r"\]\((docs/|tune/)", section), f"section {section.splitlines()[0]!r} links no page"
 
 
+def _anchors(text: str) -> Iterator[str]:
+    """The anchors GitHub gives a page's headings: lower case, punctuation dropped, spaces to hyphens."""
+    text = re.sub(r"(?ms)^```.*?^```", "", text)  # a "# comment" in a code block is no heading
+    seen: dict[str, int] = {}
+    for heading in re.findall(r"(?m)^#{1,6} (.+)$", text):
+        slug = re.sub(r"[^\w\- ]", "", heading.strip().lower()).replace(" ", "-")
+        seen[slug] = seen.get(slug, -1) + 1
+        yield slug if seen[slug] == 0 else f"{slug}-{seen[slug]}"
+
+
 @pytest.mark.parametrize("page", [README, *PAGES], ids=lambda p: str(p.relative_to(ROOT)))
 def test_relative_links_resolve(page: Path):
     for target in LINK.findall(page.read_text()):
-        if re.match(r"[a-z]+:", target) or target.startswith("#"):
+        if re.match(r"[a-z]+:", target):
             continue
-        path = (page.parent / target.split("#", 1)[0]).resolve()
+        file, _, anchor = target.partition("#")
+        path = (page.parent / file).resolve() if file else page
         assert path.exists(), f"{page.name}: link to {target} does not exist"
+        if anchor and path.suffix == ".md":
+            assert anchor in set(_anchors(path.read_text())), f"{page.name}: {target} names no heading"
 
 
 @pytest.mark.parametrize("page", [README, *PAGES], ids=lambda p: str(p.relative_to(ROOT)))
