@@ -123,3 +123,17 @@ def test_every_env_argument_is_in_the_environment_guide():
     table = (ROOT / "docs" / "ENVIRONMENT.md").read_text().split("\n## Arguments", 1)[1].split("\n## ", 1)[0]
     missing = [name for name in names if f"| `{name}` |" not in table]
     assert not missing, f"docs/ENVIRONMENT.md's argument table lacks {missing}"
+
+
+def test_the_code_names_only_doc_pages_that_exist():
+    sources = [*(ROOT / "sb3_mapf").rglob("*.py"), *(ROOT / "benchmarks").glob("*.py")]
+    sources += [*(ROOT / "configs").rglob("*.yaml"), *(ROOT / "tune").rglob("*")]
+    named = {
+        (source.relative_to(ROOT), path)
+        for source in sources
+        if source.is_file()
+        for path in re.findall(r"\bdocs/[\w./-]*\w", source.read_text(errors="replace"))
+    }
+    assert len(named) > 5  # the code does cite its pages
+    missing = sorted(f"{source}: {path}" for source, path in named if not (ROOT / path).exists())
+    assert not missing, f"pages that moved or never were: {missing}"
