@@ -1,4 +1,4 @@
-# The recipe that meets the learning targets on 2 CPU cores in a few minutes (docs/LEARNING.md has
+# The recipe that meets the learning targets on 2 CPU cores in a few minutes (docs/journal/2026-12-13-yield-guide-recipe.md has
 # the measurements): 3 robots trained through env1 -> env5, evaluated with 3, 4 and 6 on env1-env5
 # + unknown.
 #
@@ -65,7 +65,7 @@ benchmark:
   methods: [astar, yield, random, ppo, dqn, ddpg, td3, maddpg_argmax, maddpg_gumbel, matd3]
   seeds: [0, 1]
   # per learned method, over its defaults in sb3_mapf.methods.METHODS; the independent critics and MATD3
-  # ran with the paper's scheme in docs/RESULTS.md
+  # ran with the paper's scheme in docs/results/RESULTS.md
   method_kwargs:
     ppo: {learning_rate: 0.0003}
     dqn: {learning_rate: 0.0005, target_update_interval: 2000}

@@ -17,7 +17,8 @@ from sb3_mapf.envs.world import World
 
 __all__ = ["YIELD_BACKOFF", "YIELD_BACKOFF_RANGE", "yield_actions"]
 
-#: Back-off weight and range (cells) of the ``yield`` guide (measured in docs/LEARNING.md).
+#: Back-off weight and range (cells) of the ``yield`` guide (measured in
+#: docs/journal/2026-12-13-yield-guide-recipe.md).
 YIELD_BACKOFF = 0.8
 YIELD_BACKOFF_RANGE = 2.5
 
