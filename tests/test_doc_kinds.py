@@ -111,7 +111,9 @@ def test_readme_names_every_cli_subcommand():
 
 
 def test_every_env_argument_is_in_the_environment_guide():
+    """The env's own keyword arguments (its option groups) and every flat argument that maps into them."""
     from sb3_mapf.envs import mapf_v0
+    from sb3_mapf.envs.options import FLAT_ARGUMENTS
 
     signature = inspect.signature(type(mapf_v0.parallel_env()).__init__)
     names = [
@@ -119,10 +121,11 @@ def test_every_env_argument_is_in_the_environment_guide():
         for p in signature.parameters.values()
         if p.name != "self" and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)
     ]
-    assert "n_agents" in names
+    names += list(FLAT_ARGUMENTS)
+    assert {"n_agents", "episodes", "physics", "render_mode"} <= set(names)
     table = (ROOT / "docs" / "ENVIRONMENT.md").read_text().split("\n## Arguments", 1)[1].split("\n## ", 1)[0]
     missing = [name for name in names if f"| `{name}` |" not in table]
-    assert not missing, f"docs/ENVIRONMENT.md's argument table lacks {missing}"
+    assert not missing, f"docs/ENVIRONMENT.md's argument tables lack {missing}"
 
 
 def test_the_code_names_only_doc_pages_that_exist():

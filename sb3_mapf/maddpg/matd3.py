@@ -72,8 +72,8 @@ class MATD3(GuidanceMixin, OffPolicyAlgorithm):
         (Box actions without ``action_noise``, and the 9 outputs in ``gaussian_argmax``)
     :param action_scheme: relaxation of Discrete actions, a key of
         :data:`~sb3_mapf.maddpg.action_schemes.ACTION_SCHEMES`: ``"gumbel_softmax"`` (default, chosen by
-        ``benchmarks/discrete_relaxation.py``, see docs/results/DISCRETE_RELAXATION.md) or ``"gaussian_argmax"`` (the
-        paper's); ignored for Box actions
+        ``benchmarks/discrete_relaxation.py``, see docs/results/DISCRETE_RELAXATION.md) or
+        ``"gaussian_argmax"`` (the paper's); ignored for Box actions
     :param expert_action_slice: ``(start, stop)`` of a guide action inside each agent's observation (a
         one-hot or score vector over the Discrete actions); its argmax is the guide's action. Needed by
         the three options below; Discrete only. ``None``: the env's ``obs_layout.expert`` slice when one
