@@ -110,10 +110,13 @@ def test_instances_need_their_class_in_the_table_and_references_theirs():
 
 def test_the_tables_are_exactly_these_classes():
     """What a crafted file can make us build: widening a table is a decision this test makes visible."""
-    assert sorted(STATE_CLASSES) == [
+    options = ["EnvOptions", "EpisodeOptions", "GuidanceOptions", "ObservationOptions", "PhysicsOptions",
+               "RewardOptions", "TeamOptions"]  # fmt: skip
+    assert sorted(STATE_CLASSES) == sorted([
         "sb3_mapf.envs.layout:ObsLayout", "sb3_mapf.envs.maps:GridMap", "sb3_mapf.envs.rewards:RewardWeights",
-        "sb3_mapf.envs.world:World",
-    ]  # fmt: skip
+        "sb3_mapf.envs.rewards:EpisodeCounters", "sb3_mapf.envs.world:World",
+        *(f"sb3_mapf.envs.options:{name}" for name in options),
+    ])  # fmt: skip
     assert sorted(BUFFER_STATE_CLASSES) == ["sb3_mapf.maddpg.buffers:ObsSegment"]
     own = sorted(n for n in MODEL_CLASSES if n.startswith("sb3_mapf"))
     assert own == [
@@ -181,3 +184,24 @@ def test_a_zip_bomb_member_is_refused_before_it_is_decompressed():
     buf = _npz_with("a9.npy", (2**24,), b"\0" * 8 * 2**24)  # 128 MiB of zeros, ~130 kB deflated
     with pytest.raises(PlainDataError, match="refused as a zip bomb"):
         read_npz(buf)
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [{}, {"guide": "yield", "shield": "yield"}, {"obs_extras": ("cost_to_go", "neighbour_motion")},
+     {"max_accel": 1.0, "action_delay": (0, 2), "obs_noise": 0.1},
+     {"map_name": "random-32-32-10", "scenario": "random-32-32-10-random-1.scen"}],
+)  # fmt: skip
+def test_a_running_env_is_plain_data_with_the_env_table(kwargs):
+    """What a checkpoint stores of an env copy mid-episode: its table must cover every class in it,
+    or resumed runs silently lose their exact env state."""
+    from sb3_mapf.envs import mapf_v0
+
+    env = mapf_v0.parallel_env(n_agents=4, **kwargs)
+    env.reset(seed=0)
+    for _ in range(3):
+        env.step({a: env.action_space(a).sample() for a in env.agents})
+    state = dict(vars(env.unwrapped))
+    back = round_trip(state, classes=STATE_CLASSES)
+    assert sorted(back) == sorted(state)
+    np.testing.assert_array_equal(back["world"].pos, state["world"].pos)

@@ -21,8 +21,17 @@ from sb3_mapf.envs.maps import (
     warehouse_map,
 )
 from sb3_mapf.envs.observation import OBS_LAYOUT, OBS_SIZE, ObsLayout
+from sb3_mapf.envs.options import (
+    EnvOptions,
+    EpisodeOptions,
+    GuidanceOptions,
+    ObservationOptions,
+    PhysicsOptions,
+    RewardOptions,
+    TeamOptions,
+)
 from sb3_mapf.envs.rendering import Trajectory, save_trajectory_png
-from sb3_mapf.envs.rewards import REWARD_TERMS, RewardWeights
+from sb3_mapf.envs.rewards import REWARD_TERMS, EpisodeCounters, RewardWeights
 from sb3_mapf.envs.scenario import (
     SHIPPED_SCENARIOS,
     Scenario,
@@ -41,7 +50,15 @@ STATE_CLASSES: dict[str, type] = {
     "sb3_mapf.envs.world:World": World,
     "sb3_mapf.envs.maps:GridMap": GridMap,
     "sb3_mapf.envs.rewards:RewardWeights": RewardWeights,
+    "sb3_mapf.envs.rewards:EpisodeCounters": EpisodeCounters,
     "sb3_mapf.envs.layout:ObsLayout": ObsLayout,
+    "sb3_mapf.envs.options:EnvOptions": EnvOptions,
+    "sb3_mapf.envs.options:EpisodeOptions": EpisodeOptions,
+    "sb3_mapf.envs.options:TeamOptions": TeamOptions,
+    "sb3_mapf.envs.options:PhysicsOptions": PhysicsOptions,
+    "sb3_mapf.envs.options:ObservationOptions": ObservationOptions,
+    "sb3_mapf.envs.options:RewardOptions": RewardOptions,
+    "sb3_mapf.envs.options:GuidanceOptions": GuidanceOptions,
 }
 
 __all__ = [
