@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import errno
 import io
+import json
 import os
 import shutil
 import struct
@@ -197,3 +198,38 @@ def test_training_on_a_full_disk_ends_in_one_line(tmp_path):
         assert f"no space left in {disk / 'run'}" in errors[0]
     finally:
         subprocess.run(["umount", str(disk)], check=False)
+
+
+# --------------------------------------------------------------------------- class names import nothing
+
+_IMPORTS_CHECK = """
+import json, sys, zipfile, io
+from sb3_mapf import MADDPG
+raw = open(sys.argv[1], 'rb').read()
+before = set(sys.modules)
+try:
+    MADDPG.load(io.BytesIO(raw), device='cpu')
+    print('loaded')
+except ValueError as exc:
+    print('error', str(exc).count(chr(10)))
+print(sorted(m for m in set(sys.modules) - before if m.startswith(('sb3_mapf.__main__', 'sb3_mapf.cli', 'sb3_mapf.commands', 'torch._dynamo'))))
+"""
+
+
+@pytest.mark.parametrize("name", ["sb3_mapf.__main__:X", "torch:_dynamo.eval_frame.OptimizedModule"])
+def test_a_class_name_in_a_model_file_imports_nothing(tmp_path, name):
+    """Naming ``sb3_mapf.__main__`` used to import it (running the CLI's main with the host's argv)."""
+    with zipfile.ZipFile(io.BytesIO(_shipped_model())) as src:
+        members = {n: src.read(n) for n in src.namelist()}
+    plain = json.loads(members["sb3_mapf.json"])
+    plain["entries"]["policy_class"] = {"$": "class", "v": name}
+    members["sb3_mapf.json"] = json.dumps(plain).encode()
+    path = tmp_path / "crafted.zip"
+    with zipfile.ZipFile(path, "w") as dst:
+        for member, data in members.items():
+            dst.writestr(member, data)
+    out = subprocess.run([sys.executable, "-c", _IMPORTS_CHECK, str(path)], capture_output=True, text=True,
+                         timeout=300, cwd=tmp_path)  # fmt: skip
+    lines = out.stdout.strip().splitlines()
+    assert lines[0] == "error 0", out.stdout + out.stderr
+    assert lines[1] == "[]", f"loading imported {lines[1]}"
