@@ -31,7 +31,8 @@ from sb3_mapf.envs import mapf_v0  # noqa: E402
 from sb3_mapf.envs.maps import MOVINGAI_DIR, load_map  # noqa: E402
 from sb3_mapf.envs.scenario import load_scenario  # noqa: E402
 from sb3_mapf.evaluation.evaluation import run_episode  # noqa: E402
-from sb3_mapf.planners import make_planner_policy, plan_conflicts, solve  # noqa: E402
+from sb3_mapf.methods import make_planner_policy  # noqa: E402
+from sb3_mapf.planners import plan_conflicts, solve  # noqa: E402
 
 MOVINGAI = MOVINGAI_DIR  # the benchmark files shipped in the package
 

@@ -20,6 +20,7 @@ except PackageNotFoundError:  # running from a source tree that is not installed
 _LAZY = {
     "MADDPG": "sb3_mapf.maddpg",
     "MATD3": "sb3_mapf.maddpg",
+    "load": "sb3_mapf.models.loading",
     "predict_actions": "sb3_mapf.maddpg",
     "make_vec_env": "sb3_mapf.vec_env",
     "RewardWeights": "sb3_mapf.envs",

@@ -13,7 +13,7 @@ In the spirit of SB3's ``policy_aliases``, :data:`METHODS` maps a name to a smal
 * ``kind="model"``: a model trained already, evaluated as it is: a shipped one, ``"pretrained:NAME"``
   (:mod:`sb3_mapf.models`, the registry of shipped files), or a model file (``.zip``) or run directory.
   These are not entries of :data:`METHODS` (the files are the registry); :func:`get_method` makes the
-  entry of such a name (:func:`model_method`), loaded as ``sb3-mapf evaluate`` loads it.
+  entry of such a name (:func:`model_method`), loaded by :func:`sb3_mapf.load` as everywhere.
 
 Classes and factories are named by ``"module:attribute"`` strings and imported only when used, so
 ``import sb3_mapf.config`` does not pay for torch, and a method may live in a package that is
@@ -31,7 +31,6 @@ import importlib
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from functools import partial
-from pathlib import Path
 from types import MappingProxyType
 from typing import Any
 
@@ -49,7 +48,9 @@ __all__ = [
     "get_method",
     "is_model_name",
     "method_names",
+    "make_planner_policy",
     "model_method",
+    "planner_methods",
     "policy_names",
     "resolve",
 ]
@@ -278,33 +279,29 @@ def is_model_name(name: object) -> bool:
 def model_method(name: str) -> Method:
     """The entry of a trained model, evaluated as it is (``kind="model"``, no training).
 
-    Its factory loads the model as ``sb3-mapf evaluate`` does
-    (:func:`sb3_mapf.commands._common.load_policy`: the shipped file after its SHA-256 check, or the
-    file, or a run directory's ``model.zip``, with the algorithm the file or its run names). The model
-    does not depend on the seed (``deterministic``): the benchmark evaluates it once.
+    Its factory loads the model with :func:`sb3_mapf.load` (the shipped file after its SHA-256 check,
+    or the file, or a run directory's ``model.zip``; the algorithm is the one the file records). The
+    model does not depend on the seed (``deterministic``): the benchmark evaluates it once.
 
     :param name: ``"pretrained:NAME"``, a model ``.zip`` or a run directory
     :raises ValueError: an unknown shipped model (listing the names there are), a missing file
     """
-    from sb3_mapf import models
+    from sb3_mapf.models.loading import find_model
 
-    if models.is_pretrained(name):
-        models.get(name[len(models.PREFIX) :])  # UnknownModelError (a ValueError) lists the names
-    else:
-        path = Path(name)
-        if not (path.is_file() or (path / "model.zip").is_file()):
-            raise ValueError(
-                f"model file {name!r} not found; give a model .zip, a run directory with a model.zip, or a "
-                f"shipped model: {', '.join(models.PREFIX + n for n in models.names())}"
-            )
-    return Method(MODEL_LABEL.format(name), "model", factory=partial(_load_model, name), deterministic=True)
+    try:
+        find_model(name)  # UnknownModelError (a ValueError) lists the names; checked now, loaded later
+    except FileNotFoundError as exc:
+        raise ValueError(str(exc)) from None
+    return Method(
+        MODEL_LABEL.format(name), "model", factory=partial(_trained_model, name), deterministic=True
+    )
 
 
-def _load_model(name: str, seed: int = 0) -> Any:
-    # the CLI's loader is the one place that turns a model name into a model (sb3-mapf evaluate)
-    from sb3_mapf.commands._common import load_policy
+def _trained_model(name: str, seed: int = 0) -> Any:
+    # the factory's (seed) -> policy shape around the one loader; evaluation acts on the CPU, as the CLI's
+    from sb3_mapf.models.loading import load
 
-    return load_policy(name, seed=seed)[0]
+    return load(name, device="cpu")
 
 
 def method_names(kinds: Iterable[str] = KINDS) -> tuple[str, ...]:
@@ -349,3 +346,24 @@ def algorithm_class(name: str) -> type:
         return learned[name].algorithm_class()
     allowed = dict.fromkeys([*(m.algorithm_name for m in learned.values()), *learned])
     raise ValueError(f"unknown algorithm {name!r}; allowed: {', '.join(allowed)}")
+
+
+def planner_methods() -> tuple[str, ...]:
+    """The names of the planner methods (``kind="planner"``: ``pibt``, ``lacam``, ``orca``)."""
+    return method_names(kinds=("planner",))
+
+
+def make_planner_policy(name: str, seed: int = 0, **kwargs: Any) -> Any:
+    """The policy of a planner method of the registry, with extra arguments.
+
+    :param name: a planner method (``"pibt"``, ``"lacam"``, ``"orca"``)
+    :param seed: tie-breaking seed of the grid solvers, the jitter seed of ORCA
+    :param kwargs: further arguments of :class:`~sb3_mapf.planners.policy.PlannerPolicy` (``time_limit``,
+        ``replan_every``, ``window``) or :class:`~sb3_mapf.planners.orca.ORCAPolicy` (``time_horizon``,
+        ``margin``, ...)
+    :raises ValueError: for a name that is not a planner method, naming the allowed ones
+    """
+    allowed = planner_methods()
+    if name not in allowed:
+        raise ValueError(f"unknown planner method {name!r}; allowed: {', '.join(allowed)}")
+    return resolve(METHODS[name].factory)(seed, **kwargs)

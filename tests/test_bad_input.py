@@ -13,10 +13,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from toy_envs import ToyParallelEnv
 
-from sb3_mapf import MADDPG, make_vec_env
+from sb3_mapf import MADDPG, load, make_vec_env
 from sb3_mapf.config import ConfigError, ExperimentConfig, load_config
 from sb3_mapf.envs import MapFormatError, load_map, parse_map
-from sb3_mapf.training.model_io import ModelFileError, check_model_file, load_model
+from sb3_mapf.maddpg.model_file import ModelFileError
 
 FAST = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 GOOD_MAP = "type octile\nheight 4\nwidth 5\nmap\n.....\n.@@..\n..@..\n.....\n"
@@ -183,8 +183,8 @@ def model_file(tmp_path_factory):
 
 def test_good_model_loads_and_fits_its_env(model_file):
     venv = make_vec_env(ToyParallelEnv, n_envs=1, n_agents=2, obs_dim=6)
-    model = load_model(model_file, env=venv)
-    assert model.num_timesteps == 40 and check_model_file(model_file)["observation_space"].shape == (6,)
+    model = load(model_file, env=venv)
+    assert model.num_timesteps == 40 and model.observation_space.shape == (6,)
 
 
 @FAST
@@ -194,7 +194,7 @@ def test_truncated_model_file(tmp_path, model_file, cut):
     path = tmp_path / "cut.zip"
     path.write_bytes(data[: int(len(data) * cut)])
     with pytest.raises(ModelFileError, match=re.escape(str(path))):
-        load_model(path)
+        load(path)
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -205,7 +205,7 @@ def test_corrupted_model_file(tmp_path, model_file, where, flip):
     path = tmp_path / "bad.zip"
     path.write_bytes(bytes(data))
     try:
-        model = load_model(path)
+        model = load(path)
     except ModelFileError as exc:
         assert str(path) in str(exc)
     else:  # a flip in zip padding/metadata that no check covers must still give the same model
@@ -217,18 +217,18 @@ def test_model_file_that_is_not_a_model(tmp_path):
     with zipfile.ZipFile(path, "w") as archive:
         archive.writestr("readme.txt", "hello")
     with pytest.raises(ModelFileError, match=r"other\.zip: not an SB3 model \(no data, policy\.pth"):
-        load_model(path)
-    with pytest.raises(FileNotFoundError, match="does not exist"):
-        load_model(tmp_path / "missing.zip")
+        load(path)
+    with pytest.raises(FileNotFoundError, match="missing.zip' not found"):
+        load(tmp_path / "missing.zip")
 
 
 def test_model_for_another_observation_size(model_file):
     venv = make_vec_env(ToyParallelEnv, n_envs=1, n_agents=2, obs_dim=9)
     with pytest.raises(ModelFileError, match=r"observations of shape \(6,\), the env gives \(9,\)"):
-        load_model(model_file, env=venv)
+        load(model_file, env=venv)
     venv3 = make_vec_env(ToyParallelEnv, n_envs=1, n_agents=3, obs_dim=6)
     with pytest.raises(ModelFileError, match="trained with 2 agents per env copy"):
-        load_model(model_file, env=venv3)
-    model = load_model(model_file)
+        load(model_file, env=venv3)
+    model = load(model_file)
     with pytest.raises(ValueError, match="observation"):
         model.predict(np.zeros((2, 9), dtype=np.float32))

@@ -10,13 +10,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sb3_mapf import methods, models
+from sb3_mapf import load, methods, models
 from sb3_mapf.benchmark.field_page import FIELD_METRICS, field_page
 from sb3_mapf.benchmark.runner import check_model_fits, method_dir, run_benchmark, train_method
 from sb3_mapf.config import ConfigError, load_config
 from sb3_mapf.evaluation.evaluation import evaluate
 from sb3_mapf.methods import get_method
-from sb3_mapf.training.model_io import load_model
 from sb3_mapf.training.train import eval_env_kwargs
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -108,7 +107,7 @@ def test_a_model_that_cannot_act_in_the_env_fails_before_any_run(tmp_path):
 
 def test_the_benchmark_evaluates_the_model_like_the_others(tmp_path, monkeypatch):
     config = _tiny()
-    model = load_model(SHIPPED)
+    model = load(SHIPPED)
     # the same evaluation code and episodes, called directly, give the benchmark's records exactly
     direct = evaluate(
         model,

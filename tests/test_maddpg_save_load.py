@@ -95,7 +95,8 @@ def test_load_against_other_observation_size_is_a_clear_error(tmp_path):
     model = MADDPG("MlpPolicy", make_vec_env(ToyParallelEnv, n_agents=2), **TINY)
     model.save(tmp_path / "m")
     other = make_vec_env(ToyParallelEnv, n_agents=2, obs_dim=7)
-    with pytest.raises(ValueError, match="Observation spaces do not match"):
+    message = r"m\.zip: the model was trained for observations of shape \(6,\), the env gives \(7,\)"
+    with pytest.raises(ValueError, match=message):
         MADDPG.load(tmp_path / "m", env=other)
 
 

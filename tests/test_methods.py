@@ -30,8 +30,8 @@ def _subparser(name: str):
     return sub.choices[name]
 
 
-def _algo_choices(command: str) -> tuple[str, ...]:
-    return tuple(next(a for a in _subparser(command)._actions if a.dest == "algo").choices)
+def _model_help(command: str) -> str:
+    return next(a for a in _subparser(command)._actions if a.dest == "model").help
 
 
 @pytest.fixture
@@ -103,18 +103,16 @@ def test_derived_values():
     assert methods.algorithm_names() == ("maddpg", "matd3")
     assert set(methods.policy_names()) == {"MlpPolicy", "IndependentPolicy", "KNearestPolicy"}
     assert methods.method_names(methods.POLICY_KINDS) == ("astar", "yield", "random", "pibt", "lacam", "orca")
-    learned = ("ppo", "dqn", "ppo_bc", "dqn_bc", "ddpg", "td3", "maddpg", "maddpg_gumbel", "matd3")
-    assert _algo_choices("evaluate") == learned
-    assert _algo_choices("render") == _algo_choices("evaluate")
-    model_help = next(a for a in _subparser("evaluate")._actions if a.dest == "model").help
     # yield is offered too (it was not before)
-    assert model_help.endswith("astar, yield, random, pibt, lacam, orca")
+    assert _model_help("evaluate").endswith("astar, yield, random, pibt, lacam, orca")
+    assert _model_help("render") == _model_help("evaluate")
     assert load_config().benchmark.methods == list(METHODS)
 
 
 def test_a_new_entry_shows_up_in_the_cli_config_and_benchmark(fake_methods, tmp_path, capsys):
-    assert "fake_td3" in _algo_choices("evaluate") and "fake_td3" in _algo_choices("render")
-    assert "fake_random" not in _algo_choices("evaluate")  # a scripted method has no model file
+    # a scripted method is a policy the CLI evaluates by name; a learned one needs training first
+    assert all(_model_help(c).endswith(", fake_random") for c in ("evaluate", "render"))
+    assert "fake_td3" not in _model_help("evaluate")
     config = load_config(overrides=["benchmark.methods=[fake_random, fake_td3]"])
     assert config.benchmark.methods == ["fake_random", "fake_td3"]
     assert algorithm_class("fake_td3") is MATD3
@@ -172,17 +170,11 @@ def test_bad_names_are_clear_errors(capsys):
         load_config(overrides=["benchmark.method_kwargs={astar: {x: 1}}"])
     with pytest.raises(ConfigError, match="method_kwargs.sac.\\[key\\] = 'sac': Input should be 'astar'"):
         load_config(overrides=["benchmark.method_kwargs={sac: {x: 1}}"])
-    with pytest.raises(SystemExit):
-        main(["evaluate", "astar", "--algo", "sac"])
-    # argparse quotes the choices or not, depending on the Python version
-    assert (
-        "argument --algo: invalid choice: sac (choose from ppo, dqn, ppo_bc, dqn_bc, ddpg"
-        in capsys.readouterr().err.replace("'", "")
-    )
     assert main(["evaluate", "sac"]) == 2
-    assert "model 'sac' not found; give a .zip, a run directory, or one of astar, yield, random" in (
-        capsys.readouterr().err
+    assert "model file 'sac' not found; give a model .zip, a run directory with a model.zip, or a " in (
+        err := capsys.readouterr().err
     )
+    assert "; or a policy method: astar, yield, random" in err
     with pytest.raises(
         ValueError, match="'astar' is a scripted method, not a learned one; learned: ppo, dqn"
     ):

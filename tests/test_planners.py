@@ -13,7 +13,8 @@ from pymapf.core import find_first_conflict
 from sb3_mapf.envs import mapf_v0
 from sb3_mapf.envs.maps import MOVINGAI_DIR, GridMap, load_map, random_map
 from sb3_mapf.evaluation.evaluation import run_episode
-from sb3_mapf.planners import make_planner_policy, plan_conflicts, planner_methods, solve
+from sb3_mapf.methods import make_planner_policy, planner_methods
+from sb3_mapf.planners import plan_conflicts, solve
 from sb3_mapf.planners.tracking import CENTRE_TOL, RecentreTable, check_geometry, plan_actions
 from tests.bench_scripts import load
 

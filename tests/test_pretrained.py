@@ -11,20 +11,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sb3_mapf import MADDPG, models, predict_actions
+from sb3_mapf import MADDPG, load, models, predict_actions
 from sb3_mapf.cli import main
 from sb3_mapf.config import load_config
 from sb3_mapf.envs import mapf_v0
 from sb3_mapf.envs.layout import OBS_LAYOUT
 from sb3_mapf.maddpg.model_file import ModelFileError
-from sb3_mapf.training.model_io import load_model
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
 def shipped():
-    return load_model("pretrained:movingai")
+    return load("pretrained:movingai")
 
 
 def _load_without_unpickling(monkeypatch, load):
@@ -66,7 +65,7 @@ def test_registry_entries_are_complete_and_shipped():
 
 
 def test_loads_by_name_without_unpickling_and_acts_for_any_team_size(monkeypatch):
-    model = _load_without_unpickling(monkeypatch, lambda: load_model("pretrained:movingai"))
+    model = _load_without_unpickling(monkeypatch, lambda: load("pretrained:movingai"))
     by_path = _load_without_unpickling(monkeypatch, lambda: MADDPG.load(models.path("movingai")))
     assert type(model) is MADDPG
     for n_agents, seed in ((8, 3), (12, 4)):
@@ -104,16 +103,16 @@ def test_an_edited_copy_fails_its_sha256_check(tmp_path, monkeypatch):
     (copy / "movingai.zip").write_bytes(bytes(raw))
     message = r"movingai\.zip: shipped model pretrained:movingai fails its SHA-256 check \(expected "
     with pytest.raises(ModelFileError, match=message):
-        load_model("pretrained:movingai")
+        load("pretrained:movingai")
     with pytest.raises(ModelFileError, match="SHA-256"):
         models.path("movingai")
 
 
 def test_unknown_name_lists_the_available_ones(capsys):
     with pytest.raises(models.UnknownModelError, match=r"'nope'; available: pretrained:movingai"):
-        load_model("pretrained:nope")
+        load("pretrained:nope")
     with pytest.raises(models.UnknownModelError, match="available: pretrained:movingai"):
-        load_model("pretrained:")
+        load("pretrained:")
     assert main(["evaluate", "pretrained:nope", "--episodes", "1"]) == 2
     err = capsys.readouterr().err
     assert "no shipped model named 'nope'" in err and "pretrained:movingai" in err
@@ -168,7 +167,7 @@ def test_ship_writes_a_smaller_copy_that_acts_the_same(tmp_path):
     out = ship(run, "movingai", out_dir=tmp_path / "shipped")
     assert out["bytes"] < (run / "model.zip").stat().st_size
     assert out["sha256"] == models.sha256_of(out["file"])
-    copy = load_model(out["file"])
+    copy = load(out["file"])
     obs = venv.reset()
     np.testing.assert_array_equal(copy.predict(obs, deterministic=True)[0], model.predict(obs, True)[0])
     for online, target in ((copy.actor, copy.actor_target), (copy.critic, copy.critic_target)):

@@ -16,10 +16,9 @@ import numpy as np
 import pytest
 import torch as th
 
-from sb3_mapf import MADDPG, MATD3, make_vec_env
+from sb3_mapf import MADDPG, MATD3, load, make_vec_env
 from sb3_mapf.cli import main
-from sb3_mapf.maddpg.model_file import PLAIN_MEMBER, PickleRequiredError
-from sb3_mapf.training import model_io
+from sb3_mapf.maddpg.model_file import PLAIN_MEMBER, ModelFileError, PickleRequiredError
 from sb3_mapf.training.atomic import file_digest
 from sb3_mapf.training.checkpoints import MANIFEST, latest_checkpoint
 
@@ -99,10 +98,9 @@ def _render_cli(path: Path, tmp: Path) -> int:
 
 
 ENTRY_POINTS = {
+    # MATD3.load is the same method (MADDPG inherits it); it refuses this MADDPG file for its class
     "MADDPG.load": lambda path, tmp: MADDPG.load(path, device="cpu"),
-    "MATD3.load": lambda path, tmp: MATD3.load(path, device="cpu"),
-    "model_io.load_model": lambda path, tmp: model_io.load_model(path),
-    "model_io.check_model_file": lambda path, tmp: model_io.check_model_file(path),
+    "sb3_mapf.load": lambda path, tmp: load(path),
     "sb3-mapf evaluate": _eval_cli,
     "sb3-mapf render": _render_cli,
 }
@@ -150,9 +148,9 @@ def test_the_payload_is_live_when_trusted(model_file, tmp_path):
 def test_an_old_style_file_loads_with_trust_pickle(model_file, tmp_path, capsys):
     old = rewrite_zip(model_file, tmp_path / "old.zip", None, None, keep_member=False)
     with pytest.raises(PickleRequiredError, match=r"no sb3_mapf\.json"):
-        model_io.load_model(old)
+        load(old)
     assert _eval_cli(old, tmp_path) == 2 and "--trust-pickle" in capsys.readouterr().err
-    new, loaded = MADDPG.load(model_file, device="cpu"), model_io.load_model(old, trust_pickle=True)
+    new, loaded = MADDPG.load(model_file, device="cpu"), load(old, trust_pickle=True)
     assert loaded.observation_space == new.observation_space and loaded.num_timesteps == new.num_timesteps
     for (k, a), (_, b) in zip(
         new.policy.state_dict().items(), loaded.policy.state_dict().items(), strict=True
@@ -169,8 +167,8 @@ def test_a_foreign_sb3_model_is_named_as_such(tmp_path):
     from stable_baselines3 import DQN
 
     DQN("MlpPolicy", "CartPole-v1", learning_starts=0).save(tmp_path / "dqn.zip")
-    with pytest.raises(model_io.ModelFileError, match="not a MADDPG/MATD3 model of sb3-mapf"):
-        model_io.load_model(tmp_path / "dqn.zip", trust_pickle=True)
+    with pytest.raises(ModelFileError, match="not a MADDPG/MATD3 model of sb3-mapf"):
+        load(tmp_path / "dqn.zip", trust_pickle=True)
 
 
 def test_saved_model_round_trips_every_pickled_entry_as_plain_data(tmp_path):

@@ -166,7 +166,7 @@ def test_validate_cli_runs_a_scripted_policy_and_writes_its_tables(tmp_path, cap
     ("argv", "message"),
     [
         (["yield", "--engine", "bullet"], "unknown engine 'bullet'; allowed: mujoco"),
-        (["no_such_model.zip"], "model 'no_such_model.zip' not found"),
+        (["no_such_model.zip"], "model file 'no_such_model.zip' not found"),
         (["yield", "--delay", "-1"], "--delay must satisfy 0 <= lo <= hi (steps), got -1"),
         (["yield", "--obs-noise", "-0.5"], "--obs-noise must be a finite number >= 0 (std, cells), got -0.5"),
         (["yield", "--max-accel", "0"], "--max-accel must be a positive number"),

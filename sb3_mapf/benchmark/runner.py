@@ -234,15 +234,15 @@ def check_model_fits(config: ExperimentConfig, method: str) -> None:
 
     :raises ValueError: naming the model, what it expects and what the benchmark's env gives
     """
-    from sb3_mapf.commands._common import model_config_file
     from sb3_mapf.config import load_config
     from sb3_mapf.evaluation.evaluation import make_eval_env
+    from sb3_mapf.models.loading import trained_config
     from sb3_mapf.training.train import eval_env_kwargs
 
     entry = get_method(method)
     if entry.kind != "model":
         return
-    trained_with = model_config_file(method)
+    trained_with = trained_config(method)
     if trained_with is not None:
         env_then = load_config(trained_with).env
         for key in _OBSERVATION_SETTINGS:

@@ -1,4 +1,4 @@
-"""Helpers shared by the subcommands: config options, loading models or named policies."""
+"""Helpers shared by the subcommands: config options, a named policy or a model (:func:`sb3_mapf.load`)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from sb3_mapf import methods
-from sb3_mapf.config import ConfigError, ExperimentConfig, load_config
+from sb3_mapf.config import ExperimentConfig, load_config
 
 
 def add_config_arguments(parser: argparse.ArgumentParser, required: bool = False) -> None:
@@ -30,19 +30,13 @@ def add_config_arguments(parser: argparse.ArgumentParser, required: bool = False
 
 
 def add_model_arguments(parser: argparse.ArgumentParser) -> None:
-    """The positional ``model``, ``--algo`` with the choices the method registry allows, and the config
-    options (a model is evaluated with its run's config unless ``--config`` says otherwise)."""
+    """The positional ``model`` and the config options (a model is evaluated with its run's config
+    unless ``--config`` says otherwise; its algorithm is the one its file records)."""
     policies = methods.method_names(methods.POLICY_KINDS)
     parser.add_argument(
         "model",
         help=f"model .zip, run directory, a shipped model ({shipped_models_help()}), or a policy method: "
         f"{', '.join(policies)}",
-    )
-    parser.add_argument(
-        "--algo",
-        choices=methods.method_names(["learned"]),
-        default=None,
-        help="learned method of the model file (default: the run's config.yaml, else maddpg)",
     )
     add_config_arguments(parser)
 
@@ -125,20 +119,11 @@ def shipped_models_help() -> str:
 
 
 def model_config_file(spec: str) -> Path | None:
-    """The config a model was trained with: the shipped model's for ``pretrained:NAME``, else the
-    ``config.yaml`` of the model's run directory; ``None`` for a policy method or when there is none
-    (an unknown ``pretrained:NAME`` included: loading it reports the names there are).
-    """
-    from sb3_mapf import models
+    """The config the model ``spec`` was trained with (:func:`sb3_mapf.models.loading.trained_config`);
+    ``None`` for a policy method or when there is none."""
+    from sb3_mapf.models.loading import trained_config
 
-    if models.is_pretrained(spec):
-        name = spec[len(models.PREFIX) :]
-        return models.config_path(name) if name in models.names() else None
-    if spec in methods.method_names(methods.POLICY_KINDS):
-        return None
-    model = Path(spec)
-    resolved = (model if model.is_dir() else model.parent) / "config.yaml"
-    return resolved if resolved.is_file() else None
+    return None if spec in methods.method_names(methods.POLICY_KINDS) else trained_config(spec)
 
 
 def config_for_model(args: argparse.Namespace) -> ExperimentConfig:
@@ -175,46 +160,26 @@ def fail(message: str, code: int = 2) -> int:
     return code
 
 
-def load_policy(spec: str, seed: int = 0, algo: str | None = None, **load_kwargs: Any) -> tuple[Any, str]:
-    """A policy from the command line: a scripted or planner method by name, or a model file
-    (``.zip``) / run directory / shipped model (``pretrained:NAME``) loaded through
-    :func:`sb3_mapf.training.model_io.load_model`.
+def policy_or_model(spec: str, seed: int = 0, trust_pickle: bool = False) -> tuple[Any, str]:
+    """A policy from the command line: a scripted or planner method by name, else the model of a file,
+    run directory or shipped model (``pretrained:NAME``), loaded by :func:`sb3_mapf.load` on the CPU
+    (evaluation acts on small batches, where the CPU is the fast device).
 
-    The algorithm class of a model comes from ``algo`` (a learned method's name), else from the run's
-    ``config.yaml`` beside the model (the registry's for a shipped model), else MADDPG.
-
-    :param load_kwargs: passed on to the loader
-    :return: the policy (or model) and a label for tables
+    :param seed: the seed of a stochastic policy method
+    :param trust_pickle: see :func:`sb3_mapf.load`
+    :return: the policy (or model) and a label for tables: the method's name, the ``pretrained:NAME``,
+        or the model's algorithm (``maddpg``, ``matd3``)
+    :raises FileNotFoundError: neither a policy method nor a model, naming both kinds of choices
+    :raises ValueError: a model file that does not load (:func:`sb3_mapf.load` says why)
     """
-    from sb3_mapf import models
-
     policies = methods.method_names(methods.POLICY_KINDS)
     if spec in policies:
         return methods.get_method(spec).make_policy(seed), spec
-    if models.is_pretrained(spec):
-        from sb3_mapf.training.model_io import load_model
+    from sb3_mapf import models
+    from sb3_mapf.models.loading import load
 
-        cls = methods.algorithm_class(algo) if algo is not None else None
-        return load_model(spec, algo=cls, **load_kwargs), spec
-    path = Path(spec)
-    if path.is_dir():
-        path = path / "model.zip"
-    if not path.is_file() and path.with_suffix(".zip").is_file():
-        path = path.with_suffix(".zip")
-    if not path.is_file():
-        raise FileNotFoundError(
-            f"model {spec!r} not found; give a .zip, a run directory, or one of {', '.join(policies)}, "
-            f"or a shipped model: {shipped_models_help()}"
-        )
-    from sb3_mapf.training.model_io import load_model
-
-    if algo is None:
-        config_file = path.parent / "config.yaml"
-        if config_file.is_file():
-            try:
-                algo = load_config(config_file).algo.name
-            except ConfigError:
-                algo = None
-    cls = methods.algorithm_class(algo) if algo is not None else None
-    model = load_model(path, algo=cls, **load_kwargs)
-    return model, algo or type(model).__name__.lower()
+    try:
+        model = load(spec, device="cpu", trust_pickle=trust_pickle)
+    except FileNotFoundError as exc:
+        raise FileNotFoundError(f"{exc}; or a policy method: {', '.join(policies)}") from None
+    return model, spec if models.is_pretrained(spec) else type(model).__name__.lower()

@@ -14,7 +14,7 @@ from sb3_mapf.commands._common import (
     eval_selection,
     fail,
     file_stem,
-    load_policy,
+    policy_or_model,
     scenarios_from_args,
 )
 from sb3_mapf.config import ConfigError
@@ -60,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         return fail(str(exc))
     try:
-        policy, label = load_policy(args.model, seed=seed, algo=args.algo, trust_pickle=args.trust_pickle)
+        policy, label = policy_or_model(args.model, seed=seed, trust_pickle=args.trust_pickle)
     except (FileNotFoundError, ValueError) as exc:
         return fail(str(exc))
     if args.out is not None and args.out.exists() and not args.out.is_dir():

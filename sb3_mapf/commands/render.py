@@ -10,7 +10,7 @@ from sb3_mapf.commands._common import (
     add_trust_pickle_argument,
     config_for_model,
     fail,
-    load_policy,
+    policy_or_model,
 )
 from sb3_mapf.config import ConfigError
 
@@ -39,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
         return fail(f"--agents must be >= 1, got {args.agents}")
     try:
         config = config_for_model(args)
-        policy, _ = load_policy(args.model, seed=args.seed, algo=args.algo, trust_pickle=args.trust_pickle)
+        policy, _ = policy_or_model(args.model, seed=args.seed, trust_pickle=args.trust_pickle)
     except (ConfigError, FileNotFoundError, ValueError) as exc:
         return fail(str(exc))
     from sb3_mapf.evaluation.plots import render_trajectory

@@ -14,8 +14,8 @@ from sb3_mapf.commands._common import (
     eval_selection,
     fail,
     file_stem,
-    load_policy,
     model_config_file,
+    policy_or_model,
     shipped_models_help,
 )
 from sb3_mapf.config import ConfigError
@@ -63,12 +63,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="std of the observed positions, cells, in both engines (default: the config's env.obs_noise)",
     )
     parser.add_argument("--substeps", type=int, default=10, help="MuJoCo steps per env step")
-    parser.add_argument(
-        "--algo",
-        choices=methods.method_names(["learned"]),
-        default=None,
-        help="learned method of a model file (default: the run's config.yaml, else maddpg)",
-    )
     parser.add_argument(
         "--out", type=Path, default=Path("runs") / "validate", help="directory for the tables and the PNG"
     )
@@ -127,7 +121,7 @@ def run(args: argparse.Namespace) -> int:
     loaded = []
     for spec in args.models:
         try:
-            loaded.append(load_policy(spec, seed=seed, algo=args.algo, trust_pickle=args.trust_pickle))
+            loaded.append(policy_or_model(spec, seed=seed, trust_pickle=args.trust_pickle))
         except (FileNotFoundError, ValueError) as exc:
             return fail(str(exc))
     from sb3_mapf.training.train import eval_env_kwargs
@@ -158,7 +152,7 @@ def run(args: argparse.Namespace) -> int:
         try:
             train = evaluate_engine(policy, "train", method=label, **common)
             # a fresh policy for the second engine: planners keep state between calls
-            policy, _ = load_policy(spec, seed=seed, algo=args.algo, trust_pickle=args.trust_pickle)
+            policy, _ = policy_or_model(spec, seed=seed, trust_pickle=args.trust_pickle)
             other = evaluate_engine(policy, args.engine, method=label, **common)
             png = args.out / f"validate_{file_stem(label)}_{args.engine}.png"
             save_episode_png(policy, args.engine, maps[0], agents[0], seed, png, **common_png(common))

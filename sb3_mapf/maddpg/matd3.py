@@ -14,8 +14,6 @@ Counters (N agents per env copy, ``n_envs`` copies, so ``venv.num_envs = n_envs 
 from __future__ import annotations
 
 # ruff: noqa: NPY002 - SB3 seeds the global numpy RNG (set_random_seed); we draw from it so `seed=` reproduces runs
-import io
-import zipfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, ClassVar, TypeVar
@@ -33,6 +31,15 @@ from stable_baselines3.common.vec_env import VecEnv
 from sb3_mapf.maddpg.action_schemes import ActionScheme
 from sb3_mapf.maddpg.buffers import JointReplayBuffer, ObsSegment
 from sb3_mapf.maddpg.labels import BC_SOURCES, check_teacher_options, reset_infos, teacher_from_infos
+from sb3_mapf.maddpg.model_file import (
+    EXCLUDED_ATTRIBUTES,
+    TORCH_MEMBERS,
+    load_model,
+    read_archive,
+    read_model_bytes,
+    read_replay_buffer,
+    write_model_zip,
+)
 from sb3_mapf.maddpg.policies import IndependentPolicy, KNearestPolicy, MATD3Policy, MlpPolicy
 from sb3_mapf.planners.teacher import TEACHERS
 from sb3_mapf.vec_env import get_n_agents
@@ -352,28 +359,19 @@ class MATD3(OffPolicyAlgorithm):
     def load_replay_buffer(
         self, path: Any, truncate_last_traj: bool = True, trust_pickle: bool = False
     ) -> None:
-        """Load a buffer written by :meth:`save_replay_buffer` (or, with ``trust_pickle``, an old pickle).
+        """Load a buffer written by :meth:`save_replay_buffer` (or, with ``trust_pickle``, an old pickle;
+        :func:`sb3_mapf.maddpg.model_file.read_replay_buffer`).
 
         :param truncate_last_traj: SB3's option for HER buffers; a JointReplayBuffer is loaded as it was
             saved (call ``replay_buffer.truncate_last_trajectory()`` when the env starts new episodes)
         :param trust_pickle: also accept a pickled buffer (SB3's format, which can run code when loaded)
         """
-        from sb3_mapf.maddpg.model_file import TRUST_HINT, PickleRequiredError
 
-        file = _buffer_file(path)
-        if isinstance(file, Path) and file.is_file() and not zipfile.is_zipfile(file):
-            if not trust_pickle:
-                raise PickleRequiredError(f"{file}: not an .npz replay buffer but a pickle; {TRUST_HINT}")
-            super().load_replay_buffer(file, truncate_last_traj)
-        else:
-            self.replay_buffer = JointReplayBuffer.load(file, device=self.device)
-        if (
-            not isinstance(self.replay_buffer, JointReplayBuffer)
-            or self.replay_buffer.n_agents != self.n_agents
-        ):
-            raise ValueError(
-                f"the replay buffer in {path} is not a JointReplayBuffer of {self.n_agents} agents"
-            )
+        def load_pickled(file: Path) -> Any:
+            super(MATD3, self).load_replay_buffer(file, truncate_last_traj)
+            return self.replay_buffer
+
+        self.replay_buffer = read_replay_buffer(path, self.n_agents, self.device, trust_pickle, load_pickled)
 
     # -- acting ------------------------------------------------------------------------------------
     @property
@@ -624,25 +622,16 @@ class MATD3(OffPolicyAlgorithm):
         callback.on_training_end()
         return self
 
+    # -- the model file (its format, reading and checks: sb3_mapf.maddpg.model_file) --------------------
     def _excluded_save_params(self) -> list[str]:
-        return [
-            *super()._excluded_save_params(),
-            "actor",
-            "critic",
-            "actor_target",
-            "critic_target",
-            "_last_teacher_actions",
-        ]
+        return [*super()._excluded_save_params(), *EXCLUDED_ATTRIBUTES]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
-        return ["policy", "actor.optimizer", "critic.optimizer"], []
+        return list(TORCH_MEMBERS), []
 
-    # -- files without pickle (see sb3_mapf.maddpg.model_file) ----------------------------------------
     def save(self, path: Any, exclude: Any = None, include: Any = None) -> None:
         """SB3's zip plus ``sb3_mapf.json``, a plain description of the entries SB3 pickles, so that
         :meth:`load` never needs to unpickle a file this method wrote."""
-        from sb3_mapf.maddpg.model_file import write_model_zip
-
         write_model_zip(self, path, lambda buffer: super(MATD3, self).save(buffer, exclude, include))
 
     @classmethod
@@ -657,32 +646,24 @@ class MATD3(OffPolicyAlgorithm):
         trust_pickle: bool = False,
         **kwargs: Any,
     ) -> SelfMATD3:
-        """SB3's ``load`` without unpickling: the pickled ``data`` entries are rebuilt from ``sb3_mapf.json``.
+        """SB3's ``load`` without unpickling (:func:`sb3_mapf.maddpg.model_file.load_model`, which
+        :func:`sb3_mapf.load` runs too): the file is read once, the pickled ``data`` entries are rebuilt
+        from ``sb3_mapf.json``, and the file must hold a model of this class.
 
         :param trust_pickle: let SB3 unpickle the entries the file does not describe (files of older
             versions or other code; unpickling can run arbitrary code: only for files you trust)
         :raises PickleRequiredError: (a ``ValueError``) the file needs unpickling and ``trust_pickle`` is off
+        :raises ModelFileError: (a ``ValueError``) naming the file: damaged, of another class, or not
+            fitting ``env``
         """
-        from sb3_mapf.maddpg.model_file import plain_custom_objects, read_model_bytes
-
-        raw, name = read_model_bytes(path)
-        objects = plain_custom_objects(raw, name, trust_pickle=trust_pickle, given=custom_objects)
-        return super().load(
-            io.BytesIO(raw),
-            env=env,
+        return load_model(
+            read_archive(*read_model_bytes(path)),
+            cls,
+            env,
             device=device,
-            custom_objects=objects,
+            trust_pickle=trust_pickle,
+            custom_objects=custom_objects,
             print_system_info=print_system_info,
             force_reset=force_reset,
             **kwargs,
         )
-
-
-def _buffer_file(path: Any) -> Any:
-    """The file a buffer ``path`` names: as given, else with ``.npz`` (ours) or ``.pkl`` (SB3's) added."""
-    if not isinstance(path, str | Path):
-        return path
-    for candidate in (Path(path), Path(f"{path}.npz"), Path(f"{path}.pkl")):
-        if candidate.exists():
-            return candidate
-    return Path(path)

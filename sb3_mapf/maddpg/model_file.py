@@ -1,4 +1,6 @@
-"""The model zip without pickle: what ``MATD3.save`` adds to SB3's zip, and what ``MATD3.load`` reads instead.
+"""The model file of MADDPG/MATD3, in one place: what ``save`` writes, how a file is read, checked and
+loaded without pickle, and the replay buffer's file. ``MATD3.save``/``load`` and :func:`sb3_mapf.load`
+call the functions here.
 
 SB3 writes a model's attributes into the zip's ``data`` JSON; those that are not JSON (spaces, the
 policy class, schedules, ``train_freq``, ``_last_obs``, the episode-statistics deques, an action noise,
@@ -8,13 +10,16 @@ whatever code the file names. So:
 * **saving** adds a member ``sb3_mapf.json`` that describes every such entry as plain data
   (:mod:`sb3_mapf.plain_data`: a ``Box`` as its low/high/dtype, ``Discrete`` as ``n``, arrays as
   numbers, classes by name, restricted to ``torch.nn.Module`` / optimizer / buffer classes of
-  ``sb3_mapf``, ``torch`` and ``stable_baselines3``), plus the algorithm's class name;
-* **loading** reads ``data`` as plain JSON first, rebuilds every pickled entry from that member and
-  hands the results to SB3's ``custom_objects``, which SB3 uses *instead of* unpickling the entry
-  (``save_util.json_to_data``); tensors are read by SB3 with ``torch.load(weights_only=True)``. An
-  entry that is pickled and not described (a file from an older version or another program) is
-  refused with :class:`PickleRequiredError` naming the file and the entries, unless the caller
-  opts in with ``trust_pickle=True`` (CLI ``--trust-pickle``).
+  ``sb3_mapf``, ``torch`` and ``stable_baselines3``), plus the algorithm's class name (the file's
+  record of what it holds: the loaders take the class from it);
+* **loading** reads the file's bytes once (:func:`read_model_bytes`), checks the zip and reads its
+  members from memory (:func:`read_archive`, the one place members are read), rebuilds every pickled
+  entry from the plain member and hands the results to SB3's ``custom_objects``, which SB3 uses
+  *instead of* unpickling the entry (``save_util.json_to_data``), with the same bytes
+  (:func:`load_model`); tensors are read by SB3 with ``torch.load(weights_only=True)``. An entry that
+  is pickled and not described (a file from an older version or another program) is refused with
+  :class:`PickleRequiredError` naming the file and the entries, unless the caller opts in with
+  ``trust_pickle=True`` (CLI ``--trust-pickle``).
 """
 
 from __future__ import annotations
@@ -25,34 +30,47 @@ import pathlib
 import warnings
 import zipfile
 from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch as th
+from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.noise import (
     NormalActionNoise,
     OrnsteinUhlenbeckActionNoise,
     VectorizedActionNoise,
 )
-from stable_baselines3.common.save_util import open_path
+from stable_baselines3.common.save_util import json_to_data, open_path
 from stable_baselines3.common.type_aliases import TrainFreq, TrainFrequencyUnit
 from stable_baselines3.common.utils import ConstantSchedule, FloatSchedule, LinearSchedule
 
+from sb3_mapf.maddpg.buffers import JointReplayBuffer
 from sb3_mapf.plain_data import LIBRARY_CLASSES, PlainDataError, decode, encode
 from sb3_mapf.untrusted import MAX_MODEL_FILE_BYTES, UntrustedFileError, check_zip_members, quote
 
 __all__ = [
+    "EXCLUDED_ATTRIBUTES",
     "PLAIN_MEMBER",
+    "REQUIRED_MEMBERS",
+    "TORCH_MEMBERS",
+    "ModelArchive",
     "ModelFileError",
     "PickleRequiredError",
+    "load_model",
     "pickled_entries",
     "plain_custom_objects",
+    "read_archive",
     "read_model_bytes",
-    "read_plain_member",
+    "read_replay_buffer",
     "write_model_zip",
 ]
 
 #: The zip member with the plain description of the pickled ``data`` entries.
 PLAIN_MEMBER = "sb3_mapf.json"
+#: Members every SB3 model zip has.
+REQUIRED_MEMBERS = ("data", "policy.pth")
 FORMAT = 1
 TRUST_HINT = (
     "unpickling can run arbitrary code; if you trust where the file comes from, load it with "
@@ -168,9 +186,17 @@ HOOKS = {"train_freq": _train_freq, "schedule": _schedule, "noise": _noise}
 
 
 def read_model_bytes(path: str | pathlib.Path | io.BufferedIOBase) -> tuple[bytes, str]:
-    """The bytes of a model file and a name for messages (a path without ``.zip`` tries ``.zip``, as SB3)."""
+    """The bytes of a model file and a name for messages (a path without ``.zip`` tries ``.zip``, as SB3).
+
+    The one read of a model file: everything after it (the checks, SB3's ``load``) works on these bytes.
+
+    :raises FileNotFoundError: naming the file, when there is none
+    """
     if isinstance(path, str | pathlib.Path):
-        file = open_path(path, "r", verbose=0, suffix="zip")
+        try:
+            file = open_path(path, "r", verbose=0, suffix="zip")
+        except FileNotFoundError:
+            raise FileNotFoundError(f"model file {str(path)!r} does not exist") from None
         name = str(getattr(file, "name", path))
         try:
             raw = file.read(MAX_MODEL_FILE_BYTES + 1)
@@ -184,11 +210,69 @@ def read_model_bytes(path: str | pathlib.Path | io.BufferedIOBase) -> tuple[byte
     return raw, name
 
 
-def _data_json(archive: zipfile.ZipFile, name: str) -> dict[str, Any]:
+@dataclass(frozen=True)
+class ModelArchive:
+    """A model zip in memory, checked (:func:`read_archive`): what loading it needs, read once.
+
+    :param raw: the zip's bytes, handed to SB3's ``load`` as they are
+    :param name: the file's name for messages
+    :param data: the ``data`` JSON, its pickled entries left as they are (base64 text, never unpickled here)
+    :param plain: the plain member :data:`PLAIN_MEMBER`, or ``None`` for a file without one
+    """
+
+    raw: bytes
+    name: str
+    data: dict[str, Any]
+    plain: dict[str, Any] | None
+
+    @property
+    def algorithm(self) -> str | None:
+        """The algorithm class name the file records (``"MADDPG"``, ``"MATD3"``), ``None`` when it has no
+        plain member (a file of an older version)."""
+        return None if self.plain is None else str(self.plain.get("algorithm", "")) or None
+
+
+def read_archive(raw: bytes, name: str) -> ModelArchive:
+    """Check the bytes of a model file and read its members: the one place the zip's members are read.
+
+    :param raw: the file's bytes (:func:`read_model_bytes`)
+    :param name: the file's name for messages
+    :raises ModelFileError: naming the file, for bytes that are not a zip (or a truncated one), a member
+        whose CRC does not match (corrupted), missing members, a ``data`` or plain member that is not JSON
+    """
     try:
-        data = json.loads(archive.read("data").decode())
-    except KeyError:
-        raise ModelFileError(f"{name}: not an SB3 model (no 'data' in the archive)") from None
+        archive = zipfile.ZipFile(io.BytesIO(raw))
+    except (zipfile.BadZipFile, OSError, EOFError, ValueError) as exc:
+        raise ModelFileError(
+            f"{name}: not a model file (not a zip archive: truncated, or not written by model.save; "
+            f"{quote(str(exc))})"
+        ) from None
+    with archive:
+        try:
+            # the declared sizes first: testzip and read decompress, a zip bomb must not get that far
+            check_zip_members(archive, name, json_members=("data", PLAIN_MEMBER))
+            names = archive.namelist()
+            bad = archive.testzip()  # reads every member and checks its CRC
+            content = archive.read("data") if "data" in names else None
+            member = archive.read(PLAIN_MEMBER) if PLAIN_MEMBER in names else None
+        except UntrustedFileError as exc:
+            raise ModelFileError(str(exc)) from None
+        except (zipfile.BadZipFile, OSError, EOFError, ValueError, NotImplementedError) as exc:
+            raise ModelFileError(f"{name}: damaged model file ({quote(str(exc))})") from None
+    if bad is not None:
+        raise ModelFileError(f"{name}: damaged model file (member {quote(bad)} fails its CRC check)")
+    missing = [m for m in REQUIRED_MEMBERS if m not in names]
+    if missing or content is None:
+        raise ModelFileError(
+            f"{name}: not an SB3 model (no {', '.join(missing)} in the archive; has {quote(names)})"
+        )
+    data = _data_json(content, name)
+    return ModelArchive(raw, name, data, None if member is None else _plain_json(member, name))
+
+
+def _data_json(content: bytes, name: str) -> dict[str, Any]:
+    try:
+        data = json.loads(content.decode())
     except (ValueError, UnicodeDecodeError, RecursionError) as exc:
         raise ModelFileError(f"{name}: the model's 'data' is not JSON ({type(exc).__name__})") from None
     if not isinstance(data, dict):
@@ -196,24 +280,7 @@ def _data_json(archive: zipfile.ZipFile, name: str) -> dict[str, Any]:
     return data
 
 
-def pickled_entries(data: dict[str, Any]) -> list[str]:
-    """The keys of a ``data`` JSON whose values SB3 would unpickle."""
-    return [k for k, v in data.items() if isinstance(v, dict) and ":serialized:" in v]
-
-
-def read_plain_member(raw: bytes, name: str) -> tuple[dict[str, Any], dict[str, Any] | None]:
-    """The ``data`` JSON (pickled entries left as they are: base64 text) and the plain member, if any."""
-    try:
-        with zipfile.ZipFile(io.BytesIO(raw)) as archive:
-            check_zip_members(archive, name, json_members=("data", PLAIN_MEMBER))
-            data = _data_json(archive, name)
-            member = archive.read(PLAIN_MEMBER) if PLAIN_MEMBER in archive.namelist() else None
-    except UntrustedFileError as exc:
-        raise ModelFileError(str(exc)) from None
-    except (zipfile.BadZipFile, OSError, EOFError, NotImplementedError) as exc:
-        raise ModelFileError(f"{name}: not a model file ({quote(str(exc))})") from None
-    if member is None:
-        return data, None
+def _plain_json(member: bytes, name: str) -> dict[str, Any]:
     try:
         plain = json.loads(member.decode())
     except (ValueError, UnicodeDecodeError, RecursionError) as exc:
@@ -224,7 +291,12 @@ def read_plain_member(raw: bytes, name: str) -> tuple[dict[str, Any], dict[str, 
         or not isinstance(plain.get("entries"), dict)
     ):
         raise ModelFileError(f"{name}: {PLAIN_MEMBER} is not format {FORMAT} of this version")
-    return data, plain
+    return plain
+
+
+def pickled_entries(data: dict[str, Any]) -> list[str]:
+    """The keys of a ``data`` JSON whose values SB3 would unpickle."""
+    return [k for k, v in data.items() if isinstance(v, dict) and ":serialized:" in v]
 
 
 def _foreign_policy(data: dict[str, Any]) -> str | None:
@@ -238,18 +310,17 @@ def _foreign_policy(data: dict[str, Any]) -> str | None:
 
 
 def plain_custom_objects(
-    raw: bytes, name: str, trust_pickle: bool = False, given: dict[str, Any] | None = None
+    archive: ModelArchive, trust_pickle: bool = False, given: dict[str, Any] | None = None
 ) -> dict[str, Any]:
     """SB3 ``custom_objects`` replacing every pickled entry of the model's ``data``, rebuilt from plain data.
 
-    :param raw: the zip's bytes (:func:`read_model_bytes`)
-    :param name: the file's name for messages
+    :param archive: the checked file (:func:`read_archive`)
     :param trust_pickle: allow entries that have no plain description to be unpickled by SB3
     :param given: the caller's own ``custom_objects`` (they win, and count as described)
     :raises PickleRequiredError: a pickled entry has no plain description and ``trust_pickle`` is off
     :raises ModelFileError: not an sb3-mapf model, or an unreadable description
     """
-    data, plain = read_plain_member(raw, name)
+    name, data, plain = archive.name, archive.data, archive.plain
     pickled = pickled_entries(data)
     objects: dict[str, Any] = {}
     if plain is None:
@@ -277,7 +348,93 @@ def plain_custom_objects(
     return objects
 
 
+# --------------------------------------------------------------------------- loading
+
+
+def load_model(
+    archive: ModelArchive,
+    cls: type[BaseAlgorithm],
+    env: Any = None,
+    *,
+    device: th.device | str = "auto",
+    trust_pickle: bool = False,
+    custom_objects: dict[str, Any] | None = None,
+    **kwargs: Any,
+) -> Any:
+    """SB3's ``load`` of a checked file without unpickling: what ``MATD3.load`` and ``sb3_mapf.load`` run.
+
+    The pickled ``data`` entries are rebuilt from :data:`PLAIN_MEMBER` and handed to SB3 as
+    ``custom_objects``; SB3 reads the tensors with ``torch.load(weights_only=True)`` from the bytes
+    already in memory.
+
+    :param archive: the file (:func:`read_archive`)
+    :param cls: the algorithm class; a file that records another class is refused
+    :param env: optional vec env to attach: its spaces are checked against the model's first
+    :param device: torch device
+    :param trust_pickle: let SB3 unpickle the entries the file does not describe (files of older versions
+        or other code; unpickling can run arbitrary code: only for files you trust)
+    :param custom_objects: SB3's (they replace the file's entries of the same name)
+    :param kwargs: further arguments of SB3's ``load`` (``force_reset``, ``print_system_info``, ...)
+    :raises PickleRequiredError: (a ModelFileError) the file needs unpickling and ``trust_pickle`` is off
+    :raises ModelFileError: naming the file: a model of another class, of other spaces than ``env``'s, or
+        one that SB3 cannot load
+    """
+    name = archive.name
+    saved = archive.algorithm
+    if saved is not None and saved != cls.__name__:
+        raise ModelFileError(
+            f"{name}: the file holds a {saved} model, not the {cls.__name__} asked for; {saved}.load(path) "
+            "or sb3_mapf.load(path) (which takes the class from the file) loads it"
+        )
+    objects = plain_custom_objects(archive, trust_pickle=trust_pickle, given=custom_objects)
+    if env is not None:
+        _check_spaces(archive, objects, env)
+    try:
+        # SB3's own load (BaseAlgorithm.load): cls.load is MATD3.load, the way in to this function
+        return BaseAlgorithm.load.__func__(  # type: ignore[attr-defined]
+            cls, io.BytesIO(archive.raw), env=env, device=device, custom_objects=objects, **kwargs
+        )
+    except PickleRequiredError:
+        raise
+    except (ValueError, KeyError, RuntimeError, TypeError, EOFError, zipfile.BadZipFile,
+            io.UnsupportedOperation) as exc:  # fmt: skip
+        raise ModelFileError(f"{name}: cannot load as {cls.__name__} ({exc})") from exc
+
+
+def _check_spaces(archive: ModelArchive, objects: dict[str, Any], env: Any) -> None:
+    """The model's observation shape and action space against ``env``'s, before SB3 builds anything."""
+    name, spaces = archive.name, {}
+    for key in ("observation_space", "action_space"):
+        if key in objects:
+            spaces[key] = objects[key]
+            continue
+        if key not in archive.data:
+            raise ModelFileError(f"{name}: not an SB3 model (its data has no {key})")
+        try:  # only with trust_pickle: plain_custom_objects refuses an undescribed entry otherwise
+            spaces[key] = json_to_data(json.dumps({key: archive.data[key]}))[key]
+        except Exception as exc:  # noqa: BLE001 - any failure to decode is a damaged file for the user
+            raise ModelFileError(
+                f"{name}: cannot read the model's {key} ({type(exc).__name__}: {exc})"
+            ) from None
+    saved_obs, saved_act = spaces["observation_space"], spaces["action_space"]
+    obs, act = env.observation_space, env.action_space
+    if getattr(saved_obs, "shape", None) != getattr(obs, "shape", None):
+        raise ModelFileError(
+            f"{name}: the model was trained for observations of shape {getattr(saved_obs, 'shape', None)}, "
+            f"the env gives {getattr(obs, 'shape', None)}; use the env the model was trained on (same "
+            "observation layout)"
+        )
+    if saved_act != act:
+        raise ModelFileError(f"{name}: the model was trained for actions {saved_act}, the env has {act}")
+
+
 # --------------------------------------------------------------------------- writing the zip
+
+#: Attributes ``save`` leaves out besides SB3's: aliases of the policy's networks (saved once, in the
+#: policy) and the teacher labels of the last step (rebuilt by the next rollout).
+EXCLUDED_ATTRIBUTES = ("actor", "critic", "actor_target", "critic_target", "_last_teacher_actions")
+#: The ``torch.save`` members: the policy (actor, critics and their targets) and both optimizers.
+TORCH_MEMBERS = ("policy", "actor.optimizer", "critic.optimizer")
 
 
 def describe(model: Any, keys: list[str]) -> dict[str, Any]:
@@ -322,3 +479,40 @@ def write_model_zip(
     finally:
         if isinstance(path, str | pathlib.Path):
             file.close()
+
+
+# --------------------------------------------------------------------------- the replay buffer file
+
+
+def read_replay_buffer(
+    path: Any, n_agents: int, device: th.device | str, trust_pickle: bool, load_pickled: Callable[[Path], Any]
+) -> JointReplayBuffer:
+    """A replay buffer written by ``save_replay_buffer`` (an ``.npz`` that holds no code), or, with
+    ``trust_pickle``, an SB3 pickle read by ``load_pickled``.
+
+    :param path: the file (``.npz`` or ``.pkl`` tried when it has no suffix), or an open binary file
+    :param n_agents: the model's agents per env copy: the buffer must have as many
+    :param load_pickled: SB3's ``load_replay_buffer`` of the model, returning the buffer it set
+    :raises PickleRequiredError: a pickled file without ``trust_pickle``
+    :raises ValueError: naming the file, for one that is not a JointReplayBuffer of ``n_agents`` agents
+    """
+    file = _buffer_file(path)
+    if isinstance(file, Path) and file.is_file() and not zipfile.is_zipfile(file):
+        if not trust_pickle:
+            raise PickleRequiredError(f"{file}: not an .npz replay buffer but a pickle; {TRUST_HINT}")
+        buffer = load_pickled(file)
+    else:
+        buffer = JointReplayBuffer.load(file, device=device)
+    if not isinstance(buffer, JointReplayBuffer) or buffer.n_agents != n_agents:
+        raise ValueError(f"the replay buffer in {path} is not a JointReplayBuffer of {n_agents} agents")
+    return buffer
+
+
+def _buffer_file(path: Any) -> Any:
+    """The file a buffer ``path`` names: as given, else with ``.npz`` (ours) or ``.pkl`` (SB3's) added."""
+    if not isinstance(path, str | Path):
+        return path
+    for candidate in (Path(path), Path(f"{path}.npz"), Path(f"{path}.pkl")):
+        if candidate.exists():
+            return candidate
+    return Path(path)

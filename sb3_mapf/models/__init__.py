@@ -5,8 +5,8 @@ run's resolved ``config.yaml``, shipped beside it), the commands that made it, w
 SHA-256 of the file, which is checked before every load (an edited or damaged copy is refused,
 naming the file and both digests). ``pretrained:NAME`` works wherever a model path does::
 
-    from sb3_mapf.training.model_io import load_model
-    model = load_model("pretrained:movingai")          # checked, no unpickling
+    import sb3_mapf
+    model = sb3_mapf.load("pretrained:movingai")       # checked, no unpickling
 
     from sb3_mapf import MADDPG, models
     model = MADDPG.load(models.path("movingai"))      # path() checks the digest first
@@ -14,7 +14,9 @@ naming the file and both digests). ``pretrained:NAME`` works wherever a model pa
     sb3-mapf evaluate pretrained:movingai yield --maps random-32-32-10 --agents 8 16 32
 
 The files hold plain data only (:mod:`sb3_mapf.maddpg.model_file`), so they load without
-``trust_pickle``. This module imports neither torch nor SB3.
+``trust_pickle``; the algorithm class is the one the file records. The loader of every model file,
+shipped or not, is :mod:`sb3_mapf.models.loading` (``sb3_mapf.load``). This module imports neither
+torch nor SB3.
 """
 
 from __future__ import annotations
@@ -28,13 +30,14 @@ __all__ = [
     "PREFIX",
     "PretrainedModel",
     "UnknownModelError",
+    "check_digest",
     "config_path",
     "get",
     "is_pretrained",
     "names",
     "path",
-    "resolve",
     "sha256_of",
+    "shipped_file",
 ]
 
 #: ``pretrained:NAME`` names a shipped model wherever a model path is accepted.
@@ -58,7 +61,6 @@ class PretrainedModel:
     :param command: the commands that made the file, from a checkout's root
     :param description: what it is and what it does not do
     :param sha256: hex digest of ``file``, checked at every load
-    :param algo: the learned method the file holds (``maddpg`` / ``matd3``)
     """
 
     name: str
@@ -67,7 +69,6 @@ class PretrainedModel:
     command: str
     description: str
     sha256: str
-    algo: str = "maddpg"
 
     @property
     def file_path(self) -> Path:
@@ -129,6 +130,36 @@ def sha256_of(file: str | Path) -> str:
     return digest.hexdigest()
 
 
+def shipped_file(name: str) -> Path:
+    """The shipped file of model ``name``, not checked yet (:func:`check_digest` does that).
+
+    :raises UnknownModelError: no such model (listing the names)
+    :raises FileNotFoundError: the package was installed without its model files
+    """
+    file = get(name).file_path
+    if not file.is_file():
+        raise FileNotFoundError(
+            f"shipped model {PREFIX}{name}: {file} is missing (the package was installed without its "
+            "model files; reinstall sb3-mapf)"
+        )
+    return file
+
+
+def check_digest(name: str, actual: str) -> None:
+    """Refuse a shipped file of model ``name`` whose hex SHA-256 ``actual`` is not the registry's.
+
+    :raises ModelFileError: naming the file and both digests (edited, damaged or replaced)
+    """
+    entry = get(name)
+    if actual != entry.sha256:
+        from sb3_mapf.maddpg.model_file import ModelFileError
+
+        raise ModelFileError(
+            f"{entry.file_path}: shipped model {PREFIX}{name} fails its SHA-256 check (expected "
+            f"{entry.sha256}, file has {actual}): the file was edited or damaged; reinstall sb3-mapf"
+        )
+
+
 def path(name: str) -> Path:
     """The shipped file of model ``name``, after checking its SHA-256 (for ``MADDPG.load(path(name))``).
 
@@ -136,21 +167,8 @@ def path(name: str) -> Path:
     :raises FileNotFoundError: the package was installed without its model files
     :raises ModelFileError: the file's digest is not the registry's (edited, damaged or replaced)
     """
-    entry = get(name)
-    file = entry.file_path
-    if not file.is_file():
-        raise FileNotFoundError(
-            f"shipped model {PREFIX}{name}: {file} is missing (the package was installed without its "
-            "model files; reinstall sb3-mapf)"
-        )
-    actual = sha256_of(file)
-    if actual != entry.sha256:
-        from sb3_mapf.maddpg.model_file import ModelFileError
-
-        raise ModelFileError(
-            f"{file}: shipped model {PREFIX}{name} fails its SHA-256 check (expected {entry.sha256}, file "
-            f"has {actual}): the file was edited or damaged; reinstall sb3-mapf"
-        )
+    file = shipped_file(name)
+    check_digest(name, sha256_of(file))
     return file
 
 
@@ -162,13 +180,3 @@ def config_path(name: str) -> Path:
 def is_pretrained(spec: object) -> bool:
     """Whether ``spec`` is a ``pretrained:NAME`` string (``Path`` objects never are)."""
     return isinstance(spec, str) and spec.startswith(PREFIX)
-
-
-def resolve(spec: str) -> Path:
-    """The checked file of ``"pretrained:NAME"`` (:func:`path`).
-
-    :raises UnknownModelError: an unknown or empty name, listing the names there are
-    """
-    if not is_pretrained(spec):
-        raise ValueError(f"{spec!r} is not a {PREFIX}NAME model name")
-    return path(spec[len(PREFIX) :])

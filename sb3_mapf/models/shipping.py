@@ -5,7 +5,7 @@ weight, target networks a ``tau`` step behind the online ones, and the last obse
 statistics of the training envs. :func:`ship` writes a copy without them: the optimizers' state is
 empty (their settings stay), the target networks are the online networks and are stored once (the
 tensors share storage, which ``torch.save`` writes once), and the rollout leftovers are not saved. The
-copy loads like any model file (``MADDPG.load``, :func:`~sb3_mapf.training.model_io.load_model`) and
+copy loads like any model file (``sb3_mapf.load``, ``MADDPG.load``) and
 acts exactly as the run's model; training it further restarts Adam from zero.
 """
 
@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from sb3_mapf.models import HERE, get, sha256_of
+from sb3_mapf.models.loading import CONFIG_FILE, MODEL_FILE, load
 
 __all__ = ["inference_copy", "ship"]
 
@@ -56,15 +57,13 @@ def ship(run: str | Path, name: str, out_dir: str | Path = HERE) -> dict[str, An
     :return: ``{"file", "config", "sha256", "bytes"}``: put the digest into the registry entry
     :raises FileNotFoundError: the run has no model.zip or config.yaml
     """
-    from sb3_mapf.training.model_io import load_model
-
     entry = get(name)
     run, out_dir = Path(run), Path(out_dir)
-    model_file, config_file = run / "model.zip", run / "config.yaml"
+    model_file, config_file = run / MODEL_FILE, run / CONFIG_FILE
     for needed in (model_file, config_file):
         if not needed.is_file():
             raise FileNotFoundError(f"{needed} does not exist: give the directory of a finished training run")
-    model = load_model(model_file, algo=entry.algo)
+    model = load(model_file, device="cpu")  # a file of CPU tensors, whatever the machine
     out_dir.mkdir(parents=True, exist_ok=True)
     target = out_dir / entry.file
     inference_copy(model, target)

@@ -6,7 +6,8 @@
 
 All of them are policies ``obs_dict -> action_dict`` with ``reset(env, seed)``, evaluated by
 :func:`sb3_mapf.evaluation.evaluate` like every other method, and expose
-``act(world) -> actions`` for any world state.
+``act(world) -> actions`` for any world state. A planner method's policy by name, with extra
+arguments: :func:`sb3_mapf.methods.make_planner_policy` (the registry knows the names).
 """
 
 from __future__ import annotations
@@ -23,10 +24,8 @@ __all__ = [
     "ORCAPolicy",
     "PlannerPolicy",
     "lacam_policy",
-    "make_planner_policy",
     "orca_policy",
     "pibt_policy",
-    "planner_methods",
     "plan_conflicts",
     "solve",
 ]
@@ -45,27 +44,3 @@ def lacam_policy(seed: int = 0, **kwargs: Any) -> PlannerPolicy:
 def orca_policy(seed: int = 0, **kwargs: Any) -> ORCAPolicy:
     """The ``orca`` method: shortest-path waypoints with ORCA velocities (:class:`ORCAPolicy`)."""
     return ORCAPolicy(seed=seed, **kwargs)
-
-
-def planner_methods() -> tuple[str, ...]:
-    """The names of the planner methods of the registry (:data:`sb3_mapf.methods.METHODS`)."""
-    from sb3_mapf.methods import method_names
-
-    return method_names(kinds=("planner",))
-
-
-def make_planner_policy(name: str, seed: int = 0, **kwargs: Any) -> PlannerPolicy | ORCAPolicy:
-    """The policy of a planner method of the registry, with extra arguments.
-
-    :param name: a planner method (``"pibt"``, ``"lacam"``, ``"orca"``)
-    :param seed: tie-breaking seed of the grid solvers, the jitter seed of ORCA
-    :param kwargs: further arguments of :class:`PlannerPolicy` (``time_limit``, ``replan_every``,
-        ``window``) or :class:`ORCAPolicy` (``time_horizon``, ``margin``, ...)
-    :raises ValueError: for a name that is not a planner method, naming the allowed ones
-    """
-    from sb3_mapf.methods import METHODS, resolve
-
-    allowed = planner_methods()
-    if name not in allowed:
-        raise ValueError(f"unknown planner method {name!r}; allowed: {', '.join(allowed)}")
-    return resolve(METHODS[name].factory)(seed, **kwargs)

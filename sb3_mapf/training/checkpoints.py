@@ -76,6 +76,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_mapf.maddpg.model_file import TRUST_HINT
+from sb3_mapf.models.loading import load
 from sb3_mapf.plain_data import PlainDataError
 from sb3_mapf.training.atomic import TMP_GLOB, atomic_write, file_digest, fsync_dir
 from sb3_mapf.training.resume_state import (
@@ -407,7 +408,7 @@ def load_checkpoint(
     """Load a checkpoint onto a freshly built training env of the same run.
 
     :param checkpoint: from :func:`latest_checkpoint`
-    :param cls: the algorithm class (``MADDPG``, ``MATD3``)
+    :param cls: the run's algorithm class (``MADDPG``, ``MATD3``): the model file must hold one
     :param env: a vec env built as the run's config says (same copies and agents)
     :param device: torch device
     :param trust_pickle: allow a format-1 checkpoint's pickles (and a model file that needs
@@ -418,12 +419,13 @@ def load_checkpoint(
     state = checkpoint.load_state(trust_pickle)
     exact_env = state["env"] is not None
     try:
-        model = cls.load(
+        model = load(
             checkpoint.model_path,
             env=env,
             device=device,
             force_reset=not exact_env,
             trust_pickle=trust_pickle,
+            algorithm=cls,
         )
     except (ValueError, KeyError, TypeError, RuntimeError) as exc:
         raise CheckpointError(
