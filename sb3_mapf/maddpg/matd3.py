@@ -34,7 +34,7 @@ from sb3_mapf.maddpg.labels import BC_SOURCES, check_teacher_options, reset_info
 from sb3_mapf.maddpg.model_file import (
     EXCLUDED_ATTRIBUTES,
     TORCH_MEMBERS,
-    load_model,
+    load_archive,
     read_archive,
     read_model_bytes,
     read_replay_buffer,
@@ -646,7 +646,7 @@ class MATD3(OffPolicyAlgorithm):
         trust_pickle: bool = False,
         **kwargs: Any,
     ) -> SelfMATD3:
-        """SB3's ``load`` without unpickling (:func:`sb3_mapf.maddpg.model_file.load_model`, which
+        """SB3's ``load`` without unpickling (:func:`sb3_mapf.maddpg.model_file.load_archive`, which
         :func:`sb3_mapf.load` runs too): the file is read once, the pickled ``data`` entries are rebuilt
         from ``sb3_mapf.json``, and the file must hold a model of this class.
 
@@ -656,7 +656,7 @@ class MATD3(OffPolicyAlgorithm):
         :raises ModelFileError: (a ``ValueError``) naming the file: damaged, of another class, or not
             fitting ``env``
         """
-        return load_model(
+        return load_archive(
             read_archive(*read_model_bytes(path)),
             cls,
             env,

@@ -16,7 +16,7 @@ whatever code the file names. So:
   members from memory (:func:`read_archive`, the one place members are read), rebuilds every pickled
   entry from the plain member and hands the results to SB3's ``custom_objects``, which SB3 uses
   *instead of* unpickling the entry (``save_util.json_to_data``), with the same bytes
-  (:func:`load_model`); tensors are read by SB3 with ``torch.load(weights_only=True)``. An entry that
+  (:func:`load_archive`); tensors are read by SB3 with ``torch.load(weights_only=True)``. An entry that
   is pickled and not described (a file from an older version or another program) is refused with
   :class:`PickleRequiredError` naming the file and the entries, unless the caller opts in with
   ``trust_pickle=True`` (CLI ``--trust-pickle``).
@@ -58,7 +58,7 @@ __all__ = [
     "ModelArchive",
     "ModelFileError",
     "PickleRequiredError",
-    "load_model",
+    "load_archive",
     "pickled_entries",
     "plain_custom_objects",
     "read_archive",
@@ -351,7 +351,7 @@ def plain_custom_objects(
 # --------------------------------------------------------------------------- loading
 
 
-def load_model(
+def load_archive(
     archive: ModelArchive,
     cls: type[BaseAlgorithm],
     env: Any = None,

@@ -2,7 +2,7 @@
 
 Every entry point calls :func:`load`: ``sb3-mapf evaluate`` / ``render`` / ``validate``, the benchmark's
 trained models, ``train --resume`` and shipping a run. ``MADDPG.load`` / ``MATD3.load`` (SB3's way,
-a path and a class) run the same code, :func:`sb3_mapf.maddpg.model_file.load_model`.
+a path and a class) run the same code, :func:`sb3_mapf.maddpg.model_file.load_archive`.
 
 One load reads the file once: its bytes are read (:func:`~sb3_mapf.maddpg.model_file.read_model_bytes`),
 a shipped model's SHA-256 is checked on them, the zip and its members are checked in memory
@@ -99,15 +99,15 @@ def load(
         ``env``
     :raises PickleRequiredError: (a ModelFileError) the file needs unpickling and ``trust_pickle`` is off
     """
-    from sb3_mapf.maddpg.model_file import load_model, read_archive, read_model_bytes
+    from sb3_mapf.maddpg.model_file import load_archive, read_archive, read_model_bytes
 
     raw, name = read_model_bytes(find_model(spec))
     if models.is_pretrained(spec):
         models.check_digest(str(spec)[len(models.PREFIX) :], hashlib.sha256(raw).hexdigest())
     archive = read_archive(raw, name)
     cls = algorithm if algorithm is not None else _recorded_class(archive.algorithm, name)
-    # load_model refuses a file whose record names another class than cls
-    return load_model(archive, cls, env, device=device, trust_pickle=trust_pickle, **kwargs)
+    # load_archive refuses a file whose record names another class than cls
+    return load_archive(archive, cls, env, device=device, trust_pickle=trust_pickle, **kwargs)
 
 
 def _recorded_class(recorded: str | None, name: str) -> type:
