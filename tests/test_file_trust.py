@@ -22,7 +22,7 @@ import pytest
 from sb3_mapf.cli import main
 from sb3_mapf.config import ConfigError, load_config
 from sb3_mapf.envs import maps
-from sb3_mapf.maddpg.model_file import ModelFileError, read_model_bytes, read_plain_member
+from sb3_mapf.maddpg.model_file import ModelFileError, read_archive, read_model_bytes
 from sb3_mapf.training.atomic import atomic_write
 from sb3_mapf.untrusted import MAX_JSON_BYTES, MAX_YAML_NODES, DiskFullError, load_yaml, quote
 
@@ -130,7 +130,7 @@ def test_a_model_zip_declaring_a_2_gib_data_member_is_refused_at_once(tmp_path):
     with pytest.raises(
         ModelFileError, match=rf"member 'data' declares 2147483648 bytes, more than the {MAX_JSON_BYTES}"
     ):
-        read_plain_member(raw, name)
+        read_archive(raw, name)
 
 
 def test_a_model_zip_bomb_is_refused_before_it_is_decompressed(tmp_path):
@@ -140,7 +140,7 @@ def test_a_model_zip_bomb_is_refused_before_it_is_decompressed(tmp_path):
             dst.writestr(info, src.read(info.filename), compress_type=zipfile.ZIP_DEFLATED)
         dst.writestr("extra.pth", b"\0" * 2**26, compress_type=zipfile.ZIP_DEFLATED)  # 64 MiB -> 65 kB
     with pytest.raises(ModelFileError, match="refused as a zip bomb"):
-        read_plain_member(buf.getvalue(), "bomb.zip")
+        read_archive(buf.getvalue(), "bomb.zip")
 
 
 # --------------------------------------------------------------------------- a full disk

@@ -28,6 +28,7 @@ PACKAGE = ROOT / "sb3_mapf"
 #: part (a subpackage or a top-level module) and of the layers below; parts that share a layer are
 #: independent of each other.
 LAYERS: list[tuple[str, ...]] = [
+    ("untrusted",),
     ("plain_data",),
     ("envs",),
     ("planners",),
