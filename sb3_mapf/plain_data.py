@@ -24,23 +24,21 @@ the tree's size, and each array member's size against what its header declares.
 
 Anything else raises :class:`PlainDataError` (naming where in the object it sits) when encoding, so
 a caller can fall back or ask for trust. Shared references and cycles are kept (an object that
-appears twice comes back as one object). :func:`write_npz` / :func:`read_npz` put a tree and its
-arrays into one ``.npz`` file (the tree as UTF-8 JSON in member ``__tree__``).
+appears twice comes back as one object). :mod:`sb3_mapf.plain_npz` puts a tree and its arrays into
+one ``.npz`` file.
 """
 
 from __future__ import annotations
 
 import collections
-import json
-import zipfile
 from collections.abc import Callable, Mapping
-from typing import Any, BinaryIO
+from typing import Any
 
 import numpy as np
 import torch as th
 from gymnasium import spaces
 
-from sb3_mapf.untrusted import MAX_DEPTH, UntrustedFileError, check_zip_members, quote
+from sb3_mapf.untrusted import MAX_DEPTH, UntrustedFileError, quote
 
 __all__ = [
     "LIBRARY_CLASSES",
@@ -48,11 +46,8 @@ __all__ = [
     "class_table",
     "decode",
     "encode",
-    "read_npz",
-    "write_npz",
 ]
 
-TREE = "__tree__"
 BIT_GENERATORS = ("PCG64", "PCG64DXSM", "MT19937", "Philox", "SFC64")
 #: Tag -> hook: extra kinds a caller knows how to rebuild (e.g. SB3 schedules in a model file)
 Hooks = dict[str, Callable[[dict[str, Any], Callable[[Any], Any]], Any]]
@@ -426,79 +421,3 @@ def decode(
     except (KeyError, TypeError, IndexError, ValueError, AttributeError, OverflowError, RecursionError,
             MemoryError, RuntimeError) as exc:  # fmt: skip
         raise PlainDataError(f"malformed plain data ({type(exc).__name__}: {quote(str(exc))})") from None
-
-
-def write_npz(file: BinaryIO, tree: Any, arrays: list[np.ndarray]) -> None:
-    """Write a tree and its arrays as one uncompressed ``.npz`` into an open binary file."""
-    members = {f"a{i}": a for i, a in enumerate(arrays)}
-    members[TREE] = np.frombuffer(json.dumps(tree).encode(), dtype=np.uint8)
-    np.savez(file, **members)  # type: ignore[arg-type]
-
-
-def read_npz(file: Any, name: str | None = None) -> tuple[Any, Any]:
-    """The tree and the (lazily read) arrays of a file written by :func:`write_npz`; never unpickles.
-
-    Every member's declared size is checked before anything is decompressed, and each array's header
-    against the member's size before it is read (:mod:`sb3_mapf.untrusted`).
-
-    :param name: the file's name for messages (default: the open file's name)
-    :raises PlainDataError: for a file that is not such an ``.npz`` (or holds object arrays)
-    """
-    name = name or str(getattr(file, "name", file))
-    try:
-        archive = np.load(file, allow_pickle=False)
-    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
-        raise PlainDataError(f"not a plain-data .npz file ({quote(str(exc))})") from None
-    if not hasattr(archive, "files") or TREE not in archive.files:
-        raise PlainDataError("not a plain-data .npz file (no tree)")
-    try:
-        check_zip_members(archive.zip, name, json_members=(f"{TREE}.npy",))
-    except UntrustedFileError as exc:
-        raise PlainDataError(str(exc)) from None
-    arrays = _Arrays(archive)
-    try:
-        tree = json.loads(bytes(arrays[TREE]).decode())
-    except (ValueError, UnicodeDecodeError, RecursionError) as exc:
-        raise PlainDataError(f"unreadable tree ({type(exc).__name__}: {quote(str(exc))})") from None
-    return tree, arrays
-
-
-class _Arrays:
-    """Reads ``.npz`` members on demand: a member whose header declares more data than it holds is
-    refused before numpy allocates for it, and numpy's refusals become :class:`PlainDataError`."""
-
-    def __init__(self, archive: Any) -> None:
-        self.archive = archive
-
-    def _check_header(self, key: str) -> None:
-        member = f"{key}.npy"
-        try:
-            info = self.archive.zip.getinfo(member)
-            with self.archive.zip.open(member) as fh:
-                version = np.lib.format.read_magic(fh)
-                if version == (1, 0):
-                    shape, _, dtype = np.lib.format.read_array_header_1_0(fh)
-                else:
-                    shape, _, dtype = np.lib.format.read_array_header_2_0(fh)
-                header = fh.tell()
-        except KeyError:
-            raise PlainDataError(f"member {quote(key)} is missing") from None
-        except (ValueError, OSError, EOFError, zipfile.BadZipFile, SyntaxError) as exc:
-            raise PlainDataError(f"member {quote(key)}: bad array header ({quote(str(exc))})") from None
-        if dtype.hasobject:
-            raise PlainDataError(f"member {quote(key)}: object arrays are not plain data")
-        declared = int(np.prod(shape, dtype=object)) * dtype.itemsize
-        if declared != info.file_size - header:
-            raise PlainDataError(
-                f"member {quote(key)}: its header declares {declared} bytes of data, it holds "
-                f"{info.file_size - header}"
-            )
-
-    def __getitem__(self, key: str) -> np.ndarray:
-        self._check_header(key)
-        try:
-            return self.archive[key]
-        except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:  # a bad CRC, a truncated member
-            raise PlainDataError(f"member {key}: {type(exc).__name__}: {quote(str(exc))}") from None
-        except KeyError:
-            raise PlainDataError(f"member {quote(key)} is missing") from None

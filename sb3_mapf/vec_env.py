@@ -6,9 +6,10 @@ The pipeline is the one the design card names::
                 --concat_vec_envs_v1(n_envs, num_cpus, base_class="stable_baselines3")--> n_envs copies
                 --MultiAgentVecEnv (ours)--> [VecMonitor]
 
-so slot ``copy * N + agent`` (``possible_agents`` order). Our fixes live in this module only:
+so slot ``copy * N + agent`` (``possible_agents`` order). Our fixes live in this module and its
+per-copy layer :mod:`sb3_mapf.vec_env_copies`:
 
-* ``_CommandMarkovVectorEnv`` is SuperSuit's ``MarkovVectorEnv`` (what ``pettingzoo_env_to_vec_env_v1``
+* ``CommandMarkovVectorEnv`` is SuperSuit's ``MarkovVectorEnv`` (what ``pettingzoo_env_to_vec_env_v1``
   builds) with three additions that travel with every copy, also into SuperSuit's worker processes:
   ``info["TimeLimit.truncated"]`` on time-outs, a clear error when an env drops agents, and a command
   channel. SuperSuit's worker loop only understands ``reset``/``step``/``render``/``env_is_wrapped``;
@@ -23,9 +24,7 @@ so slot ``copy * N + agent`` (``possible_agents`` order). Our fixes live in this
 from __future__ import annotations
 
 import importlib
-import uuid
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -34,7 +33,8 @@ from gymnasium import spaces
 from pettingzoo.utils.env import ParallelEnv
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvObs, VecEnvStepReturn
-from supersuit.vector.markov_vector_wrapper import MarkovVectorEnv
+
+from sb3_mapf.vec_env_copies import AgentSetChangedError, CommandMarkovVectorEnv, CommandResult, EnvCommand
 
 __all__ = [
     "AgentSetChangedError",
@@ -47,135 +47,6 @@ __all__ = [
 
 #: Environment names that :func:`make_vec_env` resolves lazily (module imported only when asked).
 REGISTERED_ENVS: dict[str, str] = {"mapf_v0": "sb3_mapf.envs.mapf_v0"}
-
-
-class AgentSetChangedError(ValueError):
-    """Raised when a PettingZoo env removes agents during an episode.
-
-    SuperSuit's parameter-shared vec env (and the joint replay buffer) need the same agents at every
-    step of an episode; agents that are done must stay in the env until all are done.
-    """
-
-
-# --------------------------------------------------------------------------------------------------
-# The per-copy layer (runs where the env runs: in-process or in a SuperSuit worker process)
-# --------------------------------------------------------------------------------------------------
-
-
-@dataclass
-class _EnvCommand:
-    """A request sent through ``env_is_wrapped`` to every copy.
-
-    :param kind: ``"token"``, ``"get"``, ``"set"``, ``"call"`` or ``"next_reset"``
-    :param name: attribute or method name (unused for ``token``/``next_reset``)
-    :param per_copy: copy token -> (args, kwargs); copies whose token is absent do nothing.
-        ``None`` means every copy, with ``args``/``kwargs``.
-    """
-
-    kind: str
-    name: str = ""
-    args: tuple = ()
-    kwargs: dict = field(default_factory=dict)
-    per_copy: dict[str, tuple[tuple, dict]] | None = None
-
-
-@dataclass
-class _CommandResult:
-    token: str
-    done: bool
-    value: Any = None
-    error: BaseException | None = None
-
-
-class _CommandMarkovVectorEnv(MarkovVectorEnv):
-    """SuperSuit's ``MarkovVectorEnv`` plus time-out infos, an agent-set check and a command channel."""
-
-    def __getstate__(self) -> dict[str, Any]:
-        # Every copy is a cloudpickle clone of one template: a token must never be cloned with it.
-        state = self.__dict__.copy()
-        state.pop("_token", None)
-        state.pop("_pending_reset", None)
-        return state
-
-    def _get_token(self) -> str:
-        if "_token" not in self.__dict__:
-            self._token = uuid.uuid4().hex
-        return self._token
-
-    def concat_obs(self, obs_dict: dict) -> np.ndarray:
-        missing = [agent for agent in self.par_env.possible_agents if agent not in obs_dict]
-        if missing:
-            raise AgentSetChangedError(
-                f"The environment returned no observation for agents {missing} during an episode. "
-                "sb3_mapf needs a constant agent set per episode (agents that are done must stay until "
-                "the whole episode ends); agent-dropping envs are not supported."
-            )
-        return super().concat_obs(obs_dict)
-
-    def reset(self, seed: int | None = None, options: dict | None = None):
-        pending = self.__dict__.pop("_pending_reset", None)
-        if pending is not None:
-            seed = pending["seed"] if seed is None else seed
-            options = pending["options"] if options is None else options
-        return super().reset(seed=seed, options=options)
-
-    def step(self, actions):
-        observations, rews, terms, truncs, infos = super().step(actions)
-        # SuperSuit reports dones = terminated | truncated; SB3's buffers need to know which dones are
-        # time-outs so that the target still bootstraps through them.
-        for i in range(self.num_envs):
-            if terms[i] or truncs[i]:
-                infos[i]["TimeLimit.truncated"] = bool(truncs[i] and not terms[i])
-        if list(self.par_env.agents) != list(self.par_env.possible_agents):
-            raise AgentSetChangedError(
-                f"The environment's agents changed during an episode: {list(self.par_env.agents)} "
-                f"instead of {list(self.par_env.possible_agents)}. Agent-dropping envs are not supported."
-            )
-        return observations, rews, terms, truncs, infos
-
-    def _target(self, name: str) -> Any:
-        """The object that has ``name``: the (maybe wrapped) PettingZoo env, else its unwrapped env."""
-        if hasattr(self.par_env, name):
-            return self.par_env
-        return self.par_env.unwrapped
-
-    def _run(self, command: _EnvCommand) -> _CommandResult:
-        token = self._get_token()
-        if command.kind == "token":
-            return _CommandResult(token, True)
-        if command.per_copy is None:
-            args, kwargs = command.args, command.kwargs
-        elif token in command.per_copy:
-            args, kwargs = command.per_copy[token]
-        else:
-            return _CommandResult(token, False)
-        try:
-            if command.kind == "get":
-                value = getattr(self._target(command.name), command.name)
-            elif command.kind == "set":
-                setattr(self.par_env.unwrapped, command.name, args[0])
-                value = None
-            elif command.kind == "call":
-                value = getattr(self._target(command.name), command.name)(*args, **kwargs)
-            elif command.kind == "next_reset":
-                self._pending_reset = dict(kwargs)
-                value = None
-            else:
-                raise ValueError(f"unknown command kind {command.kind!r}")
-        except Exception as exc:  # sent back and re-raised in the main process
-            return _CommandResult(token, True, error=exc)
-        return _CommandResult(token, True, value=value)
-
-    def env_is_wrapped(self, wrapper_class):
-        if isinstance(wrapper_class, _EnvCommand):
-            # one result per slot, as SuperSuit concatenates these lists over copies and workers
-            return [self._run(wrapper_class)] * self.num_envs
-        return super().env_is_wrapped(wrapper_class)
-
-
-# --------------------------------------------------------------------------------------------------
-# The SB3 side
-# --------------------------------------------------------------------------------------------------
 
 
 def _indices_list(indices: VecEnvIndices, num_envs: int) -> list[int]:
@@ -197,7 +68,7 @@ class MultiAgentVecEnv(VecEnvWrapper):
     Attributes are looked up on the PettingZoo env as built, then on its ``unwrapped`` env.
 
     :param venv: SuperSuit's SB3 vec env (``concat_vec_envs_v1(..., base_class="stable_baselines3")``)
-        built from :class:`_CommandMarkovVectorEnv` copies
+        built from :class:`CommandMarkovVectorEnv` copies
     :param n_agents: agents per copy
     :param possible_agents: agent names of one copy, in slot order
     """
@@ -209,11 +80,11 @@ class MultiAgentVecEnv(VecEnvWrapper):
         self.possible_agents = list(possible_agents)
         self.metadata = getattr(venv.venv, "metadata", {}) or {}
         # copy index -> token of that copy's MarkovVectorEnv (tokens come back in slot order)
-        results = self._broadcast(_EnvCommand("token"))
+        results = self._broadcast(EnvCommand("token"))
         self._tokens = [results[c * n_agents].token for c in range(self.n_copies)]
 
     # -- command channel ---------------------------------------------------------------------------
-    def _broadcast(self, command: _EnvCommand) -> list[_CommandResult]:
+    def _broadcast(self, command: EnvCommand) -> list[CommandResult]:
         # SuperSuit's ConcatVecEnv/ProcConcatVec forward env_is_wrapped's argument to every copy.
         results = self.venv.venv.env_is_wrapped(command)
         if len(results) != self.num_envs:  # pragma: no cover - would mean SuperSuit changed
@@ -224,7 +95,7 @@ class MultiAgentVecEnv(VecEnvWrapper):
         self, kind: str, name: str, copies: Sequence[int], args_for: Callable[[int], tuple]
     ) -> dict:
         per_copy = {self._tokens[c]: args_for(c) for c in copies}
-        results = self._broadcast(_EnvCommand(kind, name, per_copy=per_copy))
+        results = self._broadcast(EnvCommand(kind, name, per_copy=per_copy))
         by_copy: dict[int, Any] = {}
         for c in copies:
             result = results[c * self.n_agents]
@@ -434,7 +305,7 @@ def make_vec_env(
     check_homogeneous(par_env)
     n_agents = len(par_env.possible_agents)
     # What pettingzoo_env_to_vec_env_v1 builds, plus our per-copy fixes (see module docstring).
-    markov = _CommandMarkovVectorEnv(par_env)
+    markov = CommandMarkovVectorEnv(par_env)
     sb3_venv = ss.concat_vec_envs_v1(
         markov, int(n_envs), num_cpus=int(num_cpus), base_class="stable_baselines3"
     )

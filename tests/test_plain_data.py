@@ -14,7 +14,8 @@ from sb3_mapf.envs import STATE_CLASSES
 from sb3_mapf.envs.rewards import RewardWeights
 from sb3_mapf.maddpg.buffers import BUFFER_STATE_CLASSES, ObsSegment
 from sb3_mapf.maddpg.model_file import MODEL_CLASSES
-from sb3_mapf.plain_data import LIBRARY_CLASSES, PlainDataError, decode, encode, read_npz, write_npz
+from sb3_mapf.plain_data import LIBRARY_CLASSES, PlainDataError, decode, encode
+from sb3_mapf.plain_npz import read_npz, write_npz
 
 CLASSES = {**STATE_CLASSES, **BUFFER_STATE_CLASSES}
 

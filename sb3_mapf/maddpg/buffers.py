@@ -42,7 +42,8 @@ from stable_baselines3.common.save_util import open_path
 from stable_baselines3.common.utils import get_device
 from stable_baselines3.common.vec_env import VecNormalize
 
-from sb3_mapf.plain_data import PlainDataError, decode, encode, read_npz, write_npz
+from sb3_mapf.plain_data import PlainDataError, decode, encode
+from sb3_mapf.plain_npz import read_npz, write_npz
 
 __all__ = [
     "JointReplayBuffer",
@@ -155,6 +156,7 @@ class JointReplayBuffer(ReplayBuffer):
         n_envs: int = 1,
         optimize_memory_usage: bool = False,
         handle_timeout_termination: bool = True,
+        *,
         n_agents: int = 1,
         obs_segments: Sequence[ObsSegment] | None = None,
         strict: bool = False,

@@ -40,6 +40,7 @@ class MADDPG(MATD3):
         gamma: float = GAMMA,
         train_freq: int | tuple[int, str] = 1,
         gradient_steps: int = 1,
+        *,
         action_noise: ActionNoise | None = None,
         exploration_std: float = 0.1,
         action_scheme: str = "gumbel_softmax",

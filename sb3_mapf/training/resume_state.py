@@ -27,7 +27,8 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor
 
 from sb3_mapf.envs import STATE_CLASSES
-from sb3_mapf.plain_data import PlainDataError, decode, encode, read_npz, write_npz
+from sb3_mapf.plain_data import PlainDataError, decode, encode
+from sb3_mapf.plain_npz import read_npz, write_npz
 
 __all__ = [
     "EnvStateMismatch",
