@@ -30,8 +30,10 @@ PACKAGE = ROOT / "sb3_mapf"
 LAYERS: list[tuple[str, ...]] = [
     ("untrusted", "defaults"),
     ("plain_data",),
+    ("plain_npz",),
     ("envs",),
     ("planners",),
+    ("vec_env_copies",),
     ("vec_env",),
     ("maddpg",),
     ("evaluation", "export"),
