@@ -24,11 +24,11 @@ from sb3_mapf.training.checkpoints import (
     TrainingInterrupted,
     latest_checkpoint,
     list_checkpoints,
-    load_checkpoint,
     prune_checkpoints,
     save_checkpoint,
     verify_checkpoint,
 )
+from sb3_mapf.training.resume import load_checkpoint
 from sb3_mapf.training.train import train
 
 th.set_num_threads(1)  # 2 shared cores: oversubscribed threads make torch ~10x slower here

@@ -13,7 +13,6 @@ Counters (N agents per env copy, ``n_envs`` copies, so ``venv.num_envs = n_envs 
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
@@ -33,16 +32,8 @@ from sb3_mapf.maddpg.action_schemes import ActionScheme
 from sb3_mapf.maddpg.buffers import JointReplayBuffer
 from sb3_mapf.maddpg.guidance import GuidanceMixin, TeacherProb, check_guide_options
 from sb3_mapf.maddpg.labels import BC_SOURCES
-from sb3_mapf.maddpg.model_file import (
-    EXCLUDED_ATTRIBUTES,
-    TORCH_MEMBERS,
-    load_archive,
-    read_archive,
-    read_model_bytes,
-    read_replay_buffer,
-    write_model_zip,
-)
 from sb3_mapf.maddpg.obs_layout import auto_obs_segments, obs_layout_slice
+from sb3_mapf.maddpg.persistence import PersistenceMixin
 from sb3_mapf.maddpg.policies import IndependentPolicy, KNearestPolicy, MATD3Policy, MlpPolicy
 from sb3_mapf.vec_env import get_n_agents
 
@@ -52,7 +43,7 @@ SelfMATD3 = TypeVar("SelfMATD3", bound="MATD3")
 __all__ = ["BC_SOURCES", "MATD3", "auto_obs_segments", "obs_layout_slice"]
 
 
-class MATD3(GuidanceMixin, OffPolicyAlgorithm):
+class MATD3(GuidanceMixin, PersistenceMixin, OffPolicyAlgorithm):
     """Multi-agent TD3 (and, configured as :class:`~sb3_mapf.MADDPG`, MADDPG) for parameter-shared envs.
 
     One shared actor acts from each agent's own observation (decentralized execution); the central
@@ -138,6 +129,7 @@ class MATD3(GuidanceMixin, OffPolicyAlgorithm):
         gamma: float = GAMMA,
         train_freq: int | tuple[int, str] = 1,
         gradient_steps: int = 1,
+        *,
         action_noise: ActionNoise | None = None,
         exploration_std: float = 0.1,
         action_scheme: str = "gumbel_softmax",
@@ -268,27 +260,6 @@ class MATD3(GuidanceMixin, OffPolicyAlgorithm):
         """Set a new env (same observation/action spaces and the same number of agents per copy)."""
         self._check_env_agents(env)  # type: ignore[arg-type]
         super().set_env(env, force_reset=force_reset)
-
-    def save_replay_buffer(self, path: Any) -> None:
-        """Save the replay buffer as an ``.npz`` that holds no code (:meth:`JointReplayBuffer.save`)."""
-        self.replay_buffer.save(path)
-
-    def load_replay_buffer(
-        self, path: Any, truncate_last_traj: bool = True, trust_pickle: bool = False
-    ) -> None:
-        """Load a buffer written by :meth:`save_replay_buffer` (or, with ``trust_pickle``, an old pickle;
-        :func:`sb3_mapf.maddpg.model_file.read_replay_buffer`).
-
-        :param truncate_last_traj: SB3's option for HER buffers; a JointReplayBuffer is loaded as it was
-            saved (call ``replay_buffer.truncate_last_trajectory()`` when the env starts new episodes)
-        :param trust_pickle: also accept a pickled buffer (SB3's format, which can run code when loaded)
-        """
-
-        def load_pickled(file: Path) -> Any:
-            super(MATD3, self).load_replay_buffer(file, truncate_last_traj)
-            return self.replay_buffer
-
-        self.replay_buffer = read_replay_buffer(path, self.n_agents, self.device, trust_pickle, load_pickled)
 
     # -- acting ------------------------------------------------------------------------------------
     @property
@@ -423,50 +394,4 @@ class MATD3(GuidanceMixin, OffPolicyAlgorithm):
             tb_log_name=tb_log_name,
             reset_num_timesteps=reset_num_timesteps,
             progress_bar=progress_bar,
-        )
-
-    # -- the model file (its format, reading and checks: sb3_mapf.maddpg.model_file) --------------------
-    def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), *EXCLUDED_ATTRIBUTES]
-
-    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
-        return list(TORCH_MEMBERS), []
-
-    def save(self, path: Any, exclude: Any = None, include: Any = None) -> None:
-        """SB3's zip plus ``sb3_mapf.json``, a plain description of the entries SB3 pickles, so that
-        :meth:`load` never needs to unpickle a file this method wrote."""
-        write_model_zip(self, path, lambda buffer: super(MATD3, self).save(buffer, exclude, include))
-
-    @classmethod
-    def load(  # type: ignore[override]
-        cls: type[SelfMATD3],
-        path: Any,
-        env: GymEnv | None = None,
-        device: th.device | str = "auto",
-        custom_objects: dict[str, Any] | None = None,
-        print_system_info: bool = False,
-        force_reset: bool = True,
-        trust_pickle: bool = False,
-        **kwargs: Any,
-    ) -> SelfMATD3:
-        """SB3's ``load`` without unpickling (:func:`sb3_mapf.maddpg.model_file.load_archive`, which
-        :func:`sb3_mapf.load` runs too): the file is read once, the pickled ``data`` entries are rebuilt
-        from ``sb3_mapf.json``, and the file must hold a model of this class.
-
-        :param trust_pickle: let SB3 unpickle the entries the file does not describe (files of older
-            versions or other code; unpickling can run arbitrary code: only for files you trust)
-        :raises PickleRequiredError: (a ``ValueError``) the file needs unpickling and ``trust_pickle`` is off
-        :raises ModelFileError: (a ``ValueError``) naming the file: damaged, of another class, or not
-            fitting ``env``
-        """
-        return load_archive(
-            read_archive(*read_model_bytes(path)),
-            cls,
-            env,
-            device=device,
-            trust_pickle=trust_pickle,
-            custom_objects=custom_objects,
-            print_system_info=print_system_info,
-            force_reset=force_reset,
-            **kwargs,
         )

@@ -1,6 +1,6 @@
 """The model file of MADDPG/MATD3, in one place: what ``save`` writes, how a file is read, checked and
-loaded without pickle, and the replay buffer's file. ``MATD3.save``/``load`` and :func:`sb3_mapf.load`
-call the functions here.
+loaded without pickle. ``MATD3.save``/``load`` and :func:`sb3_mapf.load`
+call the functions here (the methods themselves: :mod:`sb3_mapf.maddpg.persistence`).
 
 SB3 writes a model's attributes into the zip's ``data`` JSON; those that are not JSON (spaces, the
 policy class, schedules, ``train_freq``, ``_last_obs``, the episode-statistics deques, an action noise,
@@ -31,22 +31,13 @@ import warnings
 import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch as th
 from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.noise import (
-    NormalActionNoise,
-    OrnsteinUhlenbeckActionNoise,
-    VectorizedActionNoise,
-)
 from stable_baselines3.common.save_util import json_to_data, open_path
-from stable_baselines3.common.type_aliases import TrainFreq, TrainFrequencyUnit
-from stable_baselines3.common.utils import ConstantSchedule, FloatSchedule, LinearSchedule
 
-from sb3_mapf.maddpg.buffers import JointReplayBuffer
+from sb3_mapf.maddpg.sb3_kinds import HOOKS, encode_hook
 from sb3_mapf.plain_data import LIBRARY_CLASSES, PlainDataError, decode, encode
 from sb3_mapf.untrusted import MAX_MODEL_FILE_BYTES, UntrustedFileError, check_zip_members, quote
 
@@ -63,7 +54,6 @@ __all__ = [
     "plain_custom_objects",
     "read_archive",
     "read_model_bytes",
-    "read_replay_buffer",
     "write_model_zip",
 ]
 
@@ -103,83 +93,6 @@ class ModelFileError(ValueError):
 
 class PickleRequiredError(ModelFileError):
     """A model (or checkpoint) file can only be read by unpickling parts of it, and nobody opted in."""
-
-
-# --------------------------------------------------------------------------- SB3 kinds
-
-
-def _hook(value: Any) -> dict[str, Any] | None:
-    """Plain nodes for the SB3 objects a model's attributes hold (see :func:`_hooks` for the way back)."""
-    if isinstance(value, TrainFreq):
-        return {"$": "train_freq", "n": int(value.frequency), "unit": TrainFrequencyUnit(value.unit).value}
-    if isinstance(value, FloatSchedule):
-        inner = _hook(value.value_schedule)
-        return None if inner is None else {"$": "schedule", "kind": "float", "v": inner}
-    if isinstance(value, ConstantSchedule) and isinstance(value.val, int | float):
-        return {"$": "schedule", "kind": "constant", "val": float(value.val)}
-    if isinstance(value, LinearSchedule):
-        args = (value.start, value.end, value.end_fraction)
-        if all(isinstance(v, int | float) for v in args):
-            return {"$": "schedule", "kind": "linear", "args": [float(v) for v in args]}
-        return None
-    if type(value) is NormalActionNoise:
-        return {"$": "noise", "kind": "normal", "mean": _arr(value._mu), "sigma": _arr(value._sigma),
-                "dtype": np.dtype(value._dtype).str}  # fmt: skip
-    if type(value) is OrnsteinUhlenbeckActionNoise:
-        initial = None if value.initial_noise is None else _arr(value.initial_noise)
-        return {"$": "noise", "kind": "ou", "mean": _arr(value._mu), "sigma": _arr(value._sigma),
-                "theta": float(value._theta), "dt": float(value._dt), "initial": initial,
-                "prev": _arr(value.noise_prev), "dtype": np.dtype(value._dtype).str}  # fmt: skip
-    if type(value) is VectorizedActionNoise:
-        parts = [_hook(value.base_noise), *(_hook(n) for n in value.noises)]
-        if any(p is None for p in parts):
-            return None
-        return {"$": "noise", "kind": "vectorized", "base": parts[0], "noises": parts[1:]}
-    return None
-
-
-def _arr(value: Any) -> dict[str, Any]:
-    tree, _ = encode(np.asarray(value), inline_arrays=True)
-    return tree
-
-
-def _schedule(node: dict[str, Any], dec: Callable[[Any], Any]) -> Any:
-    kind = node["kind"]
-    if kind == "float":
-        return FloatSchedule(dec(node["v"]))
-    if kind == "constant":
-        return ConstantSchedule(float(node["val"]))
-    if kind == "linear":
-        return LinearSchedule(*(float(v) for v in node["args"]))
-    raise PlainDataError(f"unknown schedule {kind!r}")
-
-
-def _noise(node: dict[str, Any], dec: Callable[[Any], Any]) -> Any:
-    kind = node["kind"]
-    if kind == "vectorized":
-        noise = VectorizedActionNoise(_noise(node["base"], dec), len(node["noises"]))
-        noise._noises = [_noise(n, dec) for n in node["noises"]]  # the setter would reset them
-        return noise
-    dtype = np.dtype(node["dtype"])
-    if dtype.kind != "f":
-        raise PlainDataError(f"action noise dtype {dtype}")
-    if kind == "normal":
-        return NormalActionNoise(dec(node["mean"]), dec(node["sigma"]), dtype=dtype)
-    if kind == "ou":
-        initial = None if node["initial"] is None else dec(node["initial"])
-        noise = OrnsteinUhlenbeckActionNoise(
-            dec(node["mean"]), dec(node["sigma"]), float(node["theta"]), float(node["dt"]), initial, dtype
-        )
-        noise.noise_prev = dec(node["prev"])
-        return noise
-    raise PlainDataError(f"unknown action noise {kind!r}")
-
-
-def _train_freq(node: dict[str, Any], dec: Callable[[Any], Any]) -> TrainFreq:
-    return TrainFreq(int(node["n"]), TrainFrequencyUnit(str(node["unit"])))
-
-
-HOOKS = {"train_freq": _train_freq, "schedule": _schedule, "noise": _noise}
 
 
 # --------------------------------------------------------------------------- reading the zip
@@ -452,7 +365,7 @@ def describe(model: Any, keys: list[str]) -> dict[str, Any]:
     for key in keys:
         value = model.__dict__.get(key)
         try:
-            entries[key], _ = encode(value, inline_arrays=True, hook=_hook, references=MODEL_CLASSES)
+            entries[key], _ = encode(value, inline_arrays=True, hook=encode_hook, references=MODEL_CLASSES)
         except PlainDataError as exc:
             undescribed[key] = str(exc)
     if undescribed:
@@ -487,40 +400,3 @@ def write_model_zip(
     finally:
         if isinstance(path, str | pathlib.Path):
             file.close()
-
-
-# --------------------------------------------------------------------------- the replay buffer file
-
-
-def read_replay_buffer(
-    path: Any, n_agents: int, device: th.device | str, trust_pickle: bool, load_pickled: Callable[[Path], Any]
-) -> JointReplayBuffer:
-    """A replay buffer written by ``save_replay_buffer`` (an ``.npz`` that holds no code), or, with
-    ``trust_pickle``, an SB3 pickle read by ``load_pickled``.
-
-    :param path: the file (``.npz`` or ``.pkl`` tried when it has no suffix), or an open binary file
-    :param n_agents: the model's agents per env copy: the buffer must have as many
-    :param load_pickled: SB3's ``load_replay_buffer`` of the model, returning the buffer it set
-    :raises PickleRequiredError: a pickled file without ``trust_pickle``
-    :raises ValueError: naming the file, for one that is not a JointReplayBuffer of ``n_agents`` agents
-    """
-    file = _buffer_file(path)
-    if isinstance(file, Path) and file.is_file() and not zipfile.is_zipfile(file):
-        if not trust_pickle:
-            raise PickleRequiredError(f"{file}: not an .npz replay buffer but a pickle; {TRUST_HINT}")
-        buffer = load_pickled(file)
-    else:
-        buffer = JointReplayBuffer.load(file, device=device)
-    if not isinstance(buffer, JointReplayBuffer) or buffer.n_agents != n_agents:
-        raise ValueError(f"the replay buffer in {path} is not a JointReplayBuffer of {n_agents} agents")
-    return buffer
-
-
-def _buffer_file(path: Any) -> Any:
-    """The file a buffer ``path`` names: as given, else with ``.npz`` (ours) or ``.pkl`` (SB3's) added."""
-    if not isinstance(path, str | Path):
-        return path
-    for candidate in (Path(path), Path(f"{path}.npz"), Path(f"{path}.pkl")):
-        if candidate.exists():
-            return candidate
-    return Path(path)

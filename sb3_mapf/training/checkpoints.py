@@ -1,4 +1,5 @@
-"""Crash-safe checkpoints of a training run, and resuming from them.
+"""Crash-safe checkpoints of a training run: their files, writing, checking and pruning (resuming from one:
+:mod:`sb3_mapf.training.resume`; the callback that writes them: :mod:`sb3_mapf.training.checkpoint_callback`).
 
 A checkpoint at ``model.num_timesteps = T`` is a directory ``checkpoints/step_<T, 12 digits>/``::
 
@@ -22,12 +23,12 @@ manifest, which :func:`latest_checkpoint` skips (it also re-hashes the files, so
 corrupted later on disk is skipped too). The ``keep_last`` newest good checkpoints are kept; older
 ones lose their manifest first, then their files.
 
-**When.** :class:`CheckpointCallback` saves at the *start of a rollout* (and at the end of
-training), the one point of SB3's loop where the env, ``_last_obs``, the buffer and the networks
-agree: the previous rollout is stored and trained on, the next step has not been taken. (SB3's
-``on_step`` runs after ``env.step`` but before the transition is stored.) SIGINT and SIGTERM set a
-flag; the next rollout start saves a checkpoint and raises :class:`TrainingInterrupted`; a second
-signal interrupts at once.
+**When.** :class:`~sb3_mapf.training.checkpoint_callback.CheckpointCallback` saves at the *start of
+a rollout* (and at the end of training), the one point of SB3's loop where the env, ``_last_obs``,
+the buffer and the networks agree: the previous rollout is stored and trained on, the next step
+has not been taken. (SB3's ``on_step`` runs after ``env.step`` but before the transition is
+stored.) SIGINT and SIGTERM set a flag; the next rollout start saves a checkpoint and raises
+:class:`TrainingInterrupted`; a second signal interrupts at once.
 
 **What is restored bit-exactly** (checked by ``tests/test_checkpoints.py``: an interrupted and
 resumed run ends with the same parameters as an uninterrupted one):
@@ -55,14 +56,12 @@ the process there deterministically.
 
 from __future__ import annotations
 
-import io
 import json
 import os
 import pickle
 import shutil
 import signal
 import sys
-import threading
 import time
 import warnings
 from collections.abc import Callable
@@ -70,36 +69,26 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import torch as th
 from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_mapf.maddpg.model_file import TRUST_HINT
-from sb3_mapf.models.loading import load
 from sb3_mapf.plain_data import PlainDataError
 from sb3_mapf.training.atomic import TMP_GLOB, atomic_write, file_digest, fsync_dir
 from sb3_mapf.training.resume_state import (
-    EnvStateMismatch,
     capture_env_state,
     capture_rng_state,
     read_state,
-    restore_env_state,
-    restore_rng_state,
     write_state,
 )
-from sb3_mapf.untrusted import MAX_JSON_BYTES, DiskFullError, quote
+from sb3_mapf.untrusted import MAX_JSON_BYTES, quote
 
 __all__ = [
     "Checkpoint",
-    "CheckpointCallback",
     "CheckpointError",
     "TrainingInterrupted",
     "latest_checkpoint",
     "list_checkpoints",
-    "load_checkpoint",
     "prune_checkpoints",
-    "resume_model",
     "save_checkpoint",
     "verify_checkpoint",
 ]
@@ -376,287 +365,3 @@ def save_checkpoint(
     if keep_last is not None:
         prune_checkpoints(directory, keep_last)
     return Checkpoint(path, num_timesteps, manifest)
-
-
-@dataclass
-class Restored:
-    """What :func:`load_checkpoint` gives back: the model on the env, and the state still to apply."""
-
-    model: BaseAlgorithm
-    checkpoint: Checkpoint
-    state: dict[str, Any]
-    exact_env: bool
-    #: text of the run's ``progress.csv`` when resuming (read before the new logger truncates it)
-    old_progress: str | None = None
-
-    def restore_callbacks(self, stateful: dict[str, Any]) -> None:
-        """Give each stateful callback its saved state (call before ``learn``)."""
-        saved = self.state["callbacks"]
-        for name, obj in stateful.items():
-            if name not in saved:
-                raise CheckpointError(
-                    f"{self.checkpoint.path}: no saved state for {name!r} (the checkpoint has "
-                    f"{sorted(saved)}); was the run's config changed?"
-                )
-            obj.load_state_dict(saved[name])
-
-    def continue_log(self, logger: Any) -> int:
-        """Keep the previous ``progress.csv`` rows up to the checkpoint (see :func:`continue_csv_log`)."""
-        return continue_csv_log(logger, self.old_progress, self.checkpoint.num_timesteps)
-
-    def restore_rng(self) -> None:
-        """Put the global RNGs back (call last, right before the first step: see CheckpointCallback)."""
-        restore_rng_state(self.state["rng"], self.model)
-
-
-def load_checkpoint(
-    checkpoint: Checkpoint,
-    cls: type[BaseAlgorithm],
-    env: VecEnv,
-    device: str | th.device = "auto",
-    trust_pickle: bool = False,
-) -> Restored:
-    """Load a checkpoint onto a freshly built training env of the same run.
-
-    :param checkpoint: from :func:`latest_checkpoint`
-    :param cls: the run's algorithm class (``MADDPG``, ``MATD3``): the model file must hold one
-    :param env: a vec env built as the run's config says (same copies and agents)
-    :param device: torch device
-    :param trust_pickle: allow a format-1 checkpoint's pickles (and a model file that needs
-        unpickling) to be loaded; unpickling runs whatever code the files hold
-    :raises CheckpointError: when the files do not fit ``cls`` or ``env``, cannot be read, or need
-        unpickling without ``trust_pickle``
-    """
-    state = checkpoint.load_state(trust_pickle)
-    exact_env = state["env"] is not None
-    try:
-        model = load(
-            checkpoint.model_path,
-            env=env,
-            device=device,
-            force_reset=not exact_env,
-            trust_pickle=trust_pickle,
-            algorithm=cls,
-        )
-    except (ValueError, KeyError, TypeError, RuntimeError) as exc:
-        raise CheckpointError(
-            f"{checkpoint.model_path}: cannot load as {cls.__name__} on this env ({exc})"
-        ) from exc
-    try:
-        model.load_replay_buffer(checkpoint.buffer_path, trust_pickle=trust_pickle)
-    except ValueError as exc:
-        raise CheckpointError(f"{checkpoint.buffer_path}: cannot load the replay buffer ({exc})") from exc
-    if exact_env:
-        try:
-            restore_env_state(env, state["env"])
-        except EnvStateMismatch as exc:
-            raise CheckpointError(f"{checkpoint.path}: {exc}") from None
-    else:
-        model.replay_buffer.truncate_last_trajectory()
-        if model.seed is not None:  # new episodes, not a replay of the run's first ones
-            env.seed(int(model.seed) + checkpoint.num_timesteps)
-    return Restored(model, checkpoint, state, exact_env)
-
-
-def resume_model(
-    config: Any, run_dir: str | Path, env: VecEnv, cls: type[BaseAlgorithm], trust_pickle: bool = False
-) -> Restored:
-    """The model of a run, restored from the newest good checkpoint in ``run_dir/checkpoints``.
-
-    :param config: the run's :class:`~sb3_mapf.config.ExperimentConfig`
-    :param run_dir: the run directory
-    :param env: the training env built from ``config``
-    :param cls: the config's algorithm class
-    :param trust_pickle: see :func:`load_checkpoint`
-    :raises CheckpointError: when there is no good checkpoint or it was written by another algorithm
-    """
-    directory = Path(run_dir) / "checkpoints"
-    checkpoint = latest_checkpoint(directory)
-    if checkpoint is None:
-        found = len(list_checkpoints(directory))
-        raise CheckpointError(
-            f"cannot resume {run_dir}: no complete checkpoint in {directory} ({found} incomplete or "
-            "damaged); start a new run instead (set train.checkpoint_freq to save checkpoints)"
-        )
-    saved_algo = checkpoint.manifest.get("algorithm")
-    if saved_algo is not None and saved_algo != cls.__name__:
-        raise CheckpointError(f"{checkpoint.path} holds a {saved_algo} model, the config says {cls.__name__}")
-    restored = load_checkpoint(checkpoint, cls, env, device=config.algo.device, trust_pickle=trust_pickle)
-    progress = Path(run_dir) / "progress.csv"
-    restored.old_progress = progress.read_text() if progress.is_file() else None
-    if config.train.verbose:
-        kind = "exact" if restored.exact_env else "envs start new episodes"
-        print(f"resuming from {checkpoint.path} at {checkpoint.num_timesteps} timesteps ({kind})", flush=True)
-    return restored
-
-
-# --------------------------------------------------------------------------- logger
-
-
-def continue_csv_log(logger: Any, old_csv: str | None, num_timesteps: int) -> int:
-    """Put the rows of a previous ``progress.csv`` up to ``num_timesteps`` back into a fresh CSV logger.
-
-    SB3's CSV writer truncates its file when it opens it; a resumed run reads the old text first and
-    calls this right after configuring its logger, so that ``progress.csv`` stays one continuous table
-    (rows the killed process logged after the checkpoint are dropped: the resumed run logs those
-    steps again).
-
-    :param logger: the new SB3 logger
-    :param old_csv: the previous file's text (``None``: nothing to keep)
-    :param num_timesteps: the checkpoint's step count
-    :return: the number of rows kept
-    """
-    import csv
-
-    from stable_baselines3.common.logger import CSVOutputFormat
-
-    writers = [f for f in getattr(logger, "output_formats", []) if isinstance(f, CSVOutputFormat)]
-    if not writers or not old_csv:
-        return 0
-    with io.StringIO(old_csv) as text:
-        reader = csv.reader(text)
-        header = next(reader, None)
-        rows = list(reader)
-    if not header:
-        return 0
-    col = header.index("time/total_timesteps") if "time/total_timesteps" in header else None
-    kept = [r for r in rows if col is None or (r[col] != "" and float(r[col]) <= num_timesteps)]
-    writer = writers[0]
-    writer.file.seek(0)
-    writer.file.truncate()
-    out = csv.writer(writer.file, lineterminator="\n")
-    out.writerow(header)
-    out.writerows(kept)
-    writer.file.flush()
-    writer.keys = list(header)
-    return len(kept)
-
-
-# --------------------------------------------------------------------------- the callback
-
-
-class CheckpointCallback(BaseCallback):
-    """Save a checkpoint every ``save_freq`` timesteps of ``learn``, at the end, and on SIGINT/SIGTERM.
-
-    :param save_freq: period in ``model.num_timesteps`` units (what ``learn(total_timesteps)`` counts):
-        a checkpoint at the first rollout start past every multiple of it; 0 saves only when
-        interrupted by a signal
-    :param directory: where the checkpoints go
-    :param stateful: name -> object with ``state_dict()``/``load_state_dict()`` saved with the model
-    :param keep_last: good checkpoints kept (older ones are deleted)
-    :param handle_signals: save and stop on SIGINT/SIGTERM (only possible in the main thread)
-    :param resume: what :func:`load_checkpoint` returned when resuming: its RNG states are put back
-        at training start, after everything else that could draw random numbers
-    :param verbose: 1 prints every save
-    """
-
-    def __init__(
-        self,
-        save_freq: int,
-        directory: str | Path,
-        stateful: dict[str, Any] | None = None,
-        keep_last: int = 3,
-        handle_signals: bool = True,
-        resume: Restored | None = None,
-        verbose: int = 0,
-    ) -> None:
-        super().__init__(verbose)
-        if save_freq < 0:
-            raise ValueError(f"save_freq must be >= 0 (0: only on interrupt), got {save_freq}")
-        if keep_last < 1:
-            raise ValueError(f"keep_last must be >= 1, got {keep_last}")
-        self.save_freq = save_freq
-        self.directory = Path(directory)
-        self.stateful = dict(stateful or {})
-        self.keep_last = keep_last
-        self.handle_signals = handle_signals
-        self.resume = resume
-        self._last_saved = 0
-        self._signal: int | None = None
-        self._previous_handlers: dict[int, Any] = {}
-        self.saved: list[Checkpoint] = []
-
-    # -- signals -----------------------------------------------------------------------------------
-    def _on_signal(self, signum: int, frame: Any) -> None:
-        if self._signal is not None:  # asked twice: stop now (the atomic writes keep old checkpoints intact)
-            self._restore_handlers()
-            raise TrainingInterrupted(signum, None)
-        self._signal = signum
-        if self.verbose:
-            print(
-                f"{signal.Signals(signum).name}: saving a checkpoint at the next step, then stopping",
-                flush=True,
-            )
-
-    def _install_handlers(self) -> None:
-        if not self.handle_signals or threading.current_thread() is not threading.main_thread():
-            return
-        for signum in (signal.SIGINT, signal.SIGTERM):
-            self._previous_handlers[signum] = signal.signal(signum, self._on_signal)
-
-    def _restore_handlers(self) -> None:
-        for signum, handler in self._previous_handlers.items():
-            signal.signal(signum, handler)
-        self._previous_handlers.clear()
-
-    # -- SB3 hooks ---------------------------------------------------------------------------------
-    def _on_training_start(self) -> None:
-        self.directory.mkdir(parents=True, exist_ok=True)
-        self._last_saved = self.num_timesteps
-        self._signal = None
-        self._install_handlers()
-        if self.resume is not None:
-            self.resume.restore_rng()
-            self.resume = None
-
-    def _on_rollout_start(self) -> None:
-        if self._signal is not None:
-            signum = self._signal
-            checkpoint = self.save()
-            self._restore_handlers()
-            raise TrainingInterrupted(signum, checkpoint)
-        if self._due():
-            self.save()
-
-    def _due(self) -> bool:
-        # at every multiple of save_freq crossed, so a resumed run keeps the original schedule
-        period = self.save_freq
-        return bool(period) and self.num_timesteps // period > self._last_saved // period
-
-    def _on_step(self) -> bool:
-        return True
-
-    def save_after_crash(self) -> Checkpoint | None:
-        """After an exception inside ``learn``: keep what was learned since the last checkpoint.
-
-        The envs may be mid-step, so their state is not stored (a resumed run starts new episodes).
-        Returns ``None`` when nothing new was learned or the checkpoint itself fails (the original
-        exception is what the user must see).
-        """
-        self._restore_handlers()
-        if self.model is None or self.num_timesteps <= self._last_saved:
-            return None
-        try:
-            return self.save(env_state=False)
-        except DiskFullError:
-            return None  # the disk is full: the user sees that once, from the write that failed first
-        except Exception as exc:  # noqa: BLE001 - a second failure must not hide the first
-            print(
-                f"could not write a checkpoint after the failure: {type(exc).__name__}: {exc}",
-                file=sys.stderr,
-            )
-            return None
-
-    def _on_training_end(self) -> None:
-        self._restore_handlers()
-        if self._due():
-            self.save()
-
-    def save(self, env_state: bool = True) -> Checkpoint:
-        """Write a checkpoint now (``env_state``: see :func:`save_checkpoint`)."""
-        checkpoint = save_checkpoint(self.model, self.directory, self.stateful, self.keep_last, env_state)
-        self._last_saved = self.num_timesteps
-        self.saved.append(checkpoint)
-        if self.verbose:
-            print(f"checkpoint: {checkpoint.path}", flush=True)
-        return checkpoint

@@ -44,8 +44,10 @@ from stable_baselines3.common.logger import configure
 from sb3_mapf.config import AlgoConfig, ExperimentConfig, load_config, save_config
 from sb3_mapf.defaults import default_net_arch
 from sb3_mapf.methods import algorithm_class
-from sb3_mapf.training.checkpoints import CheckpointCallback, latest_checkpoint, resume_model
+from sb3_mapf.training.checkpoint_callback import CheckpointCallback
+from sb3_mapf.training.checkpoints import latest_checkpoint
 from sb3_mapf.training.curriculum import CurriculumCallback, CurriculumSchedule, CurriculumSetting
+from sb3_mapf.training.resume import resume_model
 from sb3_mapf.training.resume_config import apply_resume_settings, check_resume_config
 from sb3_mapf.training.run_dir import hold_run_dir
 from sb3_mapf.training.team_change import change_team, check_team_change
