@@ -276,6 +276,8 @@ def mutate_npz(raw: bytes, kind: str, rng: random.Random, marker: Path, victim: 
 def mutate_text(raw: bytes, kind: str, rng: random.Random, marker: Path, victim: Path, suffix: str) -> bytes:
     if kind in ("truncate", "flip"):
         return (_truncate if kind == "truncate" else _flip)(raw, rng)
+    if suffix == ".json":  # a checkpoint's manifest
+        return dumps(_mutate_tree(json.loads(raw), kind, rng, marker, victim))
     lines = raw.decode().splitlines()
     if suffix == ".yaml":
         if kind == "deepen":
@@ -359,7 +361,7 @@ def prepare(loader: str, kind: str, seed: int, seeds: Path, case: Path, victim: 
         elif member.endswith(".npz"):
             raw = mutate_npz(raw, kind, rng, marker, victim)
         else:
-            raw = mutate_text(raw, kind, rng, marker, victim, ".json") if kind != "swap" else raw
+            raw = mutate_text(raw, kind, rng, marker, victim, ".json")
         (out / member).write_bytes(raw)
         if member != "manifest.json" and rng.random() < 0.8:
             _rehash(out)

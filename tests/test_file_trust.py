@@ -234,3 +234,72 @@ def test_a_class_name_in_a_model_file_imports_nothing(tmp_path, name):
     lines = out.stdout.strip().splitlines()
     assert lines[0] == "error 0", out.stdout + out.stderr
     assert lines[1] == "[]", f"loading imported {lines[1]}"
+
+
+# --------------------------------------------------------------------------- one line for every bad model
+
+
+def _crafted_model(tmp_path: Path, kind: str) -> Path:
+    import pickle
+
+    import torch as th
+
+    with zipfile.ZipFile(io.BytesIO(_shipped_model())) as src:
+        members = {n: src.read(n) for n in src.namelist()}
+    if kind == "deep nesting":
+        plain = json.loads(members["sb3_mapf.json"])
+        inner = json.dumps(plain["entries"]["observation_space"])
+        plain["entries"]["observation_space"] = "@DEEP@"  # json.dumps cannot write 480 levels itself
+        deep = '{"$": "list", "v": [' * 480 + inner + "]}" * 480
+        members["sb3_mapf.json"] = json.dumps(plain).replace('"@DEEP@"', deep).encode()
+    elif kind == "pickled .pth":
+        members["policy.pth"] = pickle.dumps(_ExecPayload())
+    elif kind == "unknown pytorch_variables key":
+        buf = io.BytesIO()
+        th.save({"no_such.attribute": th.zeros(1)}, buf)
+        members["pytorch_variables.pth"] = buf.getvalue()
+    elif kind == "buffer_size 1e9":
+        data = json.loads(members["data"])
+        data["buffer_size"] = 10**9 * 10**6
+        members["data"] = json.dumps(data).encode()
+    elif kind == "huge Discrete":
+        plain = json.loads(members["sb3_mapf.json"])
+        args = {"n": 10**30, "start": 0}
+        plain["entries"]["action_space"] = {"$": "space", "type": "Discrete", "args": args, "rng": None}
+        members["sb3_mapf.json"] = json.dumps(plain).encode()
+    path = tmp_path / "crafted.zip"
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as dst:
+        for member, data in members.items():
+            dst.writestr(member, data)
+    return path
+
+
+class _ExecPayload:
+    def __reduce__(self):
+        return (exec, ("open('marker', 'w').write('ran')",))
+
+
+CRAFTED = [
+    "deep nesting",
+    "pickled .pth",
+    "unknown pytorch_variables key",
+    "buffer_size 1e9",
+    "huge Discrete",
+]
+
+
+@pytest.mark.parametrize("kind", CRAFTED)
+def test_a_bad_model_file_is_one_line_naming_it(tmp_path, kind, monkeypatch, capsys):
+    """Each of these used to end in a traceback (RecursionError, UnpicklingError, AttributeError,
+    MemoryError, OverflowError)."""
+    from sb3_mapf import load
+
+    monkeypatch.chdir(tmp_path)
+    path = _crafted_model(tmp_path, kind)
+    with pytest.raises(ModelFileError) as info:
+        load(path)
+    assert str(path) in str(info.value) and "\n" not in str(info.value).strip()
+    assert main(["evaluate", str(path), "--maps", "env3", "--agents", "2", "--episodes", "1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and str(path) in err, err
+    assert not (tmp_path / "marker").exists()

@@ -50,6 +50,17 @@ def available_bytes() -> int:
     return max(int(avail), 0)
 
 
+def check_fits(need_bytes: int, what: str, hint: str) -> None:
+    """Refuse to allocate ``need_bytes`` for ``what`` when they exceed :func:`available_bytes`.
+
+    :param hint: what the user can change, for the message
+    :raises ValueError: naming ``what``, the bytes needed and available, and ``hint``
+    """
+    free = available_bytes()
+    if need_bytes > free:
+        raise ValueError(f"{what} needs {need_bytes} bytes when full, more than the {free} available: {hint}")
+
+
 def field_bytes_per_cell(free_cells: int) -> int:
     """Bytes per free cell of one field: two ``uint16`` counts, or ``uint32`` on maps of more than
     65 535 free cells (an upper bound: such a map may still get ``uint16``)."""

@@ -42,6 +42,7 @@ from stable_baselines3.common.save_util import open_path
 from stable_baselines3.common.utils import get_device
 from stable_baselines3.common.vec_env import VecNormalize
 
+from sb3_mapf.envs.memory_budget import check_fits
 from sb3_mapf.plain_data import PlainDataError, decode, encode
 from sb3_mapf.plain_npz import read_npz, write_npz
 
@@ -180,6 +181,11 @@ class JointReplayBuffer(ReplayBuffer):
         self.obs_segments = _validate_segments(obs_segments or [ObsSegment(0, self.obs_dim)], self.obs_dim)
 
         shape = (self.buffer_size, n_copies, n_agents)
+        # numpy's zeros are lazy: a buffer too large would fail (or swap) only when its rows fill up
+        seg_bytes = sum((s.stop - s.start) * np.dtype(s.dtype).itemsize for s in self.obs_segments)
+        per_slot = seg_bytes * (1 if optimize_memory_usage else 2) + 4 * self.action_dim + 12 + 3 * teacher
+        need = int(np.prod(shape, dtype=np.int64)) * per_slot
+        check_fits(need, f"a replay buffer of buffer_size={buffer_size}", "lower buffer_size (agent-steps)")
         self.observations = [np.zeros((*shape, s.stop - s.start), dtype=s.dtype) for s in self.obs_segments]
         self.next_observations = (
             None

@@ -27,6 +27,7 @@ from __future__ import annotations
 import io
 import json
 import pathlib
+import pickle
 import warnings
 import zipfile
 from collections.abc import Callable
@@ -318,8 +319,13 @@ def load_archive(
     except PickleRequiredError:
         raise
     except (ValueError, KeyError, RuntimeError, TypeError, EOFError, zipfile.BadZipFile,
-            io.UnsupportedOperation) as exc:  # fmt: skip
-        raise ModelFileError(f"{name}: cannot load as {cls.__name__} ({exc})") from exc
+            io.UnsupportedOperation, pickle.UnpicklingError, AttributeError, IndexError, OverflowError,
+            RecursionError, MemoryError) as exc:  # fmt: skip
+        # whatever SB3, torch (a .pth that is a pickle: UnpicklingError) or numpy raise for a damaged or
+        # crafted file: one line naming the file, not a traceback from deep inside them
+        raise ModelFileError(
+            f"{name}: cannot load as {cls.__name__} ({type(exc).__name__}: {quote(str(exc), 160)})"
+        ) from None
 
 
 def _check_spaces(archive: ModelArchive, objects: dict[str, Any], env: Any) -> None:
