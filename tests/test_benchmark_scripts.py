@@ -38,6 +38,7 @@ TINY_TRAINING = [
 ]
 
 SMOKED = {
+    "before_after",
     "discrete_relaxation",
     "eval_speed",
     "imitation_accuracy",
@@ -78,6 +79,15 @@ def test_every_benchmark_script_has_a_smoke_test():
         assert f'"{stem}"' in tests or f'"{stem}.py"' in tests, (
             f"benchmarks/{stem}.py has no smoke run in tests/"
         )
+
+
+def test_before_after_smoke():
+    """The same tree on both sides: every figure is printed with its ratio."""
+    out = run_script("before_after", "--before", str(ROOT), "--quick", "--rounds", "1", "--steps", "100",
+                     "--updates", "1")  # fmt: skip
+    value = rf"{NUMBER}(?:e[-+]\d+)?"
+    for figure in ("env agent-steps/s", "vec env agent-steps/s", "update ms", "eval s/episode"):
+        assert re.search(rf"^{re.escape(figure)} +{value} +{value} +\d+\.\d\d$", out, re.M), out
 
 
 def test_eval_speed_smoke():
