@@ -472,8 +472,12 @@ def _on_alarm(signum: int, frame: Any) -> None:
 def limit_memory(seeds: Path) -> None:
     """Load each seed file once (imports, torch's thread pools and allocator arenas count before the
     limit), then cap the address space at what that took plus :data:`MEMORY_BYTES`."""
+    import gc
+
     for loader in LOADERS:
         load(loader, _seed_path(loader, seeds))
+    gc.collect()
+    gc.freeze()  # the imports' objects: each case's gc.collect() then scans only what the case made
     status = Path("/proc/self/status")
     if status.is_file():
         limit = _vm_mib() * 2**20 + MEMORY_BYTES

@@ -1,7 +1,7 @@
 """Every reader of files from elsewhere, fuzzed: mutations of the project's own valid files must load or
 fail in one line, run no payload and touch no file outside their directory (``tests/fuzz_files.py``).
 
-The suite runs :data:`CASES` cases (12 of each loader and mutation kind: model zip, checkpoint, buffer,
+The suite runs :data:`CASES` cases (20 of each loader and mutation kind: model zip, checkpoint, buffer,
 YAML config, ``.map``, ``.scen`` x truncate, flip, deepen, swap, inflate); the soak of
 docs/RELIABILITY.md runs the same harness with ``--cases 10000``.
 """
@@ -17,7 +17,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import fuzz_files  # noqa: E402
 
-CASES = 12 * len(fuzz_files.LOADERS) * len(fuzz_files.KINDS)
+CASES = 20 * len(fuzz_files.LOADERS) * len(fuzz_files.KINDS)
 
 
 @pytest.fixture(scope="module")
