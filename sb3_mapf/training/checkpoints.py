@@ -247,9 +247,10 @@ def verify_checkpoint(path: str | Path) -> Checkpoint:
         raise CheckpointError(
             f"{manifest_path}: unreadable manifest ({type(exc).__name__}: {quote(str(exc))})"
         ) from None
-    if manifest.get("format") not in FORMAT_FILES:
+    version = manifest.get("format")
+    if type(version) is not int or version not in FORMAT_FILES:  # a crafted one may be unhashable
         raise CheckpointError(
-            f"{manifest_path}: format {manifest.get('format')!r}, this version reads {sorted(FORMAT_FILES)}"
+            f"{manifest_path}: format {quote(version)}, this version reads {sorted(FORMAT_FILES)}"
         )
     for name in FORMAT_FILES[manifest["format"]].values():
         if name not in files:
