@@ -8,6 +8,7 @@ it is registered there, and the config cannot fall out of step:
 ``env.guide``            :data:`sb3_mapf.envs.mapf_v0.GUIDES`
 ``env.shield``           :data:`sb3_mapf.envs.mapf_v0.SHIELDS`
 ``env.obs_extras``       :data:`sb3_mapf.envs.layout.OBS_EXTRAS`
+``env.physics``          :data:`sb3_mapf.envs.physics.PHYSICS`
 ``env.teacher``          :data:`sb3_mapf.planners.teacher.TEACHERS`
 ``algo.bc_source``       :data:`sb3_mapf.maddpg.labels.BC_SOURCES`
 ``algo.action_scheme``   :data:`sb3_mapf.maddpg.action_schemes.ACTION_SCHEMES`
@@ -38,6 +39,7 @@ __all__ = [
     "GuideName",
     "MethodName",
     "ObsExtraName",
+    "PhysicsName",
     "PolicyName",
     "ShieldName",
     "TeacherName",
@@ -83,6 +85,12 @@ def _obs_extras() -> tuple[str, ...]:
     return OBS_EXTRAS
 
 
+def _physics() -> tuple[str, ...]:
+    from sb3_mapf.envs.physics import PHYSICS
+
+    return tuple(PHYSICS)
+
+
 def _teachers() -> tuple[str, ...]:
     from sb3_mapf.planners.teacher import TEACHERS  # imports pymapf: only for a config that names one
 
@@ -104,6 +112,7 @@ def _action_schemes() -> tuple[str, ...]:
 GuideName = Annotated[str, one_of(_guides)]
 ShieldName = Annotated[str, one_of(_shields)]
 ObsExtraName = Annotated[str, one_of(_obs_extras)]
+PhysicsName = Annotated[str, one_of(_physics)]
 TeacherName = Annotated[str, one_of(_teachers)]
 BcSourceName = Annotated[str, one_of(_bc_sources)]
 ActionSchemeName = Annotated[str, one_of(_action_schemes)]

@@ -24,12 +24,14 @@ from sb3_mapf.config_choices import (
     GuideName,
     MethodName,
     ObsExtraName,
+    PhysicsName,
     PolicyName,
     ShieldName,
     TeacherName,
 )
 from sb3_mapf.defaults import GAMMA
 from sb3_mapf.envs.dynamics import check_action_delay
+from sb3_mapf.envs.options import FLAT_ARGUMENTS, PhysicsOptions
 from sb3_mapf.envs.rewards import RewardWeights
 
 __all__ = [
@@ -107,6 +109,9 @@ class EnvConfig(_Strict):
 
     # "auto": the step limit follows the map (mapf_v0.auto_max_steps); None: the env's default, "auto"
     max_steps: Annotated[int, Field(ge=1)] | Literal["auto"] | None = None
+    # The world's physics (sb3_mapf.envs.physics.PHYSICS): "rigid" (walls per axis, overlapping moves
+    # undone) or "mpe" (the multi-agent particle environment's forces, damping and soft contacts).
+    physics: PhysicsName = "rigid"
     dt: float | None = Field(None, gt=0)
     max_speed: float | None = Field(None, gt=0)
     agent_radius: float | None = Field(None, gt=0)
@@ -185,6 +190,11 @@ class EnvConfig(_Strict):
             kwargs["shield"] = self.shield
         kwargs["reward_weights"] = RewardWeights(**self.reward.model_dump())
         kwargs.update(replace)
+        if self.physics != "rigid":  # only then, so that configs without it build the env they always built
+            group = {
+                f: kwargs.pop(k) for k, (g, f) in FLAT_ARGUMENTS.items() if g == "physics" and k in kwargs
+            }
+            kwargs["physics"] = PhysicsOptions(model=self.physics, **group)
         return kwargs
 
 

@@ -44,6 +44,7 @@ SMOKED = {
     "imitation_accuracy",
     "learning_table",
     "map_components",
+    "physics_cost",
     "soak",
     "train_throughput",
     "tune_reward_weights",
@@ -79,6 +80,17 @@ def test_every_benchmark_script_has_a_smoke_test():
         assert f'"{stem}"' in tests or f'"{stem}.py"' in tests, (
             f"benchmarks/{stem}.py has no smoke run in tests/"
         )
+
+
+def test_physics_cost_smoke():
+    """Every physics of the registry is timed, the rigid world first at ratio 1."""
+    from sb3_mapf.envs.physics import PHYSICS
+
+    out = run_script("physics_cost", "--quick", "--agents", "4", timeout=300)
+    rows = [line.split() for line in out.splitlines() if "agent-steps/s" in line]
+    assert [row[0] for row in rows] == list(PHYSICS)
+    assert rows[0][-3:] == ["1.00", "x", "rigid"]
+    assert all(float(row[1]) > 0 for row in rows)
 
 
 def test_before_after_smoke():

@@ -116,6 +116,7 @@ def test_the_tables_are_exactly_these_classes():
     assert sorted(STATE_CLASSES) == sorted([
         "sb3_mapf.envs.layout:ObsLayout", "sb3_mapf.envs.maps:GridMap", "sb3_mapf.envs.rewards:RewardWeights",
         "sb3_mapf.envs.rewards:EpisodeCounters", "sb3_mapf.envs.world:World",
+        "sb3_mapf.envs.physics.mpe:MPEWorld",
         *(f"sb3_mapf.envs.options:{name}" for name in options),
     ])  # fmt: skip
     assert sorted(BUFFER_STATE_CLASSES) == ["sb3_mapf.maddpg.buffers:ObsSegment"]
@@ -191,13 +192,15 @@ def test_a_zip_bomb_member_is_refused_before_it_is_decompressed():
     "kwargs",
     [{}, {"guide": "yield", "shield": "yield"}, {"obs_extras": ("cost_to_go", "neighbour_motion")},
      {"max_accel": 1.0, "action_delay": (0, 2), "obs_noise": 0.1},
-     {"map_name": "random-32-32-10", "scenario": "random-32-32-10-random-1.scen"}],
+     {"map_name": "random-32-32-10", "scenario": "random-32-32-10-random-1.scen"}, {"physics": "mpe"}],
 )  # fmt: skip
 def test_a_running_env_is_plain_data_with_the_env_table(kwargs):
     """What a checkpoint stores of an env copy mid-episode: its table must cover every class in it,
     or resumed runs silently lose their exact env state."""
-    from sb3_mapf.envs import mapf_v0
+    from sb3_mapf.envs import PhysicsOptions, mapf_v0
 
+    if "physics" in kwargs:
+        kwargs = {**kwargs, "physics": PhysicsOptions(model=kwargs["physics"])}
     env = mapf_v0.parallel_env(n_agents=4, **kwargs)
     env.reset(seed=0)
     for _ in range(3):
@@ -205,4 +208,7 @@ def test_a_running_env_is_plain_data_with_the_env_table(kwargs):
     state = dict(vars(env.unwrapped))
     back = round_trip(state, classes=STATE_CLASSES)
     assert sorted(back) == sorted(state)
+    assert type(back["world"]) is type(state["world"])
     np.testing.assert_array_equal(back["world"].pos, state["world"].pos)
+    if "physics" in kwargs:  # the particle world's own state: MPE's velocity
+        np.testing.assert_array_equal(back["world"].p_vel, state["world"].p_vel)

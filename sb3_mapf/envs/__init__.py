@@ -30,6 +30,7 @@ from sb3_mapf.envs.options import (
     RewardOptions,
     TeamOptions,
 )
+from sb3_mapf.envs.physics.mpe import MPEWorld
 from sb3_mapf.envs.rendering import Trajectory, save_trajectory_png
 from sb3_mapf.envs.rewards import REWARD_TERMS, EpisodeCounters, RewardWeights
 from sb3_mapf.envs.scenario import (
@@ -48,6 +49,7 @@ from sb3_mapf.envs.world import World
 #: crafted file can name no other class. A class that moves keeps its name here.
 STATE_CLASSES: dict[str, type] = {
     "sb3_mapf.envs.world:World": World,
+    "sb3_mapf.envs.physics.mpe:MPEWorld": MPEWorld,
     "sb3_mapf.envs.maps:GridMap": GridMap,
     "sb3_mapf.envs.rewards:RewardWeights": RewardWeights,
     "sb3_mapf.envs.rewards:EpisodeCounters": EpisodeCounters,
