@@ -50,6 +50,7 @@ KERNEL_SOURCES = (
     "field_kernels.py",
     "guides/astar_kernels.py",
     "guides/yield_kernels.py",
+    "guides/local_astar_kernels.py",
     "observation/kernels.py",
     "observation/extras.py",
     "rewards/kernels.py",

@@ -4,6 +4,9 @@
   blind to the other agents (the paper).
 * ``"yield"`` (:mod:`~sb3_mapf.envs.guides.yield_guide`): that move made safe against the agents the
   agent sees, a decentralized rule under which agents that all follow it never collide.
+* ``"local-astar"`` (:mod:`~sb3_mapf.envs.guides.local_astar`): the first move of a shortest path
+  replanned every step inside the agent's 9x9 window around the agents it sees, the static field
+  beyond (the paper's "best local path planning").
 
 A shield executes proposed actions made safe: ``"yield"`` is the yield rule with the agents' own
 actions as the proposed moves. A new guide or shield is one module here and one entry below.
@@ -13,13 +16,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from sb3_mapf.envs.guides import astar, yield_guide
+from sb3_mapf.envs.guides import astar, local_astar, yield_guide
 from sb3_mapf.envs.world import World
 
 __all__ = ["GUIDES", "SHIELDS", "guide_actions", "shield_actions"]
 
 #: Values of ``mapf_v0``'s ``guide`` argument (what the observation's expert one-hot shows).
-GUIDES = ("astar", "yield")
+GUIDES = ("astar", "yield", "local-astar")
 #: Safety shields understood by ``mapf_v0(shield=...)``.
 SHIELDS = ("yield",)
 
@@ -31,6 +34,8 @@ def guide_actions(world: World, guide: str) -> np.ndarray:
     :param guide: one of :data:`GUIDES`
     """
     # module attributes, looked up per call: a test can put a reference implementation in their place
+    if guide == "local-astar":
+        return local_astar.local_actions(world)
     expert = astar.expert_actions(world)
     if guide == "yield":
         return yield_guide.yield_actions(world, expert)
