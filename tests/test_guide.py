@@ -17,6 +17,8 @@ from sb3_mapf.envs.guides.astar import expert_actions
 from sb3_mapf.envs.guides.yield_guide import yield_actions
 from sb3_mapf.envs.maps import parse_map, random_map
 
+#: How an error message lists the guides (the regular expression's brackets escaped).
+ALL_GUIDES = r"\['astar', 'yield', 'local-astar'\]"
 R, V = 0.3, 0.5  # the env's default disc radius and speed (cells)
 
 
@@ -147,10 +149,10 @@ def test_astar_policy_stays_blind_on_a_yield_env():
     policy = ExpertPolicy("astar")
     policy.reset(env, 0)
     assert list(policy(obs).values()) == expert_actions(env.unwrapped.world).tolist()
-    with pytest.raises(ValueError, match=r"guide must be one of \['astar', 'yield'\], got 'nope'"):
+    with pytest.raises(ValueError, match=rf"guide must be one of {ALL_GUIDES}, got 'nope'"):
         ExpertPolicy("nope")
 
 
 def test_bad_guide():
-    with pytest.raises(ValueError, match=r"guide must be one of \['astar', 'yield'\], got 'A\*'"):
+    with pytest.raises(ValueError, match=rf"guide must be one of {ALL_GUIDES}, got 'A\*'"):
         mapf_v0.parallel_env(guide="A*")
