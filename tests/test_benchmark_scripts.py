@@ -41,6 +41,7 @@ SMOKED = {
     "before_after",
     "discrete_relaxation",
     "eval_speed",
+    "guide_collisions",
     "imitation_accuracy",
     "learning_table",
     "map_components",
@@ -94,6 +95,12 @@ def test_eval_speed_smoke():
     out = run_script("eval_speed", "--agents", "4", "--episodes", "1", "--methods", "learned", "yield")
     for name in ("learned", "yield"):
         assert re.search(rf"^ *{name} +4 +\d+\.\d{{3}} +\d+ +[\d,]+ +\d+\.\d$", out, re.M), out
+
+
+def test_guide_collisions_smoke():
+    out = run_script("guide_collisions", "--episodes", "1", "--maps", "env1")
+    for guide in ("astar", "local-astar", "yield"):
+        assert re.search(rf"^env1 +{guide} +{NUMBER}% +{NUMBER}% +{NUMBER}$", out, re.M), out
 
 
 def test_imitation_accuracy_smoke():
