@@ -47,6 +47,7 @@ KERNEL_SOURCES = (
     "constants.py",
     "physics/kernels.py",
     "physics/drive_kernels.py",
+    "physics/mpe_kernels.py",
     "field_kernels.py",
     "guides/astar_kernels.py",
     "guides/yield_kernels.py",
