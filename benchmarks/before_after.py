@@ -3,7 +3,7 @@
 A refactor must not slow the package down. This script times the same four figures with the code of
 two checkouts (``--before``, e.g. a ``git worktree`` of an older commit, and ``--after``, default this
 one), alternating the trees round by round so that a shared machine's load falls on both alike, and
-prints the median of each figure per tree and their ratio::
+prints the median of each figure per tree, their ratio and the spread of the rounds (the noise)::
 
     git worktree add /tmp/before 4ca5419
     python benchmarks/before_after.py --before /tmp/before --rounds 5
@@ -115,12 +115,21 @@ def main() -> None:
             runs[name].append(measure(trees[name], args))
     print(f"before: {trees['before']}\nafter:  {trees['after']}")
     print(f"{args.rounds} rounds each, alternating; medians")
-    print(f"{'figure':24s} {'before':>12s} {'after':>12s} {'speed after/before':>19s}")
+    print(f"{'figure':24s} {'before':>12s} {'after':>12s} {'speed after/before':>19s} {'spread':>14s}")
     for key in runs["before"][0]:
         b = statistics.median(r[key] for r in runs["before"])
         a = statistics.median(r[key] for r in runs["after"])
         ratio = a / b if key in SPEEDS else b / a
-        print(f"{key:24s} {b:12.4g} {a:12.4g} {ratio:19.2f}")
+        print(f"{key:24s} {b:12.4g} {a:12.4g} {ratio:19.2f} {_spread(runs, key):>14s}")
+
+
+def _spread(runs: dict[str, list[dict[str, float]]], key: str) -> str:
+    """(max - min) / median of the rounds of each tree, in percent: the machine's noise on that figure."""
+    parts = []
+    for name in ("before", "after"):
+        values = [r[key] for r in runs[name]]
+        parts.append(f"{100 * (max(values) - min(values)) / statistics.median(values):.0f}%")
+    return " / ".join(parts)
 
 
 if __name__ == "__main__":

@@ -100,7 +100,7 @@ def test_before_after_smoke():
                      "--updates", "1")  # fmt: skip
     value = rf"{NUMBER}(?:e[-+]\d+)?"
     for figure in ("env agent-steps/s", "vec env agent-steps/s", "update ms", "eval s/episode"):
-        assert re.search(rf"^{re.escape(figure)} +{value} +{value} +\d+\.\d\d$", out, re.M), out
+        assert re.search(rf"^{re.escape(figure)} +{value} +{value} +\d+\.\d\d +\d+% / \d+%$", out, re.M), out
 
 
 def test_eval_speed_smoke():

@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import astuple, dataclass, fields
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -145,8 +145,7 @@ class EpisodeCounters:
         }
 
 
-@dataclass(frozen=True)
-class StepFacts:
+class StepFacts(NamedTuple):  # built every step: a NamedTuple costs a fifth of a frozen dataclass
     """What the reward of a step reads besides the world after it.
 
     :param time_now: simulated seconds at the end of the step
