@@ -114,13 +114,14 @@ def _recorded_class(recorded: str | None, name: str) -> type:
     """The class a file's record names (``None``: a file without a record, MADDPG as always)."""
     from sb3_mapf.maddpg import MADDPG, MATD3
     from sb3_mapf.maddpg.model_file import ModelFileError
+    from sb3_mapf.untrusted import quote
 
     known = {cls.__name__: cls for cls in (MADDPG, MATD3)}
     if recorded is None:
         return MADDPG
     if recorded not in known:
         raise ModelFileError(
-            f"{name}: the file holds a {recorded!r} model; sb3_mapf.load knows {', '.join(known)} (a "
-            f"subclass of them loads with its own class: {recorded}.load(path))"
+            f"{name}: the file holds a {quote(recorded)} model; sb3_mapf.load knows {', '.join(known)} (a "
+            "subclass of them loads with its own class: its .load(path))"
         )
     return known[recorded]
