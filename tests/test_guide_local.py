@@ -43,20 +43,21 @@ def test_no_robot_in_view_is_the_blind_expert():
 
 
 def test_a_robot_on_the_blind_path_is_gone_around():
-    # agent 1 stands on the cell east of agent 0: E is covered; NE and SE both cost sqrt 2 + 6 + sqrt 2
-    # (ties to the lowest action); agent 1's target is its own cell: it is on target
+    # agent 1 stands on the cell east of agent 0: E is covered, and NE and SE pass its corner; N and S
+    # cost the same (ties to the lowest action); agent 1's target is its own cell: it is on target
     w = world(OPEN, [(1.5, 2.5), (2.5, 2.5)], [(10, 2), (2, 2)])
     assert expert_actions(w).tolist() == [E, STOP]
-    assert local_actions(w).tolist() == [NE, STOP]
+    assert local_actions(w).tolist() == [N, STOP]
 
 
 def test_a_target_inside_the_window_ends_the_search():
-    # target 2 cells east behind agent 1: around it, NE then SE (2 sqrt 2), the same cost by the south
+    # target 2 cells east behind agent 1: around it without cutting its corners, N, E, E, S (4), the
+    # same cost by the south
     w = world(OPEN, [(1.5, 2.5), (2.5, 2.5)], [(3, 2), (2, 2)])
-    assert local_actions(w).tolist() == [NE, STOP]
-    # with the north-east also covered (agent 2 on (2, 3)) only the south is left
+    assert local_actions(w).tolist() == [N, STOP]
+    # with (2, 3) also covered (agent 2) the way by the north is 6: the south (4) is taken
     w = world(OPEN, [(1.5, 2.5), (2.5, 2.5), (2.5, 3.5)], [(3, 2), (2, 2), (2, 3)])
-    assert local_actions(w).tolist() == [SE, STOP, STOP]
+    assert local_actions(w).tolist() == [S, STOP, STOP]
 
 
 def test_a_robot_outside_the_window_is_ignored():
@@ -84,12 +85,13 @@ def test_on_target_stops():
 
 
 def test_a_disc_covers_the_cells_it_overlaps():
-    # agent 1 at (3.2, 2.5): its disc reaches 0.1 into cell (2, 2) east of agent 0, which is covered;
-    # at (3.3, 2.5) it only touches it, and E is free again
+    # agent 1 at (3.2, 2.5): its disc reaches 0.1 into cell (2, 2) east of agent 0, which is covered
+    # (E, and NE past its corner, are out: N); at (3.3, 2.5) it only touches it: (2, 2) is free, and NE
+    # (around (3, 2) without cutting its corner) is allowed again
     w = world(OPEN, [(1.5, 2.5), (3.2, 2.5)], [(10, 2), (3, 2)])
-    assert local_actions(w)[0] == NE
+    assert local_actions(w)[0] == N
     w = world(OPEN, [(1.5, 2.5), (3.3, 2.5)], [(10, 2), (3, 2)])
-    assert local_actions(w)[0] == E
+    assert local_actions(w)[0] == NE
 
 
 def test_env_shows_local_astar():
@@ -160,3 +162,14 @@ def test_never_moves_into_a_covered_cell(seed, n_agents, density, size):
         # half the agents follow it, the others move at random, so that crowds form
         mixed = np.where(rng.random(n_agents) < 0.5, actions, rng.integers(0, 9, n_agents))
         env.step(dict(zip(env.agents, mixed.tolist(), strict=True)))
+
+
+def test_no_diagonal_past_a_covered_cell():
+    # agent 1 on the cell east of agent 0, target NE of agent 0: the diagonal NE would pass agent 1's
+    # cell, as past a wall corner; N then E (cost 2) is left, while the blind expert cuts it (sqrt 2)
+    w = world(OPEN, [(1.5, 2.5), (2.5, 2.5)], [(2, 3), (2, 2)])
+    assert expert_actions(w).tolist() == [NE, STOP]
+    assert local_actions(w).tolist() == [N, STOP]
+    # the same corner from the north: agent 1 on the cell north of agent 0, E then N is left
+    w = world(OPEN, [(1.5, 2.5), (1.5, 3.5)], [(2, 3), (1, 3)])
+    assert local_actions(w).tolist() == [E, STOP]

@@ -23,13 +23,15 @@ def local_actions(world: World) -> np.ndarray:
     overlaps by more than ``EPS``: its centre's cell and those of the 8 around it whose square is
     closer than ``agent_radius`` to its centre (at most 4 cells, as ``2 r < 1``); ``i``'s own cell is
     never covered. The search is a shortest path (octile costs, the map's allowed moves: no corner
-    cutting past walls) from ``i``'s cell through the free, uncovered window cells to a goal: an
-    open cell on the window's border, where leaving costs the static field's distance from that
-    cell to the target, or the target cell at 0 when it lies in the window. The action is the first
+    cutting past walls, and the same rule for covered cells: a diagonal move only when neither
+    orthogonal cell it passes is covered) from ``i``'s cell through the free, uncovered window cells
+    to a goal: an open cell on the window's border, where leaving costs the static field's distance
+    from that cell to the target, or the target cell at 0 when it lies in the window. The action is the first
     move of the best path (ties: lowest action), 0 when no path exists or on target. As in the
     ``astar`` guide (:func:`~sb3_mapf.envs.guides.astar.expert_actions`), when a wall would shorten
     that move or the agent is in its target cell but not on target, the action of least continuous
-    potential is taken instead, with the window's path costs, never toward a covered cell.
+    potential is taken instead, with the window's path costs, never toward a covered cell nor
+    diagonally past one.
 
     With nothing covered the window's costs are the static field's, bit for bit, and the action is
     the ``astar`` guide's. O(window) per agent and step, plus the visible agents. Like the ``astar``

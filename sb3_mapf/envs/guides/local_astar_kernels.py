@@ -53,6 +53,18 @@ def mark_covered(i, pos, c, rw, r, others, m, covered):
                     covered[(wr + WINDOW_RADIUS) * WINDOW_SIZE + wc + WINDOW_RADIUS] = True
 
 
+@njit(cache=True, inline="always")
+def cuts_covered_corner(covered, wc, wr, a):
+    """Whether move ``a`` from window cell ``(wc, wr)`` is a diagonal past a covered cell: one of the two
+    orthogonal neighbours it passes is covered (the map's rule for walls, :func:`~sb3_mapf.envs.expert.
+    allowed_moves`, applied to covered cells). Both lie in the window when the destination does."""
+    if a % 2 == 1:
+        return False
+    kx = (wr + WINDOW_RADIUS) * WINDOW_SIZE + wc + OFFSETS[a, 0] + WINDOW_RADIUS
+    ky = (wr + OFFSETS[a, 1] + WINDOW_RADIUS) * WINDOW_SIZE + wc + WINDOW_RADIUS
+    return covered[kx] or covered[ky]
+
+
 @njit(cache=True)
 def window_field(
     field, target_col, target_row, cell_index, move_mask, c, rw, covered, straight, diagonal, seeds, q1, q2
@@ -148,7 +160,7 @@ def window_field(
             if abs(nc) > WINDOW_RADIUS or abs(nr) > WINDOW_RADIUS:
                 continue
             v = (nr + WINDOW_RADIUS) * WINDOW_SIZE + nc + WINDOW_RADIUS
-            if done[v] or covered[v]:
+            if done[v] or covered[v] or cuts_covered_corner(covered, wc, wr, a):
                 continue
             na = sa + 1 if a % 2 == 1 else sa
             nb = sb if a % 2 == 1 else sb + 1
@@ -170,26 +182,28 @@ def window_field(
 
 
 @njit(cache=True, inline="always")
-def window_neighbour(dist, move_mask, c, rw, col, row, a):
+def window_neighbour(dist, covered, move_mask, c, rw, col, row, a):
     """Window cost of the cell move ``a`` reaches from map cell ``(col, row)`` (window of ``(c, rw)``);
-    ``inf`` when the map forbids the move or the cell is outside the window."""
+    ``inf`` when the map forbids the move, it cuts a covered corner or the cell is outside the window."""
     if not (move_mask[row, col] >> a) & 1:
         return np.inf
     wc = col + OFFSETS[a, 0] - c
     wr = row + OFFSETS[a, 1] - rw
     if abs(wc) > WINDOW_RADIUS or abs(wr) > WINDOW_RADIUS:
         return np.inf
+    if cuts_covered_corner(covered, col - c, row - rw, a):
+        return np.inf
     return dist[(wr + WINDOW_RADIUS) * WINDOW_SIZE + wc + WINDOW_RADIUS]
 
 
 @njit(cache=True)
-def window_potential(dist, move_mask, c, rw, x, y):
+def window_potential(dist, covered, move_mask, c, rw, x, y):
     """The astar guide's potential ``min_n |p - centre(n)| + cost(n)`` with the window's costs."""
     col = int(math.floor(x))
     row = int(math.floor(y))
     phi = np.inf
     for k in range(9):
-        nd = window_neighbour(dist, move_mask, c, rw, col, row, k)
+        nd = window_neighbour(dist, covered, move_mask, c, rw, col, row, k)
         if nd < np.inf:
             v = math.hypot(x - (col + 0.5 + OFFSETS[k, 0]), y - (row + 0.5 + OFFSETS[k, 1])) + nd
             if v < phi:
@@ -253,11 +267,15 @@ def local_actions(
         if here != 0.0 and here != np.inf:
             best = np.inf
             for b in range(1, 9):
-                t = window_neighbour(dist, move_mask, c, rw, c, rw, b) + (1.0 if b % 2 == 1 else SQRT2)
+                t = window_neighbour(dist, covered, move_mask, c, rw, c, rw, b) + (
+                    1.0 if b % 2 == 1 else SQRT2
+                )
                 if t < best:
                     best = t
             for b in range(1, 9):
-                t = window_neighbour(dist, move_mask, c, rw, c, rw, b) + (1.0 if b % 2 == 1 else SQRT2)
+                t = window_neighbour(dist, covered, move_mask, c, rw, c, rw, b) + (
+                    1.0 if b % 2 == 1 else SQRT2
+                )
                 if t <= best + TIE_TOL:
                     a = b
                     break
@@ -272,10 +290,10 @@ def local_actions(
             phi_here = np.inf
             for b in range(9):
                 slot = centre + OFFSETS[b, 1] * WINDOW_SIZE + OFFSETS[b, 0]
-                if b > 0 and covered[slot]:
+                if b > 0 and (covered[slot] or cuts_covered_corner(covered, 0, 0, b)):
                     continue
                 x1, y1, hit_b = resolve_walls_one(x, y, moves[b, 0], moves[b, 1], padded, pad, r)
-                phi = window_potential(dist, move_mask, c, rw, x1, y1)
+                phi = window_potential(dist, covered, move_mask, c, rw, x1, y1)
                 if b == 0:
                     phi_here = phi
                 if hit_b:
