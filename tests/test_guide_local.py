@@ -173,3 +173,16 @@ def test_no_diagonal_past_a_covered_cell():
     # the same corner from the north: agent 1 on the cell north of agent 0, E then N is left
     w = world(OPEN, [(1.5, 2.5), (1.5, 3.5)], [(2, 3), (1, 3)])
     assert local_actions(w).tolist() == [E, STOP]
+
+
+def test_the_cell_a_robot_heads_to_is_blocked():
+    # agent 1 at (2.5, 3.3) overlaps (2, 3) only (it touches (2, 2)); at rest agent 0 goes E under it
+    w = world(OPEN, [(1.5, 2.5), (2.5, 3.3)], [(10, 2), (2, 3)])
+    assert local_actions(w)[0] == E
+    # moving south by 0.5 per step it heads to (2, 2), east of agent 0: E is out, and so are NE and SE
+    # past its corner; around by the south (S, E, E, NE, ...) is shorter than by the north
+    w.vel = np.array([[0.0, 0.0], [0.0, -0.5]])
+    assert local_actions(w)[0] == S
+    # moving north it heads to (2, 3), which it already covers: E again
+    w.vel = np.array([[0.0, 0.0], [0.0, 0.5]])
+    assert local_actions(w)[0] == E

@@ -1,7 +1,8 @@
 """The ``local-astar`` guide: the paper's "A* ... the best local path planning", replanned every step.
 
-Each agent plans on its own 9x9 window with the cells the agents it sees cover blocked and the rest
-of the team unknown; beyond the window it trusts the static distance field (the ``astar`` guide's).
+Each agent plans on its own 9x9 window with the cells the agents it sees cover (and are heading to)
+blocked and the rest of the team unknown; beyond the window it trusts the static distance field (the
+``astar`` guide's).
 """
 
 from __future__ import annotations
@@ -21,8 +22,10 @@ def local_actions(world: World) -> np.ndarray:
     and the agents whose centre's cell lies in it (the lattice's agent channel), at the positions
     the observations see (:attr:`World.seen_pos`). A visible agent *covers* every cell its disc
     overlaps by more than ``EPS``: its centre's cell and those of the 8 around it whose square is
-    closer than ``agent_radius`` to its centre (at most 4 cells, as ``2 r < 1``); ``i``'s own cell is
-    never covered. The search is a shortest path (octile costs, the map's allowed moves: no corner
+    closer than ``agent_radius`` to its centre (at most 4 cells, as ``2 r < 1``), and, when it moved
+    in the last step, the cell it is heading to: that of its seen centre plus its last displacement
+    (:attr:`World.vel`, which the observation's neighbour velocity shows); ``i``'s own cell is never
+    covered. The search is a shortest path (octile costs, the map's allowed moves: no corner
     cutting past walls, and the same rule for covered cells: a diagonal move only when neither
     orthogonal cell it passes is covered) from ``i``'s cell through the free, uncovered window cells
     to a goal: an open cell on the window's border, where leaving costs the static field's distance
@@ -46,6 +49,7 @@ def local_actions(world: World) -> np.ndarray:
     local_astar_kernels.local_actions(
         np.ascontiguousarray(at, dtype=np.float64),
         np.ascontiguousarray(world.seen_pos, dtype=np.float64),
+        np.ascontiguousarray(world.vel, dtype=np.float64),
         world.target_cells,
         world.on_target,
         world.field_moves,

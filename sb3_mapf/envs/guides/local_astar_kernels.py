@@ -31,9 +31,11 @@ def covers(x, y, r, col, row):
 
 
 @njit(cache=True)
-def mark_covered(i, pos, c, rw, r, others, m, covered):
+def mark_covered(i, pos, vel, c, rw, r, others, m, covered):
     """``covered[slot]`` = a cell of agent ``i``'s window (cell ``(c, rw)``) that the disc of an agent of
-    ``others[:m]`` whose centre's cell lies in the window overlaps; the agent's own cell never is."""
+    ``others[:m]`` whose centre's cell lies in the window overlaps, or that such an agent is heading to
+    (the cell of its centre plus its last displacement ``vel``, when it moved); the agent's own cell
+    never is."""
     covered[:] = False
     for t in range(m):
         j = others[t]
@@ -51,6 +53,12 @@ def mark_covered(i, pos, c, rw, r, others, m, covered):
                     continue
                 if covers(xj, yj, r, cj + dc, rj + dr):
                     covered[(wr + WINDOW_RADIUS) * WINDOW_SIZE + wc + WINDOW_RADIUS] = True
+        # where it is heading (what i sees of its motion): one more step of its last displacement
+        if vel[j, 0] != 0.0 or vel[j, 1] != 0.0:
+            wc = int(math.floor(xj + vel[j, 0])) - c
+            wr = int(math.floor(yj + vel[j, 1])) - rw
+            if abs(wc) <= WINDOW_RADIUS and abs(wr) <= WINDOW_RADIUS and not (wc == 0 and wr == 0):
+                covered[(wr + WINDOW_RADIUS) * WINDOW_SIZE + wc + WINDOW_RADIUS] = True
 
 
 @njit(cache=True, inline="always")
@@ -215,6 +223,7 @@ def window_potential(dist, covered, move_mask, c, rw, x, y):
 def local_actions(
     at,
     pos,
+    vel,
     target_cells,
     on_target,
     fields,
@@ -253,7 +262,7 @@ def local_actions(
         c = int(math.floor(x))
         rw = int(math.floor(y))
         m = gather(i, x, y, WINDOW_RADIUS, pos, head, nxt, width, pairwise, others)
-        mark_covered(i, pos, c, rw, r, others, m, covered)
+        mark_covered(i, pos, vel, c, rw, r, others, m, covered)
         tc = target_cells[i, 0]
         tr = target_cells[i, 1]
         window_field(
