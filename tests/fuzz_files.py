@@ -177,11 +177,13 @@ def dumps(tree: Any) -> bytes:
 def _payload_entry(marker: Path) -> dict[str, str]:
     """An SB3 ``data`` entry whose unpickling would write the marker."""
     code = f"open({str(marker)!r}, 'w').write('payload ran')"
-    blob = base64.b64encode(pickle.dumps(_Exec(code))).decode()
+    blob = base64.b64encode(pickle.dumps(ExecPayload(code))).decode()
     return {":type:": "<class 'int'>", ":serialized:": blob}
 
 
-class _Exec:
+class ExecPayload:
+    """Unpickling it runs ``code`` (what a crafted pickle does)."""
+
     def __init__(self, code: str) -> None:
         self.code = code
 
@@ -205,15 +207,29 @@ def _write_zip(members: dict[str, bytes], compress: int = zipfile.ZIP_DEFLATED) 
     return buf.getvalue()
 
 
-def _declare_size(raw: bytes, rng: random.Random) -> bytes:
-    """A zip whose central directory declares a member far larger than it is."""
+def declare_size(raw: bytes, member: str, size: int) -> bytes:
+    """The zip with ``member``'s declared uncompressed size rewritten in both of its headers (what a
+    crafted zip says of itself; its data stays as it is)."""
     import struct
 
     out = bytearray(raw)
-    positions = [m.start() for m in re.finditer(b"PK\x01\x02", raw)]
-    if positions:
-        struct.pack_into("<I", out, rng.choice(positions) + 24, rng.choice((2**31, 2**32 - 1, 10**9)))
-    return bytes(out)
+    with zipfile.ZipFile(io.BytesIO(raw)) as archive:
+        struct.pack_into("<I", out, archive.getinfo(member).header_offset + 22, size)  # local header
+    pos = raw.find(b"PK\x01\x02")
+    while pos >= 0:  # the member's entry in the central directory
+        name_len = struct.unpack_from("<H", raw, pos + 28)[0]
+        if raw[pos + 46 : pos + 46 + name_len].decode() == member:
+            struct.pack_into("<I", out, pos + 24, size)
+            return bytes(out)
+        pos = raw.find(b"PK\x01\x02", pos + 4)
+    raise KeyError(member)
+
+
+def _declare_size(raw: bytes, rng: random.Random) -> bytes:
+    """A zip whose headers declare one of its members far larger than it is."""
+    with zipfile.ZipFile(io.BytesIO(raw)) as archive:
+        member = rng.choice(archive.namelist())
+    return declare_size(raw, member, rng.choice((2**31, 2**32 - 1, 10**9)))
 
 
 def mutate_model(raw: bytes, kind: str, rng: random.Random, marker: Path, victim: Path) -> bytes:
@@ -234,7 +250,7 @@ def mutate_model(raw: bytes, kind: str, rng: random.Random, marker: Path, victim
         return _write_zip(members)
     if kind == "swap" and rng.random() < 0.2:
         name = rng.choice([n for n in members if n.endswith(".pth")])
-        members[name] = pickle.dumps(_Exec(f"open({str(marker)!r}, 'w').write('payload ran')"))
+        members[name] = pickle.dumps(ExecPayload(f"open({str(marker)!r}, 'w').write('payload ran')"))
         return _write_zip(members)
     member = "sb3_mapf.json" if rng.random() < 0.7 else "data"
     tree = json.loads(members[member])
@@ -262,7 +278,9 @@ def mutate_npz(raw: bytes, kind: str, rng: random.Random, marker: Path, victim: 
         return _write_zip(members)
     if kind == "swap" and rng.random() < 0.3:
         buf = io.BytesIO()
-        np.save(buf, np.array([_Exec(f"open({str(marker)!r}, 'w').write('payload ran')")], dtype=object))
+        np.save(
+            buf, np.array([ExecPayload(f"open({str(marker)!r}, 'w').write('payload ran')")], dtype=object)
+        )
         members[rng.choice(sorted(members))] = buf.getvalue()
         return _write_zip(members, zipfile.ZIP_STORED)
     tree = json.loads(bytes(np.lib.format.read_array(io.BytesIO(members["__tree__.npy"]))).decode())

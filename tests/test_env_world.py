@@ -56,6 +56,19 @@ def test_wall_cell_stops_square_at_face():
     assert env.world.wall_hit.tolist() == [True, False]
 
 
+def test_a_world_of_soft_walls_is_seen_held_out_of_them():
+    """A physics that lets a disc into a wall (``soft_walls``: the particle world, MuJoCo robots) is seen,
+    by observations and guides, where the wall rule holds it; hard walls see the truth."""
+    env = scenario_env([(7, 12), (0, 0)], [(0, 12), (1, 0)], map_name="env2")  # (7, 13) is blocked
+    world = env.world
+    world.pos = world.pos + np.array([[0.0, 0.4], [0.0, 0.0]])  # agent 0's square 0.2 into the wall
+    assert world.seen_pos[0, 1] == pytest.approx(12.9)  # hard walls: pos itself
+    world.soft_walls = True
+    world.seen_pos = world.perceive()
+    np.testing.assert_allclose(world.seen_pos, [[7.5, 13 - R], [0.5, 0.5]])
+    np.testing.assert_allclose(world.pos[0], (7.5, 12.9))  # the truth is untouched
+
+
 def test_agent_contact_is_undone_for_both():
     env = scenario_env([(2, 2), (3, 2)], [(10, 10), (12, 12)])
     _, _, _, _, info = act(env, 1, 0)  # agent_0 would come 0.5 from agent_1 (< 2R)

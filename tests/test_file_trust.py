@@ -12,13 +12,13 @@ import io
 import json
 import os
 import shutil
-import struct
 import subprocess
 import sys
 import zipfile
 from pathlib import Path
 
 import pytest
+from fuzz_files import ExecPayload, declare_size
 
 from sb3_mapf.cli import main
 from sb3_mapf.config import ConfigError, load_config
@@ -109,24 +109,9 @@ def _shipped_model() -> bytes:
     return models.path("movingai").read_bytes()
 
 
-def _declare_size(raw: bytes, member: str, size: int) -> bytes:
-    """The zip with ``member``'s declared uncompressed size rewritten in both of its headers."""
-    out = bytearray(raw)
-    with zipfile.ZipFile(io.BytesIO(raw)) as archive:
-        struct.pack_into("<I", out, archive.getinfo(member).header_offset + 22, size)  # local header
-    pos = raw.find(b"PK\x01\x02")
-    while pos >= 0:  # the member's entry in the central directory
-        name_len = struct.unpack_from("<H", raw, pos + 28)[0]
-        if raw[pos + 46 : pos + 46 + name_len].decode() == member:
-            struct.pack_into("<I", out, pos + 24, size)
-            return bytes(out)
-        pos = raw.find(b"PK\x01\x02", pos + 4)
-    raise KeyError(member)
-
-
 def test_a_model_zip_declaring_a_2_gib_data_member_is_refused_at_once(tmp_path):
     path = tmp_path / "big.zip"
-    path.write_bytes(_declare_size(_shipped_model(), "data", 2**31))
+    path.write_bytes(declare_size(_shipped_model(), "data", 2**31))
     raw, name = read_model_bytes(path)
     with pytest.raises(
         ModelFileError, match=rf"member 'data' declares 2147483648 bytes, more than the {MAX_JSON_BYTES}"
@@ -253,7 +238,7 @@ def _crafted_model(tmp_path: Path, kind: str) -> Path:
         deep = '{"$": "list", "v": [' * 480 + inner + "]}" * 480
         members["sb3_mapf.json"] = json.dumps(plain).replace('"@DEEP@"', deep).encode()
     elif kind == "pickled .pth":
-        members["policy.pth"] = pickle.dumps(_ExecPayload())
+        members["policy.pth"] = pickle.dumps(ExecPayload("open('marker', 'w').write('ran')"))
     elif kind == "unknown pytorch_variables key":
         buf = io.BytesIO()
         th.save({"no_such.attribute": th.zeros(1)}, buf)
@@ -272,11 +257,6 @@ def _crafted_model(tmp_path: Path, kind: str) -> Path:
         for member, data in members.items():
             dst.writestr(member, data)
     return path
-
-
-class _ExecPayload:
-    def __reduce__(self):
-        return (exec, ("open('marker', 'w').write('ran')",))
 
 
 CRAFTED = [

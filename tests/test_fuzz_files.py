@@ -54,7 +54,7 @@ def test_the_harness_sees_a_payload_and_a_traceback(seeds, tmp_path, monkeypatch
 
     def unpickling_loader(loader, path):
         marker = next(sandbox.iterdir()) / "marker"
-        pickle.loads(pickle.dumps(fuzz_files._Exec(f"open({str(marker)!r}, 'w').write('ran')")))
+        pickle.loads(pickle.dumps(fuzz_files.ExecPayload(f"open({str(marker)!r}, 'w').write('ran')")))
 
     monkeypatch.setattr(fuzz_files, "load", unpickling_loader)
     assert fuzz_files.run_case("map", "flip", 0, seeds, sandbox, victim)["outcome"] == "payload ran"

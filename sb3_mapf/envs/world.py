@@ -121,6 +121,9 @@ class World:
     :param obs_noise: std (cells) of the noise on :attr:`seen_pos`, drawn from :attr:`noise_rng`
     """
 
+    #: Whether this physics lets a disc overlap a wall (soft contacts; a simulator's robots): then what
+    #: observations and the guide see is always held out of the walls (:meth:`perceive`), never ``pos``.
+    soft_walls: bool = False
     #: Largest team that compares all pairs instead of using the cell buckets (measured crossover).
     pairwise_max_agents: int = 32
 
@@ -294,9 +297,9 @@ class World:
     @property
     def seen_pos(self) -> np.ndarray:
         """``(N, 2)`` the positions observations and the guide see: :attr:`pos` itself without
-        ``obs_noise`` (so code that sets ``pos`` moves what is seen too), else the last
-        :meth:`perceive` result."""
-        return self.pos if self.obs_noise == 0.0 else self._seen_pos
+        ``obs_noise`` in a world of hard walls (so code that sets ``pos`` moves what is seen too), else
+        the last :meth:`perceive` result."""
+        return self.pos if self.obs_noise == 0.0 and not self.soft_walls else self._seen_pos
 
     @seen_pos.setter
     def seen_pos(self, value: np.ndarray) -> None:
@@ -306,9 +309,10 @@ class World:
         """The positions observations and the guide see: :attr:`pos` itself without noise, else ``pos``
         plus Gaussian noise (``obs_noise`` cells per axis), kept where the kernels can hold them:
         moved from the last seen positions by the wall rule (:meth:`resolve_walls`), as every kernel
-        assumes that no square overlaps a blocked cell. The one implementation of the noise."""
+        assumes that no square overlaps a blocked cell (with :attr:`soft_walls`, also without noise).
+        The one implementation of the noise and of that holding."""
         if self.obs_noise == 0.0:
-            return self.pos
+            return self.hold(self.pos) if self.soft_walls else self.pos
         return self.hold(self.pos + self.noise_rng.normal(0.0, self.obs_noise, size=self.pos.shape))
 
     def hold(self, seen: np.ndarray) -> np.ndarray:

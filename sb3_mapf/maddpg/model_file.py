@@ -180,6 +180,8 @@ def read_archive(raw: bytes, name: str) -> ModelArchive:
         except UntrustedFileError as exc:
             raise ModelFileError(str(exc)) from None
         except (zipfile.BadZipFile, OSError, EOFError, ValueError, NotImplementedError) as exc:
+            # a bad CRC or header (BadZipFile), a truncated member (EOFError, OSError), a member in a
+            # compression method zipfile does not read (NotImplementedError)
             raise ModelFileError(f"{name}: damaged model file ({quote(str(exc))})") from None
     if bad is not None:
         raise ModelFileError(f"{name}: damaged model file (member {quote(bad)} fails its CRC check)")

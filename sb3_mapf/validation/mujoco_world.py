@@ -126,6 +126,9 @@ class MujocoWorld(World):
         with ``max_accel``
     """
 
+    # robots of a simulator may touch into a wall: what is seen is held out (module docstring, 4.)
+    soft_walls = True
+
     def __init__(
         self,
         grid_map: GridMap,
@@ -231,7 +234,3 @@ class MujocoWorld(World):
         self.last_action = np.asarray(actions, dtype=np.int64)
         self.seen_pos = self.perceive()
         self._futures = None
-
-    def perceive(self) -> np.ndarray:
-        """:meth:`World.perceive`, always held out of the walls (module docstring)."""
-        return super().perceive() if self.obs_noise > 0 else self.hold(self.pos)

@@ -110,6 +110,10 @@ class MPEWorld(World):
     :raises ValueError: for a ``max_accel``
     """
 
+    # soft contacts let a disc into a wall by its penetration: observations and the guide see it held
+    # out (the env's kernels assume no square overlaps a blocked cell); the truth drives the rest
+    soft_walls = True
+
     def __init__(self, *args, **kwargs) -> None:
         super().__init__(*args, **kwargs)
         if self.max_accel is not None:
@@ -169,20 +173,3 @@ class MPEWorld(World):
         self.last_action = actions
         self.seen_pos = self.perceive()
         self._futures = None
-
-    @property
-    def seen_pos(self) -> np.ndarray:
-        """``(N, 2)`` the positions observations and the guide see: always the last :meth:`perceive`
-        result (a disc overlapping a wall is seen held out of it)."""
-        return self._seen_pos
-
-    @seen_pos.setter
-    def seen_pos(self, value: np.ndarray) -> None:
-        self._seen_pos = value
-
-    def perceive(self) -> np.ndarray:
-        """:meth:`World.perceive`, always held out of the walls by the wall rule (:meth:`World.hold`, as
-        the MuJoCo world does): the env's kernels assume that no disc's square overlaps a blocked cell,
-        and soft contacts let a disc into a wall by its penetration. The truth drives the physics,
-        rewards, infos and pictures."""
-        return super().perceive() if self.obs_noise > 0 else self.hold(self.pos)
