@@ -1,13 +1,19 @@
-# The paper's setting (Chen et al. 2024, §4-§5): 3 robots trained through the five-map
+# The paper's setting (Chen et al. 2024, §2-§5) in the paper's world: the particle environment's
+# physics (forces, damping, soft contacts), the local A* expert in the observation and the reward
+# (A* around the robots each robot sees, replanned every step), and per-robot termination (a robot
+# is done for learning when it arrives, paid nothing after). 3 robots trained through the five-map
 # curriculum env1 -> env5 (1000 episodes each, start-target range growing from small to
 # large), gamma 0.95, tau 0.01, batch 1024, central critic of five layers (4 hidden x 512), reward weights of
 # Table 2; evaluated on env1-env5 and the unseen map with 3, 4 and 6 robots, 100
-# episodes per map (Tables 3-4). Long (1-1.5 h per seed on one CPU core): docs/results/PAPER.md has the
-# run, its wall times and the paper's tables beside ours.
+# episodes per map (Tables 3-4). Long (1.5-3 h per seed on one CPU core): docs/results/PAPER.md has the
+# runs, their wall times and the paper's tables beside ours.
 name: paper
 env:
   n_agents: 3
   map_name: env1
+  physics: mpe
+  guide: local-astar
+  arrival: acting
   reward: {k1: 10.0, k2: 0.2, k3: 0.2, k4: 0.4, k5: 0.8, s1: 5.0, s2: -0.2}
 algo:
   name: maddpg

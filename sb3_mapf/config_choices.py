@@ -9,6 +9,7 @@ it is registered there, and the config cannot fall out of step:
 ``env.shield``           :data:`sb3_mapf.envs.mapf_v0.SHIELDS`
 ``env.obs_extras``       :data:`sb3_mapf.envs.layout.OBS_EXTRAS`
 ``env.physics``          :data:`sb3_mapf.envs.physics.PHYSICS`
+``env.arrival``          :data:`sb3_mapf.envs.options.ARRIVALS`
 ``env.teacher``          :data:`sb3_mapf.planners.teacher.TEACHERS`
 ``algo.bc_source``       :data:`sb3_mapf.maddpg.labels.BC_SOURCES`
 ``algo.action_scheme``   :data:`sb3_mapf.maddpg.action_schemes.ACTION_SCHEMES`
@@ -37,6 +38,7 @@ __all__ = [
     "BcSourceName",
     "BenchmarkMethod",
     "GuideName",
+    "ArrivalName",
     "MethodName",
     "ObsExtraName",
     "PhysicsName",
@@ -79,6 +81,12 @@ def _shields() -> tuple[str, ...]:
     return SHIELDS
 
 
+def _arrivals() -> tuple[str, ...]:
+    from sb3_mapf.envs.options import ARRIVALS
+
+    return ARRIVALS
+
+
 def _obs_extras() -> tuple[str, ...]:
     from sb3_mapf.envs.layout import OBS_EXTRAS
 
@@ -111,6 +119,7 @@ def _action_schemes() -> tuple[str, ...]:
 
 GuideName = Annotated[str, one_of(_guides)]
 ShieldName = Annotated[str, one_of(_shields)]
+ArrivalName = Annotated[str, one_of(_arrivals)]
 ObsExtraName = Annotated[str, one_of(_obs_extras)]
 PhysicsName = Annotated[str, one_of(_physics)]
 TeacherName = Annotated[str, one_of(_teachers)]

@@ -19,6 +19,7 @@ from sb3_mapf import methods
 from sb3_mapf.config_choices import (
     ActionSchemeName,
     AlgorithmName,
+    ArrivalName,
     BcSourceName,
     BenchmarkMethod,
     GuideName,
@@ -142,6 +143,10 @@ class EnvConfig(_Strict):
     # A safety shield (sb3_mapf.envs.mapf_v0 SHIELDS): "yield" executes the actions made safe by
     # the yield rule (decentralized, so evaluation keeps it); info["executed_action"]. Null: none.
     shield: ShieldName | None = None
+    # When a robot's own episode ends (sb3_mapf.envs.options.ARRIVALS): "team" (with the team's, Eq. 19
+    # paid on target too), or the paper's termination, the robot done for learning at its arrival and
+    # then "parked" (it executes stop) or "acting" (it keeps executing its actions).
+    arrival: ArrivalName = "team"
     reward: RewardConfig = Field(default_factory=RewardConfig)
 
     @field_validator("action_delay")
@@ -188,6 +193,8 @@ class EnvConfig(_Strict):
             kwargs["obs_extras"] = tuple(self.obs_extras)
         if self.shield is not None:
             kwargs["shield"] = self.shield
+        if self.arrival != "team":
+            kwargs["arrival"] = self.arrival
         kwargs["reward_weights"] = RewardWeights(**self.reward.model_dump())
         kwargs.update(replace)
         if self.physics != "rigid":  # only then, so that configs without it build the env they always built

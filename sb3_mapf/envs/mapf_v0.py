@@ -96,6 +96,7 @@ class MAPFParallelEnv(ParallelEnv):
     max_accel: float | None = None
     action_delay: tuple[int, int] = (0, 0)
     obs_noise: float = 0.0
+    arrival: str = "team"
 
     def __init__(
         self,
@@ -119,6 +120,7 @@ class MAPFParallelEnv(ParallelEnv):
         self.options = options
         ph = options.physics
         self.success_discount = options.reward.success_discount
+        self.arrival = options.episodes.arrival
         self.guide = options.guidance.guide
         self.shield = options.guidance.shield
         self.n_agents = options.team.n_agents
@@ -328,6 +330,11 @@ class MAPFParallelEnv(ParallelEnv):
             raise RuntimeError("mapf_v0: the episode is over (or reset() was never called); call reset()")
         acts = parse_actions(actions, self.agents, self._agent_index)
         world = self.world
+        per_robot = self.arrival != "team"
+        # robots done for learning before this step (first arrival; EpisodeOptions.arrival)
+        done_before = np.isfinite(self._counters.time_to_target) if per_robot else None
+        if self.arrival == "parked":
+            acts = np.where(done_before, 0, acts)
         if self.shield is not None:  # from the state before the move, as the agents saw it
             acts = shield_actions(world, self.shield, acts)
         on_before = world.on_target
@@ -342,8 +349,15 @@ class MAPFParallelEnv(ParallelEnv):
         terms, total, n_on = account(
             world, self._counters, facts, weights=self._weights, cell_size=self.cell_size
         )
-        terminated = n_on == n
-        if terminated and self.success_discount is not None:
+        if per_robot:
+            # no reward after a robot's own termination; the team ends when every robot has arrived
+            terms[done_before] = 0.0
+            total[done_before] = 0.0
+            done_now = np.isfinite(self._counters.time_to_target)
+            terminated = bool(done_now.all())
+        else:
+            terminated = n_on == n
+        if terminated and self.success_discount is not None and not per_robot:
             terminal = terminal_completion(total, self.success_discount)
             total += terminal
             extras = terminal.tolist()
@@ -363,9 +377,12 @@ class MAPFParallelEnv(ParallelEnv):
         term_d = dict.fromkeys(agents, terminated)
         trunc_d = dict.fromkeys(agents, truncated)
         infos = self._counters.infos(self.possible_agents, world.on_target, self._shortest, term_rows)
-        if self.shield is not None:
+        if self.shield is not None or self.arrival == "parked":
             for a, executed in zip(self.possible_agents, acts.tolist(), strict=True):
                 infos[a]["executed_action"] = executed
+        if per_robot:
+            for a, d in zip(self.possible_agents, (done_now & ~done_before).tolist(), strict=True):
+                infos[a]["agent_done"] = d
         if terminated or truncated:
             self.agents = []
         if self.render_mode == "human":

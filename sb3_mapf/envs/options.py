@@ -30,6 +30,7 @@ from sb3_mapf.envs.rewards import RewardWeights
 from sb3_mapf.envs.scenario import Scenario
 
 __all__ = [
+    "ARRIVALS",
     "AUTO_MIN_STEPS",
     "AUTO_STEPS_PER_PATH",
     "FLAT_ARGUMENTS",
@@ -83,6 +84,22 @@ def _is_real(value: Any) -> bool:
     return isinstance(value, (int, float, np.floating, np.integer))
 
 
+#: Values of ``mapf_v0``'s ``arrival`` argument: when a robot's own episode ends.
+#:
+#: * ``"team"``: with the team's, when every robot is on its target at once (or at the step limit);
+#:   Eq. 19 is paid every step, on target too, plus the terminal completion
+#:   (:mod:`sb3_mapf.envs.rewards`). The field's benchmark and the shipped models use it.
+#: * ``"parked"`` and ``"acting"``: the paper's termination (§3, "the agent will not calculate the
+#:   reward value after reaching the termination state"). At the step a robot first comes within
+#:   ``goal_tolerance`` of its target it is done for learning: that step's Eq. 19 reward is its last
+#:   (``infos[agent]["agent_done"]`` is true at that step only, and the replay buffer stores ``d = 1``
+#:   for it); every later reward and reward term is 0 and no terminal completion is paid. It stays in
+#:   the world. ``"parked"`` executes ``stop`` for it from then on (an obstacle that other robots'
+#:   contacts may still push); ``"acting"`` keeps executing its own actions, so it can step aside.
+#:   The team's episode ends when every robot has arrived once (or at the step limit).
+ARRIVALS: tuple[str, ...] = ("team", "parked", "acting")
+
+
 @dataclass(frozen=True)
 class EpisodeOptions:
     """The map and the episodes on it.
@@ -100,6 +117,7 @@ class EpisodeOptions:
         or a :class:`~sb3_mapf.envs.scenario.Scenario`) whose agents ``scenario_offset`` ...
         ``scenario_offset + n_agents - 1`` are used; ``None`` for random episodes
     :param scenario_offset: first agent line used of a scenario file (checked with the map)
+    :param arrival: when a robot's own episode ends, one of :data:`ARRIVALS` (the docstring there)
     """
 
     map_name: str | os.PathLike | GridMap = "env1"
@@ -107,6 +125,7 @@ class EpisodeOptions:
     start_target_range: tuple[float, float] | None = None
     scenario: Scenarios | None = None
     scenario_offset: int = 0
+    arrival: str = "team"
 
     def __post_init__(self) -> None:
         steps = "auto" if self.max_steps is None else self.max_steps
@@ -116,6 +135,8 @@ class EpisodeOptions:
             raise ValueError(f"max_steps must be an integer >= 1, 'auto' or None, got {steps!r}")
         _set(self, "max_steps", steps if steps == "auto" else int(steps))
         _set(self, "start_target_range", check_range(self.start_target_range))
+        if self.arrival not in ARRIVALS:
+            raise ValueError(f"arrival must be one of {list(ARRIVALS)}, got {self.arrival!r}")
 
 
 @dataclass(frozen=True)
@@ -251,6 +272,7 @@ FLAT_ARGUMENTS: dict[str, tuple[str, str]] = {
     "start_target_range": ("episodes", "start_target_range"),
     "scenario": ("episodes", "scenario"),
     "scenario_offset": ("episodes", "scenario_offset"),
+    "arrival": ("episodes", "arrival"),
     "n_agents": ("team", "n_agents"),
     "max_speed": ("physics", "max_speed"),
     "agent_radius": ("physics", "agent_radius"),

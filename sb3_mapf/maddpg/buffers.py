@@ -284,6 +284,10 @@ class JointReplayBuffer(ReplayBuffer):
         parts = self._encode(both.reshape(2, c, n, self.obs_dim))
         obs_parts, next_parts = [p[0] for p in parts], [p[1] for p in parts]
         done = np.asarray(done, dtype=np.float32).reshape(c, n)
+        # A robot's own termination inside the team's episode (mapf_v0 arrival="parked"/"acting"): d = 1
+        # at its arrival step. Only that step, so episode ends (final observations) are rare as before.
+        own = np.array([bool(info.get("agent_done", False)) for info in infos]).reshape(c, n)
+        team_done, done = done, np.maximum(done, own)
         for k, part in enumerate(obs_parts):
             self.observations[k][self.pos] = part
         if self.optimize_memory_usage:
@@ -293,7 +297,7 @@ class JointReplayBuffer(ReplayBuffer):
             # the row we write now is no longer anybody's episode end
             for copy in range(c):
                 self.final_observations.pop((self.pos, copy), None)
-            for copy in np.flatnonzero(done.any(axis=1)):
+            for copy in np.flatnonzero(team_done.any(axis=1)):
                 self.final_observations[(self.pos, int(copy))] = [p[copy].copy() for p in next_parts]
         else:
             for k, part in enumerate(next_parts):
@@ -303,11 +307,12 @@ class JointReplayBuffer(ReplayBuffer):
         self.dones[self.pos] = done
         if self.handle_timeout_termination:
             timeouts = [info.get("TimeLimit.truncated", False) for info in infos]
-            self.timeouts[self.pos] = np.asarray(timeouts, dtype=np.float32).reshape(c, n)
+            # a robot that arrives at the team's time limit terminated: no bootstrap for it
+            self.timeouts[self.pos] = np.asarray(timeouts, dtype=np.float32).reshape(c, n) * (1.0 - own)
         if self.teacher:
             labels = np.array([info.get("teacher_action", -1) for info in infos], dtype=np.int64)
             labels = labels.reshape(c, n)
-            valid = (labels >= 0) & (done == 0)  # an episode's end carries the next episode's label
+            valid = (labels >= 0) & (team_done == 0)  # an episode's end carries the next episode's label
             self.teacher_actions[self.pos] = np.where(valid, labels, 0)
             self.teacher_mask[self.pos] = valid
         self.pos += 1
@@ -380,7 +385,7 @@ class JointReplayBuffer(ReplayBuffer):
         last = (self.pos - 1) % self.buffer_size
         if self.optimize_memory_usage:
             for copy in range(self.n_copies):
-                if not self.dones[last, copy].any():
+                if not self.dones[last, copy].all():  # the team's episode is open (some robot's d is 0)
                     stored = [p[self.pos, copy].copy() for p in self.observations]
                     self.final_observations[(last, copy)] = stored
         open_rows = self.dones[last] == 0
