@@ -207,6 +207,12 @@ METHODS: dict[str, Method] = {
         "yield guide (scripted)", "scripted", factory=f"{_SCRIPTED}:yield_policy", deterministic=True
     ),
     "random": Method("random", "scripted", factory=f"{_SCRIPTED}:RandomPolicy"),
+    "local-astar": Method(
+        "local A* expert (scripted)",
+        "scripted",
+        factory=f"{_SCRIPTED}:local_astar_policy",
+        deterministic=True,
+    ),
     "ppo": Method(
         "PPO, shared (SuperSuit)", "learned", algorithm=_PPO, trainer="shared", algo_kwargs=_PPO_KWARGS
     ),

@@ -53,6 +53,7 @@ def test_every_registered_method_resolves():
         "astar",
         "yield",
         "random",
+        "local-astar",
         "ppo",
         "dqn",
         "ppo_bc",
@@ -104,9 +105,9 @@ def test_every_method_named_in_the_configs_resolves(path):
 def test_derived_values():
     assert methods.algorithm_names() == ("maddpg", "matd3")
     assert set(methods.policy_names()) == {"MlpPolicy", "IndependentPolicy", "KNearestPolicy"}
-    assert methods.method_names(methods.POLICY_KINDS) == ("astar", "yield", "random", "pibt", "lacam", "orca")
+    assert methods.method_names(methods.POLICY_KINDS) == ("astar", "yield", "random", "local-astar", "pibt", "lacam", "orca")
     # yield is offered too (it was not before)
-    assert _model_help("evaluate").endswith("astar, yield, random, pibt, lacam, orca")
+    assert _model_help("evaluate").endswith("astar, yield, random, local-astar, pibt, lacam, orca")
     assert _model_help("render") == _model_help("evaluate")
     assert load_config().benchmark.methods == list(METHODS)
 
@@ -153,7 +154,7 @@ def test_a_planner_entry_is_imported_only_when_used(monkeypatch):
 
 def test_bad_names_are_clear_errors(capsys):
     with pytest.raises(
-        ValueError, match="unknown method 'sac'; allowed: astar, yield, random, ppo, dqn, ppo_bc, dqn_bc"
+        ValueError, match="unknown method 'sac'; allowed: astar, yield, random, local-astar, ppo, dqn, ppo_bc, dqn_bc"
     ):
         get_method("sac")
     with pytest.raises(
@@ -165,7 +166,7 @@ def test_bad_names_are_clear_errors(capsys):
     message = str(err.value)
     allowed = "'IndependentPolicy', 'MlpPolicy' or 'KNearestPolicy'"
     assert f"algo.policy = 'CnnPolicy': Input should be {allowed}" in message
-    assert "benchmark.methods.1 = 'sac': Input should be 'astar', 'yield', 'random', 'ppo'" in message
+    assert "benchmark.methods.1 = 'sac': Input should be 'astar', 'yield', 'random', 'local-astar', 'ppo'" in message
     with pytest.raises(
         ConfigError, match=r"\['astar'\] take no arguments; method_kwargs is for learned methods"
     ):

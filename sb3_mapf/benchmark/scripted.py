@@ -5,6 +5,9 @@
   ``guide="astar"``).
 * ``yield``: the yield guide followed: that move made safe against the agents each agent sees
   (:func:`~sb3_mapf.envs.guides.yield_guide.yield_actions`; the one-hot with ``guide="yield"``).
+* ``local-astar``: the local A* expert followed: A* around the robots each robot sees, replanned
+  every step (the paper's expert, :mod:`~sb3_mapf.envs.guides.local_astar`; the one-hot with
+  ``guide="local-astar"``).
 * ``random``: uniformly random actions (seeded per episode).
 
 Each is registered in :data:`sb3_mapf.methods.METHODS` by its factory ``make_policy(seed)``.
@@ -19,7 +22,7 @@ import numpy as np
 from sb3_mapf.envs.guides import GUIDES, guide_actions
 from sb3_mapf.envs.observation import OBS_LAYOUT
 
-__all__ = ["ExpertPolicy", "RandomPolicy", "astar_policy", "yield_policy"]
+__all__ = ["ExpertPolicy", "RandomPolicy", "astar_policy", "local_astar_policy", "yield_policy"]
 
 # Where the expert's one-hot action sits in the observation (sb3_mapf.envs.layout).
 EXPERT_SLICE = OBS_LAYOUT.expert
@@ -32,7 +35,8 @@ class ExpertPolicy:
     whatever guide its observations show; without it (another env, or no reset hook) they are
     the one-hot of the observation (``OBS_LAYOUT.expert``), i.e. the env's own guide.
 
-    :param guide: ``"astar"`` (the first move of each agent's own shortest path) or ``"yield"``
+    :param guide: one of :data:`~sb3_mapf.envs.guides.GUIDES`: ``"astar"`` (the first move of each
+        agent's own shortest path), ``"yield"`` or ``"local-astar"``
     """
 
     def __init__(self, guide: str = "astar") -> None:
@@ -83,3 +87,8 @@ def astar_policy(seed: int = 0) -> ExpertPolicy:
 def yield_policy(seed: int = 0) -> ExpertPolicy:
     """The ``yield`` method: the yield guide followed (deterministic, ``seed`` unused)."""
     return ExpertPolicy("yield")
+
+
+def local_astar_policy(seed: int = 0) -> ExpertPolicy:
+    """The ``local-astar`` method: the local A* expert followed (deterministic, ``seed`` unused)."""
+    return ExpertPolicy("local-astar")
