@@ -52,6 +52,7 @@ KERNEL_SOURCES = (
     "guides/astar_kernels.py",
     "guides/yield_kernels.py",
     "guides/local_astar_kernels.py",
+    "guides/pibt_kernels.py",
     "observation/kernels.py",
     "observation/extras.py",
     "rewards/kernels.py",

@@ -18,9 +18,9 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec, parallel_to_aec_wrapper
 
-from sb3_mapf.envs.action_input import parse_actions
+from sb3_mapf.envs.action_input import parse_actions, parse_scored_actions
 from sb3_mapf.envs.actions import N_ACTIONS
-from sb3_mapf.envs.guides import GUIDES, SHIELDS, guide_actions, shield_actions
+from sb3_mapf.envs.guides import GUIDES, SHIELDS, guide_actions, shield_actions, shield_state
 from sb3_mapf.envs.layout import OBS_LAYOUT, PERSONAL_SIZE, obs_layout, observation_bounds
 from sb3_mapf.envs.maps import GridMap, get_map
 from sb3_mapf.envs.observation import build_observations
@@ -78,7 +78,8 @@ class MAPFParallelEnv(ParallelEnv):
     :param guidance: :class:`~sb3_mapf.envs.options.GuidanceOptions` (``guide``: what the expert one-hot
         shows; ``shield="yield"``: the env executes the given actions made safe by the yield rule, the
         executed action of each agent is ``infos[agent]["executed_action"]`` and the reward is that of
-        the executed action)
+        the executed action; ``shield="pibt"`` (:mod:`~sb3_mapf.envs.guides.pibt_shield`): the same, an
+        agent's action may also be 9 per-action scores, and the infos hold the shield's messages)
     :param render_mode: ``None``, ``"rgb_array"`` or ``"human"``
     :param flat: the flat keyword arguments
     """
@@ -96,6 +97,7 @@ class MAPFParallelEnv(ParallelEnv):
     max_accel: float | None = None
     action_delay: tuple[int, int] = (0, 0)
     obs_noise: float = 0.0
+    _shield_state = None
 
     def __init__(
         self,
@@ -121,6 +123,7 @@ class MAPFParallelEnv(ParallelEnv):
         self.success_discount = options.reward.success_discount
         self.guide = options.guidance.guide
         self.shield = options.guidance.shield
+        self._shield_state = shield_state(self.shield, ph)  # refuses a physics it cannot make safe
         self.n_agents = options.team.n_agents
         #: the argument (``"auto"`` or an int); ``max_steps`` is the current episode's limit
         self.max_steps_setting: int | str = options.episodes.max_steps
@@ -282,6 +285,8 @@ class MAPFParallelEnv(ParallelEnv):
         if self.obs_noise > 0:
             world.noise_rng = np.random.default_rng(self._rng.integers(2**63))
         world.reset(start_cells + 0.5, target_cells, delays)
+        if self._shield_state is not None:
+            self._shield_state.reset(world)
         n = self.n_agents
         self.agents = list(self.possible_agents)
         self._t = 0
@@ -326,10 +331,14 @@ class MAPFParallelEnv(ParallelEnv):
     def step(self, actions: Mapping[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
         if not self.agents:
             raise RuntimeError("mapf_v0: the episode is over (or reset() was never called); call reset()")
-        acts = parse_actions(actions, self.agents, self._agent_index)
+        state, scores = self._shield_state, None
+        if state is not None and state.scored:
+            acts, scores = parse_scored_actions(actions, self.agents, self._agent_index)
+        else:
+            acts = parse_actions(actions, self.agents, self._agent_index)
         world = self.world
         if self.shield is not None:  # from the state before the move, as the agents saw it
-            acts = shield_actions(world, self.shield, acts)
+            acts = shield_actions(world, self.shield, acts, scores, state)
         on_before = world.on_target
         expert_before = self._expert
         world.step(acts)
@@ -366,6 +375,8 @@ class MAPFParallelEnv(ParallelEnv):
         if self.shield is not None:
             for a, executed in zip(self.possible_agents, acts.tolist(), strict=True):
                 infos[a]["executed_action"] = executed
+            if state is not None:
+                state.add_infos(infos, self.possible_agents)
         if terminated or truncated:
             self.agents = []
         if self.render_mode == "human":
