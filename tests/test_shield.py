@@ -77,7 +77,7 @@ def _step(env: mapf_v0.MAPFParallelEnv, actions: np.ndarray) -> np.ndarray:
 
 
 def test_bad_shield_and_config():
-    with pytest.raises(ValueError, match=r"shield must be None or one of \['yield'\], got 'orca'"):
+    with pytest.raises(ValueError, match=r"shield must be None or one of \['yield', 'pibt'\], got 'orca'"):
         mapf_v0.parallel_env(shield="orca")
     assert "shield" not in EnvConfig().env_kwargs()
     assert EnvConfig(shield="yield").env_kwargs()["shield"] == "yield"
