@@ -363,6 +363,40 @@ def advance_moves(move, left, steps_per_cell, out):
 
 
 @njit(cache=True)
+def shield_step(state, proposed, scores, fields, cell_index, move_mask, free, steps_per_cell, out):
+    """One step of the ``pibt`` shield: the robots at a centre (no steps left) arrive, update their
+    priorities, rank their moves and decide by :func:`pibt_grid_step`; every robot then executes the
+    next action of its move (``out``).
+
+    :param state: the shield's arrays ``(width, goal, base, priority, cur, nxt, box, move, left, cand,
+        occ_now, occ_next, sent, log, stats)`` (see :class:`~sb3_mapf.envs.guides.pibt_shield.PibtShield`)
+    :param proposed: ``(N,)`` int64 actions, ``-1`` where ``scores`` rank the moves
+    :param scores: ``(N, 9)`` float64 per-action scores
+    :param fields: ``(N, F, 2)`` the robots' distance fields
+    :param cell_index: ``(H, W)`` int32 free-cell rank
+    :param move_mask: ``(H, W)`` uint16 allowed moves
+    :param free: ``(H * W,)`` bool cells without a wall
+    :param steps_per_cell: env steps of one straight move
+    :param out: ``(N,)`` int64 out executed actions
+    """
+    width, goal, base, priority, cur, nxt, box, move, left, cand, occ_now, occ_next, sent, log, stats = state
+    n = cur.shape[0]
+    deciding = left == 0
+    cells = np.empty((n, 2), dtype=np.int64)
+    for i in range(n):
+        if deciding[i]:
+            cur[i] = nxt[i]  # the end of its move (its own cell after a stay)
+            priority[i] = base[i] if cur[i] == goal[i] else priority[i] + 1.0
+            nxt[i] = -1
+        cells[i, 0] = cur[i] % width
+        cells[i, 1] = cur[i] // width
+    rank_moves(deciding, cells, proposed, scores, fields, cell_index, move_mask, width, cand)
+    pibt_grid_step(cur, cand, priority, free, width, nxt, box, occ_now, occ_next, sent, log, stats)
+    start_moves(cur, nxt, width, steps_per_cell, move, left)
+    advance_moves(move, left, steps_per_cell, out)
+
+
+@njit(cache=True)
 def compiled_stamp():
     """The :data:`~sb3_mapf.envs.constants.KERNEL_STAMP` this module's kernels were compiled with."""
     return KERNEL_STAMP

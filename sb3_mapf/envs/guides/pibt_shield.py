@@ -173,6 +173,7 @@ class PibtShield:
         self.occ_now = np.full(gm.height * gm.width, -1, dtype=np.int64)
         self.occ_next = self.occ_now.copy()
         self.cand = np.empty((n, N_ACTIONS), dtype=np.int64)
+        self.no_scores = np.zeros((n, N_ACTIONS))
         self.messages = np.zeros(n, dtype=np.int64)
         self.stats = np.zeros(4, dtype=np.int64)
         self.log = np.zeros((0, 2), dtype=np.int64)
@@ -186,31 +187,20 @@ class PibtShield:
         :param scores: ``(N, 9)`` float64 per-action scores (``None``: all given as actions)
         :return: ``(N,)`` int64 executed actions
         """
-        n = world.n_agents
         if scores is None:
-            scores = np.zeros((n, N_ACTIONS))
-        deciding = self.left == 0
-        arrived = deciding & (self.nxt != self.cur)
-        self.cur[arrived] = self.nxt[arrived]
-        cells = np.stack((self.cur % self.width, self.cur // self.width), axis=1)
-        tables = world.tables
-        pibt_kernels.rank_moves(
-            deciding, cells, proposed, scores, world.field_moves, tables.cell_index, tables.move_mask,
-            self.width, self.cand,
+            scores = self.no_scores
+        out = np.empty(world.n_agents, dtype=np.int64)
+        state = (
+            self.width, self.goal, self.base, self.priority, self.cur, self.nxt, self.box, self.move,
+            self.left, self.cand, self.occ_now, self.occ_next, self.messages, self.log, self.stats,
         )  # fmt: skip
-        on_goal = deciding & (self.cur == self.goal)
-        self.priority[on_goal] = self.base[on_goal]
-        self.priority[deciding & ~on_goal] += 1.0
-        self.nxt[deciding] = -1
-        pibt_kernels.pibt_grid_step(
-            self.cur, self.cand, self.priority, self.free, self.width, self.nxt, self.box,
-            self.occ_now, self.occ_next, self.messages, self.log, self.stats,
+        tables = world.tables
+        pibt_kernels.shield_step(
+            state, proposed, scores, world.field_moves, tables.cell_index, tables.move_mask, self.free,
+            self.steps_per_cell, out,
         )  # fmt: skip
         self.chain = int(self.stats[pibt_kernels.STAT_CHAIN])
         self.rounds = int(self.stats[pibt_kernels.STAT_ROUNDS])
-        pibt_kernels.start_moves(self.cur, self.nxt, self.width, self.steps_per_cell, self.move, self.left)
-        out = np.empty(n, dtype=np.int64)
-        pibt_kernels.advance_moves(self.move, self.left, self.steps_per_cell, out)
         return out
 
     def add_infos(self, infos: dict[str, dict], agents: list[str]) -> None:
