@@ -27,6 +27,9 @@ OFFSET_ACTION = np.array([6, 7, 8, 5, 0, 1, 4, 3, 2], dtype=np.int64)
 #: The x-component action (E or W) and the y-component action (N or S) of each action.
 X_PART = np.array([0, 1, 1, 0, 5, 5, 5, 0, 1], dtype=np.int64)
 Y_PART = np.array([0, 0, 3, 3, 3, 0, 7, 7, 7], dtype=np.int64)
+#: Bound of the tie-breaking noise on cost-to-go, cells: far below the least gap between two path
+#: lengths ``a + b sqrt 2`` of maps up to thousands of cells (``~1 / (2 sqrt 2 b)``).
+TIE_NOISE = 1e-6
 #: Stats slots of :func:`pibt_grid_step`.
 STAT_MESSAGES, STAT_CHAIN, STAT_ROUNDS, STAT_LOGGED = 0, 1, 2, 3
 
@@ -262,13 +265,25 @@ def pibt_grid_step(cur, cand, priority, free, width, nxt, box, occ_now, occ_next
         occ_next[nxt[i]] = -1
 
 
+@njit(cache=True, inline="always")
+def tie_noise(i, a, salt):
+    """A number in ``[0, TIE_NOISE)`` that looks random in ``(robot i, action a, salt)`` (splitmix64): ties
+    of cost-to-go broken by it, not always to the same side, undo PIBT's livelocks where two robots
+    push each other back and forth (pibt2 breaks them with random tie-breakers too)."""
+    z = np.uint64(i * 9 + a) * np.uint64(0x9E3779B97F4A7C15) + np.uint64(salt) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    z = z ^ (z >> np.uint64(31))
+    return float(z >> np.uint64(11)) * (TIE_NOISE / 9007199254740992.0)
+
+
 @njit(cache=True)
-def rank_moves(deciding, cells, proposed, scores, fields, cell_index, move_mask, width, cand):
+def rank_moves(deciding, cells, proposed, scores, fields, cell_index, move_mask, width, salt, cand):
     """Each deciding robot's candidate cells in its order of preference (``cand[i]``, ``-1`` after).
 
     With ``proposed[i] >= 0`` the proposed action first, then the others by the cost-to-go of the cell
-    they reach (ties: lower action); with ``proposed[i] < 0`` by ``scores[i]``, highest first (ties:
-    lower action). Moves the map does not allow (a wall, a corner cut) are left out; stay never is.
+    they reach (ties: by :func:`tie_noise`); with ``proposed[i] < 0`` by ``scores[i]``, highest first
+    (ties: lower action). Moves the map does not allow (a wall, a corner cut) are left out; stay never is.
 
     :param deciding: ``(N,)`` bool robots that decide now
     :param cells: ``(N, 2)`` int64 ``(col, row)`` of each robot
@@ -278,6 +293,7 @@ def rank_moves(deciding, cells, proposed, scores, fields, cell_index, move_mask,
     :param cell_index: ``(H, W)`` int32 free-cell rank
     :param move_mask: ``(H, W)`` uint16 allowed moves
     :param width: the grid's width
+    :param salt: changes the tie-breaking from step to step (the shield's decision count)
     :param cand: ``(N, 9)`` int64 out
     """
     keys = np.empty(9)
@@ -299,6 +315,7 @@ def rank_moves(deciding, cells, proposed, scores, fields, cell_index, move_mask,
                     key = field_distance(fields[i], cell_index[rw, c])
                 else:
                     key = neighbour_distance(fields[i], cell_index, move_mask, rw, c, a)
+                key += tie_noise(i, a, salt)
             else:
                 key = -scores[i, a]
             # insertion: equal keys keep the lower action first
@@ -363,7 +380,7 @@ def advance_moves(move, left, steps_per_cell, out):
 
 
 @njit(cache=True)
-def shield_step(state, proposed, scores, fields, cell_index, move_mask, free, steps_per_cell, out):
+def shield_step(state, proposed, scores, fields, cell_index, move_mask, free, steps_per_cell, salt, out):
     """One step of the ``pibt`` shield: the robots at a centre (no steps left) arrive, update their
     priorities, rank their moves and decide by :func:`pibt_grid_step`; every robot then executes the
     next action of its move (``out``).
@@ -377,6 +394,7 @@ def shield_step(state, proposed, scores, fields, cell_index, move_mask, free, st
     :param move_mask: ``(H, W)`` uint16 allowed moves
     :param free: ``(H * W,)`` bool cells without a wall
     :param steps_per_cell: env steps of one straight move
+    :param salt: the tie-breaking's salt (:func:`rank_moves`)
     :param out: ``(N,)`` int64 out executed actions
     """
     width, goal, base, priority, cur, nxt, box, move, left, cand, occ_now, occ_next, sent, log, stats = state
@@ -390,7 +408,7 @@ def shield_step(state, proposed, scores, fields, cell_index, move_mask, free, st
             nxt[i] = -1
         cells[i, 0] = cur[i] % width
         cells[i, 1] = cur[i] // width
-    rank_moves(deciding, cells, proposed, scores, fields, cell_index, move_mask, width, cand)
+    rank_moves(deciding, cells, proposed, scores, fields, cell_index, move_mask, width, salt, cand)
     pibt_grid_step(cur, cand, priority, free, width, nxt, box, occ_now, occ_next, sent, log, stats)
     start_moves(cur, nxt, width, steps_per_cell, move, left)
     advance_moves(move, left, steps_per_cell, out)

@@ -8,7 +8,8 @@ first: a staircase inside the 2x2 square of cells it crosses; a diagonal action 
 end at a centre, its per-axis step ``max_speed / sqrt 2`` being irrational). Between centres a robot
 continues its move whatever it is told. Each deciding robot ranks its 9 moves: when it is given an
 int action, that action first, then the others by the cost-to-go of the cell they reach (its distance
-field); when it is given 9 scores (e.g. an actor's probabilities), by the scores. One step of PIBT
+field; ties broken by a hash of robot, move and step); when it is given 9 scores (e.g. an actor's
+probabilities), by the scores. One step of PIBT
 (:func:`~sb3_mapf.envs.guides.pibt_kernels.pibt_grid_step`) turns the rankings into grid moves, the
 robots in the middle of a move taking part only as holders of their cells. Priorities are PIBT's:
 a robot's priority grows by one at each of its decisions off its target and falls back to its
@@ -178,6 +179,7 @@ class PibtShield:
         self.stats = np.zeros(4, dtype=np.int64)
         self.log = np.zeros((0, 2), dtype=np.int64)
         self.chain = self.rounds = 0
+        self.clock = 0  # steps of the episode: the salt of the tie-breaking
 
     def actions(self, world: World, proposed: np.ndarray, scores: np.ndarray | None) -> np.ndarray:
         """The actions the robots execute this step; the robots at a centre decide first.
@@ -197,8 +199,9 @@ class PibtShield:
         tables = world.tables
         pibt_kernels.shield_step(
             state, proposed, scores, world.field_moves, tables.cell_index, tables.move_mask, self.free,
-            self.steps_per_cell, out,
+            self.steps_per_cell, self.clock, out,
         )  # fmt: skip
+        self.clock += 1
         self.chain = int(self.stats[pibt_kernels.STAT_CHAIN])
         self.rounds = int(self.stats[pibt_kernels.STAT_ROUNDS])
         return out
