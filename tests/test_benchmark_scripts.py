@@ -46,6 +46,7 @@ SMOKED = {
     "learning_table",
     "map_components",
     "physics_cost",
+    "shield_cost",
     "soak",
     "train_throughput",
     "tune_reward_weights",
@@ -92,6 +93,18 @@ def test_physics_cost_smoke():
     assert [row[0] for row in rows] == list(PHYSICS)
     assert rows[0][-3:] == ["1.00", "x", "rigid"]
     assert all(float(row[1]) > 0 for row in rows)
+
+
+def test_shield_cost_smoke():
+    """Both shields are timed against the env step at each team size, and the episodes report."""
+    out = run_script("shield_cost", "--quick", timeout=300)
+    rows = [
+        line.split() for line in out.splitlines() if "random-32-32-10" in line and line.split()[0].isdigit()
+    ]
+    assert [row[0] for row in rows] == ["8", "32"]
+    assert all(float(x) > 0 for row in rows for x in row[2:])
+    episodes = out.split("greedy-preference episodes", 1)[1].splitlines()[2].split()
+    assert episodes[0] == "8" and 0.0 <= float(episodes[1]) <= 1.0 and float(episodes[2]) == 30.0
 
 
 def test_before_after_smoke():
