@@ -16,16 +16,11 @@ from cell centre to cell centre. A new guide or shield is one module here and on
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 
 from sb3_mapf.envs.guides import astar, local_astar, yield_guide
-from sb3_mapf.envs.guides.pibt_shield import PibtShield
+from sb3_mapf.envs.guides.pibt_shield import PhysicsOptions, PibtShield
 from sb3_mapf.envs.world import World
-
-if TYPE_CHECKING:  # the options import the choice lists below
-    from sb3_mapf.envs.options import PhysicsOptions
 
 __all__ = ["GUIDES", "SHIELDS", "guide_actions", "shield_actions", "shield_state"]
 

@@ -68,7 +68,7 @@ and docs/ENVIRONMENT.md; every message is between robots within 2 cells (Chebysh
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 
@@ -76,8 +76,18 @@ from sb3_mapf.envs.actions import N_ACTIONS
 from sb3_mapf.envs.guides import pibt_kernels
 from sb3_mapf.envs.world import World
 
-if TYPE_CHECKING:  # the options import the guides' choice lists
-    from sb3_mapf.envs.options import PhysicsOptions
+
+class PhysicsOptions(Protocol):
+    """What the shield reads of :class:`sb3_mapf.envs.options.PhysicsOptions` (not imported: the options
+    import the guides' choice lists)."""
+
+    model: str
+    max_speed: float
+    agent_radius: float
+    max_accel: float | None
+    action_delay: tuple[int, int]
+    obs_noise: float
+
 
 __all__ = ["PibtShield", "check_pibt_physics", "steps_per_cell"]
 
