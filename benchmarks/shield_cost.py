@@ -9,11 +9,11 @@ state. Best of ``--rounds`` rounds (the machine is shared). Target: a shield dec
 than one env step (ratio <= 1).
 
 Part 2: ``--episodes`` greedy-preference episodes under the ``pibt`` shield at each ``--success-agents``
-size on random-32-32-10: success (every robot on its target before the step limit), steps, messages
+size (on the same maps): success (every robot on its target before the step limit), steps, messages
 per robot and decision, the longest inheritance chain and message rounds of a step.
 
 Usage: ``python benchmarks/shield_cost.py [--agents 8,32,128,512,1024] [--steps 20] [--rounds 3]
-[--success-agents 8,32,128] [--episodes 5] [--quick]``
+[--success-agents 8,32,128,512] [--episodes 5] [--quick]``
 """
 
 from __future__ import annotations
@@ -99,10 +99,13 @@ def cost_table(agents: list[int], steps: int, rounds: int) -> None:
 
 
 def success_table(agents: list[int], episodes: int, max_steps: int | str) -> None:
-    print(f"greedy-preference episodes under shield='pibt' on {SMALL_MAP}, {episodes} per size")
-    print(f"{'K':>5} {'success':>7} {'steps':>7} {'msgs/decision':>13} {'chain max':>9} {'rounds max':>10}")
+    print(f"greedy-preference episodes under shield='pibt', {episodes} per size")
+    print(
+        f"{'K':>5} {'map':16s} {'success':>7} {'steps':>7} {'msgs/decision':>13} "
+        f"{'chain max':>9} {'rounds max':>10}"
+    )
     for k in agents:
-        env = mapf_v0.parallel_env(n_agents=k, map_name=SMALL_MAP, shield="pibt", max_steps=max_steps)
+        env = mapf_v0.parallel_env(n_agents=k, map_name=map_for(k), shield="pibt", max_steps=max_steps)
         wins, steps, messages, decisions, chain, rounds = 0, 0, 0, 0, 0, 0
         for episode in range(episodes):
             env.reset(seed=episode)
@@ -116,8 +119,8 @@ def success_table(agents: list[int], episodes: int, max_steps: int | str) -> Non
                 rounds = max(rounds, infos["agent_0"]["shield_rounds"])
             wins += bool(terminated["agent_0"])
         print(
-            f"{k:5d} {wins / episodes:7.2f} {steps / episodes:7.1f} {messages / max(decisions, 1):13.2f} "
-            f"{chain:9d} {rounds:10d}"
+            f"{k:5d} {map_for(k):16s} {wins / episodes:7.2f} {steps / episodes:7.1f} "
+            f"{messages / max(decisions, 1):13.2f} {chain:9d} {rounds:10d}"
         )
 
 
@@ -126,7 +129,7 @@ def main() -> None:
     parser.add_argument("--agents", default="8,32,128,512,1024", help="team sizes of the cost table")
     parser.add_argument("--steps", type=int, default=20, help="timed steps per round")
     parser.add_argument("--rounds", type=int, default=3, help="timed rounds (best kept)")
-    parser.add_argument("--success-agents", default="8,32,128", help="team sizes of the episodes")
+    parser.add_argument("--success-agents", default="8,32,128,512", help="team sizes of the episodes")
     parser.add_argument("--episodes", type=int, default=5, help="episodes per team size")
     parser.add_argument("--quick", action="store_true", help="small teams, few steps: a smoke test")
     args = parser.parse_args()

@@ -98,13 +98,13 @@ def test_physics_cost_smoke():
 def test_shield_cost_smoke():
     """Both shields are timed against the env step at each team size, and the episodes report."""
     out = run_script("shield_cost", "--quick", timeout=300)
-    rows = [
-        line.split() for line in out.splitlines() if "random-32-32-10" in line and line.split()[0].isdigit()
-    ]
+    costs, episodes = out.split("greedy-preference episodes", 1)
+    rows = [line.split() for line in costs.splitlines()[2:]]
     assert [row[0] for row in rows] == ["8", "32"]
     assert all(float(x) > 0 for row in rows for x in row[2:])
-    episodes = out.split("greedy-preference episodes", 1)[1].splitlines()[2].split()
-    assert episodes[0] == "8" and 0.0 <= float(episodes[1]) <= 1.0 and float(episodes[2]) == 30.0
+    episodes = episodes.splitlines()[2].split()
+    assert episodes[:2] == ["8", "random-32-32-10"] and 0.0 <= float(episodes[2]) <= 1.0
+    assert float(episodes[3]) == 30.0
 
 
 def test_before_after_smoke():
