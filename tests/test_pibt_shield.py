@@ -100,8 +100,18 @@ def test_a_robot_asked_to_make_room_does_not_leave_diagonally():
 @settings(max_examples=10, deadline=None)
 @given(seed=st.integers(0, 2**31 - 1), n=st.integers(2, 300))
 def test_random_steps_are_conflict_free_and_local(seed, n):
+    check_random_step(seed, n, 24, 24)
+
+
+def test_a_large_step_is_conflict_free_and_local():
+    """The size the grid planners need: 1024 robots on a 256 x 256 map."""
+    check_random_step(0, 1024, 256, 256)
+
+
+def check_random_step(seed: int, n: int, width: int, height: int) -> None:
+    """One step of ``n`` robots with random candidate orders on a random map: no vertex conflict, no
+    swap, no wall, every message between robots within 2 cells."""
     rng = np.random.default_rng(seed)
-    width = height = 24
     blocked = rng.random(width * height) < 0.15
     free_cells = np.flatnonzero(~blocked)
     n = min(n, len(free_cells))
