@@ -140,7 +140,8 @@ class EnvConfig(_Strict):
     action_delay: Annotated[int, Field(ge=0)] | tuple[int, int] = 0
     obs_noise: float = Field(0.0, ge=0, allow_inf_nan=False)
     # A safety shield (sb3_mapf.envs.mapf_v0 SHIELDS): "yield" executes the actions made safe by
-    # the yield rule (decentralized, so evaluation keeps it); info["executed_action"]. Null: none.
+    # the yield rule (decentralized, so evaluation keeps it); info["executed_action"]. "pibt": PIBT
+    # grid moves run centre to centre (rigid physics, no dynamics or noise). Null: none.
     shield: ShieldName | None = None
     reward: RewardConfig = Field(default_factory=RewardConfig)
 

@@ -277,3 +277,20 @@ def test_scores_need_the_pibt_shield():
 
 def test_config_accepts_the_pibt_shield():
     assert EnvConfig(shield="pibt").env_kwargs()["shield"] == "pibt"
+
+
+def test_a_pickled_env_continues_the_same_moves():
+    """The shield's state (moves under way, priorities, tie-breaking clock) travels with the env."""
+    import pickle
+
+    env = mapf_v0.parallel_env(n_agents=12, map_name="random-32-32-10", shield="pibt")
+    env.reset(seed=1)
+    for _ in range(5):
+        env.step(dict(zip(env.agents, env.world.grid_moves().tolist(), strict=True)))
+    copy = pickle.loads(pickle.dumps(env))
+    for _ in range(20):
+        acts = dict(zip(env.agents, env.world.grid_moves().tolist(), strict=True))
+        a = env.step(acts)[4]
+        b = copy.step(acts)[4]
+        assert [i["executed_action"] for i in a.values()] == [i["executed_action"] for i in b.values()]
+    assert np.array_equal(env.world.pos, copy.world.pos)
