@@ -141,7 +141,8 @@ class EnvConfig(_Strict):
     action_delay: Annotated[int, Field(ge=0)] | tuple[int, int] = 0
     obs_noise: float = Field(0.0, ge=0, allow_inf_nan=False)
     # A safety shield (sb3_mapf.envs.mapf_v0 SHIELDS): "yield" executes the actions made safe by
-    # the yield rule (decentralized, so evaluation keeps it); info["executed_action"]. Null: none.
+    # the yield rule (decentralized, so evaluation keeps it); info["executed_action"]. "pibt": PIBT
+    # grid moves run centre to centre (rigid physics, no dynamics or noise). Null: none.
     shield: ShieldName | None = None
     # When a robot's own episode ends (sb3_mapf.envs.options.ARRIVALS): "team" (with the team's, Eq. 19
     # paid on target too), or the paper's termination, the robot done for learning at its arrival and

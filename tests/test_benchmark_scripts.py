@@ -46,6 +46,7 @@ SMOKED = {
     "learning_table",
     "map_components",
     "physics_cost",
+    "shield_cost",
     "soak",
     "train_throughput",
     "tune_reward_weights",
@@ -92,6 +93,18 @@ def test_physics_cost_smoke():
     assert [row[0] for row in rows] == list(PHYSICS)
     assert rows[0][-3:] == ["1.00", "x", "rigid"]
     assert all(float(row[1]) > 0 for row in rows)
+
+
+def test_shield_cost_smoke():
+    """Both shields are timed against the env step at each team size, and the episodes report."""
+    out = run_script("shield_cost", "--quick", timeout=300)
+    costs, episodes = out.split("greedy-preference episodes", 1)
+    rows = [line.split() for line in costs.splitlines()[2:]]
+    assert [row[0] for row in rows] == ["8", "32"]
+    assert all(float(x) > 0 for row in rows for x in row[2:])
+    episodes = episodes.splitlines()[2].split()
+    assert episodes[:2] == ["8", "random-32-32-10"] and 0.0 <= float(episodes[2]) <= 1.0
+    assert float(episodes[3]) == 30.0
 
 
 def test_before_after_smoke():

@@ -105,7 +105,8 @@ def test_every_method_named_in_the_configs_resolves(path):
 def test_derived_values():
     assert methods.algorithm_names() == ("maddpg", "matd3")
     assert set(methods.policy_names()) == {"MlpPolicy", "IndependentPolicy", "KNearestPolicy"}
-    assert methods.method_names(methods.POLICY_KINDS) == ("astar", "yield", "random", "local-astar", "pibt", "lacam", "orca")
+    policies = ("astar", "yield", "random", "local-astar", "pibt", "lacam", "orca")
+    assert methods.method_names(methods.POLICY_KINDS) == policies
     # yield is offered too (it was not before)
     assert _model_help("evaluate").endswith("astar, yield, random, local-astar, pibt, lacam, orca")
     assert _model_help("render") == _model_help("evaluate")
@@ -154,7 +155,8 @@ def test_a_planner_entry_is_imported_only_when_used(monkeypatch):
 
 def test_bad_names_are_clear_errors(capsys):
     with pytest.raises(
-        ValueError, match="unknown method 'sac'; allowed: astar, yield, random, local-astar, ppo, dqn, ppo_bc, dqn_bc"
+        ValueError,
+        match="unknown method 'sac'; allowed: astar, yield, random, local-astar, ppo, dqn, ppo_bc, dqn_bc",
     ):
         get_method("sac")
     with pytest.raises(
@@ -166,7 +168,8 @@ def test_bad_names_are_clear_errors(capsys):
     message = str(err.value)
     allowed = "'IndependentPolicy', 'MlpPolicy' or 'KNearestPolicy'"
     assert f"algo.policy = 'CnnPolicy': Input should be {allowed}" in message
-    assert "benchmark.methods.1 = 'sac': Input should be 'astar', 'yield', 'random', 'local-astar', 'ppo'" in message
+    scripted = "'astar', 'yield', 'random', 'local-astar', 'ppo'"
+    assert f"benchmark.methods.1 = 'sac': Input should be {scripted}" in message
     with pytest.raises(
         ConfigError, match=r"\['astar'\] take no arguments; method_kwargs is for learned methods"
     ):

@@ -18,9 +18,9 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec, parallel_to_aec_wrapper
 
-from sb3_mapf.envs.action_input import parse_actions
+from sb3_mapf.envs.action_input import parse_actions, parse_scored_actions
 from sb3_mapf.envs.actions import N_ACTIONS
-from sb3_mapf.envs.guides import GUIDES, SHIELDS, guide_actions, shield_actions
+from sb3_mapf.envs.guides import GUIDES, SHIELDS, guide_actions, shield_actions, shield_state
 from sb3_mapf.envs.layout import OBS_LAYOUT, PERSONAL_SIZE, obs_layout, observation_bounds
 from sb3_mapf.envs.maps import GridMap, get_map
 from sb3_mapf.envs.observation import build_observations
@@ -48,7 +48,7 @@ from sb3_mapf.envs.rewards import (
     RewardWeights,
     StepFacts,
     account,
-    terminal_completion,
+    settle,
 )
 from sb3_mapf.envs.scenario import resolve_scenario
 
@@ -78,7 +78,8 @@ class MAPFParallelEnv(ParallelEnv):
     :param guidance: :class:`~sb3_mapf.envs.options.GuidanceOptions` (``guide``: what the expert one-hot
         shows; ``shield="yield"``: the env executes the given actions made safe by the yield rule, the
         executed action of each agent is ``infos[agent]["executed_action"]`` and the reward is that of
-        the executed action)
+        the executed action; ``shield="pibt"`` (:mod:`~sb3_mapf.envs.guides.pibt_shield`): the same, an
+        agent's action may also be 9 per-action scores, and the infos hold the shield's messages)
     :param render_mode: ``None``, ``"rgb_array"`` or ``"human"``
     :param flat: the flat keyword arguments
     """
@@ -97,6 +98,7 @@ class MAPFParallelEnv(ParallelEnv):
     action_delay: tuple[int, int] = (0, 0)
     obs_noise: float = 0.0
     arrival: str = "team"
+    _shield_state = None
 
     def __init__(
         self,
@@ -123,6 +125,7 @@ class MAPFParallelEnv(ParallelEnv):
         self.arrival = options.episodes.arrival
         self.guide = options.guidance.guide
         self.shield = options.guidance.shield
+        self._shield_state = shield_state(self.shield, ph)  # refuses a physics it cannot make safe
         self.n_agents = options.team.n_agents
         #: the argument (``"auto"`` or an int); ``max_steps`` is the current episode's limit
         self.max_steps_setting: int | str = options.episodes.max_steps
@@ -284,6 +287,8 @@ class MAPFParallelEnv(ParallelEnv):
         if self.obs_noise > 0:
             world.noise_rng = np.random.default_rng(self._rng.integers(2**63))
         world.reset(start_cells + 0.5, target_cells, delays)
+        if self._shield_state is not None:
+            self._shield_state.reset(world)
         n = self.n_agents
         self.agents = list(self.possible_agents)
         self._t = 0
@@ -328,15 +333,17 @@ class MAPFParallelEnv(ParallelEnv):
     def step(self, actions: Mapping[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
         if not self.agents:
             raise RuntimeError("mapf_v0: the episode is over (or reset() was never called); call reset()")
-        acts = parse_actions(actions, self.agents, self._agent_index)
+        state, scores = self._shield_state, None
+        if state is not None and state.scored:
+            acts, scores = parse_scored_actions(actions, self.agents, self._agent_index)
+        else:
+            acts = parse_actions(actions, self.agents, self._agent_index)
         world = self.world
-        per_robot = self.arrival != "team"
-        # robots done for learning before this step (first arrival; EpisodeOptions.arrival)
-        done_before = np.isfinite(self._counters.time_to_target) if per_robot else None
+        done_before = self._counters.arrived()  # robots done for learning (EpisodeOptions.arrival)
         if self.arrival == "parked":
             acts = np.where(done_before, 0, acts)
         if self.shield is not None:  # from the state before the move, as the agents saw it
-            acts = shield_actions(world, self.shield, acts)
+            acts = shield_actions(world, self.shield, acts, scores, state)
         on_before = world.on_target
         expert_before = self._expert
         world.step(acts)
@@ -344,25 +351,13 @@ class MAPFParallelEnv(ParallelEnv):
         self._expert = self._guide_actions()
         obs, min_gap = self._observe()
         self._history.append(world.pos)
-        n = self.n_agents
         facts = StepFacts(self._t * self.dt, min_gap, acts, expert_before, on_before)
         terms, total, n_on = account(
             world, self._counters, facts, weights=self._weights, cell_size=self.cell_size
         )
-        if per_robot:
-            # no reward after a robot's own termination; the team ends when every robot has arrived
-            terms[done_before] = 0.0
-            total[done_before] = 0.0
-            done_now = np.isfinite(self._counters.time_to_target)
-            terminated = bool(done_now.all())
-        else:
-            terminated = n_on == n
-        if terminated and self.success_discount is not None and not per_robot:
-            terminal = terminal_completion(total, self.success_discount)
-            total += terminal
-            extras = terminal.tolist()
-        else:
-            extras = [0.0] * n
+        terminated, extras, arrived = settle(
+            self.arrival, self._counters, done_before, terms, total, n_on, self.success_discount
+        )
         reward = total.tolist()
         # A literal per agent: this runs every step and dict(zip(...)) costs 3x more (REWARD_TERMS order).
         term_rows = [
@@ -380,8 +375,10 @@ class MAPFParallelEnv(ParallelEnv):
         if self.shield is not None or self.arrival == "parked":
             for a, executed in zip(self.possible_agents, acts.tolist(), strict=True):
                 infos[a]["executed_action"] = executed
-        if per_robot:
-            for a, d in zip(self.possible_agents, (done_now & ~done_before).tolist(), strict=True):
+        if state is not None:
+            state.add_infos(infos, self.possible_agents)
+        if self.arrival != "team":
+            for a, d in zip(self.possible_agents, arrived.tolist(), strict=True):
                 infos[a]["agent_done"] = d
         if terminated or truncated:
             self.agents = []

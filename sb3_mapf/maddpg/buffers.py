@@ -283,11 +283,10 @@ class JointReplayBuffer(ReplayBuffer):
         both = np.stack([np.asarray(obs, dtype=np.float32), np.asarray(next_obs, dtype=np.float32)])
         parts = self._encode(both.reshape(2, c, n, self.obs_dim))
         obs_parts, next_parts = [p[0] for p in parts], [p[1] for p in parts]
-        done = np.asarray(done, dtype=np.float32).reshape(c, n)
-        # A robot's own termination inside the team's episode (mapf_v0 arrival="parked"/"acting"): d = 1
-        # at its arrival step. Only that step, so episode ends (final observations) are rare as before.
+        # a robot's own end in the team's episode (mapf_v0 arrival): d = 1 at its arrival, never a time-out
         own = np.array([bool(info.get("agent_done", False)) for info in infos]).reshape(c, n)
-        team_done, done = done, np.maximum(done, own)
+        team_done = np.asarray(done, dtype=np.float32).reshape(c, n)
+        done = np.maximum(team_done, own)
         for k, part in enumerate(obs_parts):
             self.observations[k][self.pos] = part
         if self.optimize_memory_usage:
@@ -307,7 +306,6 @@ class JointReplayBuffer(ReplayBuffer):
         self.dones[self.pos] = done
         if self.handle_timeout_termination:
             timeouts = [info.get("TimeLimit.truncated", False) for info in infos]
-            # a robot that arrives at the team's time limit terminated: no bootstrap for it
             self.timeouts[self.pos] = np.asarray(timeouts, dtype=np.float32).reshape(c, n) * (1.0 - own)
         if self.teacher:
             labels = np.array([info.get("teacher_action", -1) for info in infos], dtype=np.int64)

@@ -120,6 +120,10 @@ class EpisodeCounters:
             np.full(n_agents, np.inf),
         )
 
+    def arrived(self) -> np.ndarray:
+        """``(N,)`` bool: the agents that have reached their target at least once this episode."""
+        return np.isfinite(self.time_to_target)
+
     def infos(
         self, agents: list[str], on_target: np.ndarray, shortest: list[float], terms: list[dict]
     ) -> dict[str, dict]:
@@ -200,3 +204,39 @@ def account(
         total,
     )
     return terms, total, int(n_on)
+
+
+def settle(
+    arrival: str,
+    counters: EpisodeCounters,
+    done_before: np.ndarray,
+    terms: np.ndarray,
+    total: np.ndarray,
+    n_on: int,
+    success_discount: float | None,
+) -> tuple[bool, list[float], np.ndarray]:
+    """The step's ends, after :func:`account`: the team's termination, the terminal completion (added
+    to ``total`` in place) and each robot's own end (:data:`~sb3_mapf.envs.options.ARRIVALS`).
+
+    :param arrival: ``"team"``, ``"parked"`` or ``"acting"``
+    :param counters: the episode's counters after the step
+    :param done_before: ``(N,)`` the robots that had arrived before the step; under a per-robot
+        ``arrival`` their ``terms`` and ``total`` are zeroed in place (nothing is paid after a robot's end)
+    :param terms: ``(N, 5)`` the weighted Eq. 19 terms
+    :param total: ``(N,)`` their sums
+    :param n_on: agents on target after the step
+    :param success_discount: gamma of the terminal completion (team arrival only), or ``None``
+    :return: ``(terminated, terminal completion per agent, robots whose own episode ended at this step)``
+    """
+    n = len(total)
+    if arrival == "team":
+        terminated = n_on == n
+        if terminated and success_discount is not None:
+            terminal = terminal_completion(total, success_discount)
+            total += terminal
+            return terminated, terminal.tolist(), np.zeros(n, dtype=bool)
+        return terminated, [0.0] * n, np.zeros(n, dtype=bool)
+    terms[done_before] = 0.0
+    total[done_before] = 0.0
+    done_now = counters.arrived()
+    return bool(done_now.all()), [0.0] * n, done_now & ~done_before
