@@ -3,6 +3,12 @@ and SB3's DDPG / TD3 with equal network sizes; replay memory per joint transitio
 
     python benchmarks/train_throughput.py [--threads 2] [--updates 6] [--agents 3 6]
 
+Each configuration runs in float32 and in bfloat16 autocast (``MATD3(precision=...)``), side by side,
+with this CPU's float32 and bfloat16 GEMM rates (bfloat16 pays only where the hardware multiplies it
+natively: AVX-512 BF16 or AMX), and the minutes of gradient updates of a paper-budget run
+(``configs/paper.yaml``: one update per 100 joint transitions, 5 000 episodes of at most 200 steps:
+at most ``PAPER_UPDATES``; fewer when episodes end early).
+
 Sizes: obs 279, Discrete(9) actions, batch 1024 joint transitions, actor [256, 256], central critic
 4 hidden x 512 + output (five linear layers). FLOPs are counted for the matmuls only (2 per
 multiply-add); a backward pass costs 2x its forward (weights and inputs), so forward + backward = 3x.
@@ -25,6 +31,8 @@ from gymnasium import spaces
 from stable_baselines3 import DDPG, TD3
 
 OBS, ACT, BATCH, PI, QF = 279, 9, 1024, [256, 256], [512, 512, 512, 512]
+#: Gradient updates of a paper-budget run at the most: 5 000 episodes x 200 joint transitions / 100.
+PAPER_UPDATES = 5000 * 200 // 100
 
 
 def mlp_flops(sizes: list[int], rows: int) -> float:
@@ -39,8 +47,12 @@ def update_flops(actor: list[int], critic: list[int], rows: int, n_critics: int,
     return fa + n_critics * fc + 3 * n_critics * fc + (3 * fa + 3 * fc) / policy_delay
 
 
-def gemm_flops_per_s(rows: int, repeats: int = 20) -> float:
-    a, b = th.randn(rows, 512), th.randn(512, 512)
+def gemm_flops_per_s(rows: int, repeats: int = 20, dtype: th.dtype = th.float32) -> float:
+    a, b = th.randn(rows, 512, dtype=dtype), th.randn(512, 512, dtype=dtype)
+    if dtype != th.float32:  # a slow path can be 100x slower: time what one product costs first
+        t = time.perf_counter()
+        a @ b
+        repeats = max(1, min(repeats, int(1.0 / max(time.perf_counter() - t, 1e-6))))
     for _ in range(3):
         a @ b
     t = time.perf_counter()
@@ -49,19 +61,23 @@ def gemm_flops_per_s(rows: int, repeats: int = 20) -> float:
     return 2.0 * rows * 512 * 512 * repeats / (time.perf_counter() - t)
 
 
-def time_train(model, updates: int) -> float:
-    model.train(gradient_steps=2, batch_size=model.batch_size)  # warm-up (allocations, first-call costs)
+def time_train(model, updates: int, warmup: int = 2) -> float:
+    model.train(gradient_steps=warmup, batch_size=model.batch_size)  # allocations, first-call costs
     t = time.perf_counter()
     model.train(gradient_steps=updates, batch_size=model.batch_size)
     return (time.perf_counter() - t) / updates
 
 
-def ours(algo_name: str, n_agents: int, updates: int) -> tuple[float, float, float]:
+def ours(
+    algo_name: str, n_agents: int, updates: int, precision: str = "float32"
+) -> tuple[float, float, float]:
     from sb3_mapf import MADDPG, MATD3, make_vec_env
 
     algo = MADDPG if algo_name == "maddpg" else MATD3
     venv = make_vec_env("mapf_v0", n_envs=1, n_agents=n_agents, map_name="env1")
-    model = algo("MlpPolicy", venv, batch_size=BATCH, buffer_size=4096, seed=0, device="cpu")
+    model = algo(
+        "MlpPolicy", venv, batch_size=BATCH, buffer_size=4096, seed=0, device="cpu", precision=precision
+    )
     model.set_logger(_null_logger())
     rng = np.random.default_rng(0)
     for _ in range(300):
@@ -70,7 +86,7 @@ def ours(algo_name: str, n_agents: int, updates: int) -> tuple[float, float, flo
         model.replay_buffer.add(
             obs, obs, rng.random((n_agents, ACT)), rng.random(n_agents), np.zeros(n_agents), [{}] * n_agents
         )
-    seconds = time_train(model, updates)
+    seconds = time_train(model, updates, warmup=2 if precision == "float32" else 1)
     n_critics, delay = (1, 1) if algo_name == "maddpg" else (2, 2)
     flops = update_flops(
         [OBS, *PI, ACT], [n_agents * (OBS + ACT), *QF, 1], BATCH * n_agents, n_critics, delay
@@ -148,6 +164,21 @@ def main() -> None:
             print(
                 f"{algo:7} {n:>2} {1 / sec:7.2f} {flops / 1e9:9.2f} {rate / 1e9:8.1f} {gemm / 1e9:9.1f} "
                 f"{rate / gemm:6.0%} {1 / ref_sec:9.2f} {ref_rate / 1e9:8.1f} {ref_rate / rate:16.2f}"
+            )
+    print(
+        f"\nprecision (MADDPG, {args.threads} threads): seconds per update and minutes of the "
+        f"{PAPER_UPDATES} updates of a paper-budget run at the most"
+    )
+    print(f"{'N':>2} {'precision':9} {'GEMM GF/s':>9} {'s/upd':>7} {'vs f32':>7} {'paper min':>9}")
+    for n in args.agents:
+        base = None
+        for precision, dtype in (("float32", th.float32), ("bfloat16", th.bfloat16)):
+            gemm = gemm_flops_per_s(BATCH * n, dtype=dtype)
+            sec = ours("maddpg", n, max(1, args.updates // 3) if base else args.updates, precision)[0]
+            base = base or sec
+            print(
+                f"{n:>2} {precision:9} {gemm / 1e9:9.1f} {sec:7.3f} {sec / base:7.2f} "
+                f"{sec * PAPER_UPDATES / 60:9.0f}"
             )
     # replay memory, 4 agents, the mapf_v0 observation
     from sb3_mapf.maddpg.buffers import JointReplayBuffer, ObsSegment

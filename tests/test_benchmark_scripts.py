@@ -206,6 +206,11 @@ def test_train_throughput_smoke():
         assert row, out
         figures = [float(v.rstrip("%")) for v in row.group(1).split()]
         assert all(v > 0 for v in figures), row.group(0)  # rates, FLOPs, shares, cost ratio
+    precision = re.findall(
+        rf"^ 3 (float32|bfloat16) +({NUMBER}) +({NUMBER}) +({NUMBER}) +({NUMBER})$", out, re.M
+    )
+    assert [p[0] for p in precision] == ["float32", "bfloat16"], out
+    assert float(precision[0][3]) == 1.0 and all(float(v) > 0 for p in precision for v in p[1:]), out
     sizes = [
         float(b)
         for b in re.findall(rf"^  .+? +({NUMBER}) B  -> 1 M joint transitions: +{NUMBER} GB$", out, re.M)

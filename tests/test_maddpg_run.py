@@ -192,3 +192,32 @@ def test_learn_on_mapf_v0(algo):
     obs = venv.reset()
     actions, _ = model.predict(obs)
     assert actions.shape == (6,) and actions.dtype.kind == "i"
+
+
+@pytest.mark.parametrize("algo", [MADDPG, MATD3])
+def test_bfloat16_updates_follow_float32_ones(algo):
+    """The same seeded run in bfloat16 autocast keeps float32 weights and lands far closer to the
+    float32 run's weights than either is to the start (bfloat16 rounds to 8 bits of mantissa)."""
+
+    def weights(model):
+        return th.cat([p.detach().flatten() for p in model.policy.parameters()])
+
+    def run(precision, steps):
+        venv = make_vec_env(ToyParallelEnv, n_envs=2, seed=0, n_agents=3)
+        model = algo("MlpPolicy", venv, precision=precision, **TINY)
+        if steps:
+            model.learn(steps)
+        return weights(model)
+
+    start, w32, w16 = run("float32", 0), run("float32", 120), run("bfloat16", 120)
+    assert w16.dtype == th.float32 and th.isfinite(w16).all()
+    assert (w16 - w32).norm() < 0.1 * (w32 - start).norm()
+    assert not th.equal(w16, w32)  # bfloat16 did run: its rounding shows
+
+
+def test_precision_is_checked_and_saved(tmp_path):
+    venv = make_vec_env(ToyParallelEnv, n_envs=1, seed=0, n_agents=2)
+    with pytest.raises(ValueError, match=r"precision must be one of \['float32', 'bfloat16'\], got 'fp16'"):
+        MADDPG("MlpPolicy", venv, precision="fp16", **TINY)
+    MADDPG("MlpPolicy", venv, precision="bfloat16", **TINY).save(tmp_path / "m")
+    assert MADDPG.load(tmp_path / "m").precision == "bfloat16"

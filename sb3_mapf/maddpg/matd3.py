@@ -40,7 +40,10 @@ from sb3_mapf.vec_env import get_n_agents
 SelfMATD3 = TypeVar("SelfMATD3", bound="MATD3")
 
 # obs_layout_slice and auto_obs_segments live in sb3_mapf.maddpg.obs_layout; named here for older imports
-__all__ = ["BC_SOURCES", "MATD3", "auto_obs_segments", "obs_layout_slice"]
+__all__ = ["BC_SOURCES", "MATD3", "PRECISIONS", "auto_obs_segments", "obs_layout_slice"]
+
+#: Values of ``precision``: the arithmetic of the gradient updates.
+PRECISIONS = ("float32", "bfloat16")
 
 
 class MATD3(GuidanceMixin, PersistenceMixin, OffPolicyAlgorithm):
@@ -100,6 +103,10 @@ class MATD3(GuidanceMixin, PersistenceMixin, OffPolicyAlgorithm):
     :param target_policy_noise: std of the target policy smoothing noise
     :param target_noise_clip: clip of that noise
     :param n_critics: central critics (2: clipped double Q)
+    :param precision: arithmetic of the networks' forward and backward passes in ``train``, one of
+        :data:`PRECISIONS`: ``"float32"``, or ``"bfloat16"`` autocast (weights, optimiser and losses stay
+        float32). bfloat16 pays only where the hardware multiplies it natively (AVX-512 BF16 / AMX CPUs,
+        recent GPUs): ``benchmarks/train_throughput.py`` prints both on the machine at hand
     :param stats_window_size: episodes averaged in the rollout logs
     :param tensorboard_log: tensorboard log folder
     :param policy_kwargs: passed to the policy (``net_arch``, ``activation_fn``, ...)
@@ -116,6 +123,7 @@ class MATD3(GuidanceMixin, PersistenceMixin, OffPolicyAlgorithm):
     }
     policy: MATD3Policy
     replay_buffer: JointReplayBuffer
+    precision: str = "float32"  # for files saved before it existed
 
     def __init__(
         self,
@@ -145,6 +153,7 @@ class MATD3(GuidanceMixin, PersistenceMixin, OffPolicyAlgorithm):
         target_policy_noise: float = 0.2,
         target_noise_clip: float = 0.5,
         n_critics: int = 2,
+        precision: str = "float32",
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -166,6 +175,8 @@ class MATD3(GuidanceMixin, PersistenceMixin, OffPolicyAlgorithm):
             raise ValueError(f"gamma must be in [0, 1], got {gamma!r}")
         if exploration_std < 0:
             raise ValueError(f"exploration_std must be >= 0, got {exploration_std!r}")
+        if precision not in PRECISIONS:
+            raise ValueError(f"precision must be one of {list(PRECISIONS)}, got {precision!r}")
         check_guide_options(warmup_expert_prob, bc_pretrain_steps, bc_coef, bc_source, teacher_rollout_prob)
         super().__init__(
             policy,
@@ -195,6 +206,7 @@ class MATD3(GuidanceMixin, PersistenceMixin, OffPolicyAlgorithm):
         self.n_agents: int | None = get_n_agents(self.env) if self.env is not None else None
         self.exploration_std = exploration_std
         self.action_scheme = action_scheme
+        self.precision = precision
         self._init_guidance(
             expert_action_slice,
             warmup_expert_prob,
@@ -323,6 +335,10 @@ class MATD3(GuidanceMixin, PersistenceMixin, OffPolicyAlgorithm):
             rollout.episode_timesteps // self.n_agents, rollout.n_episodes, rollout.continue_training
         )
 
+    def _autocast(self) -> th.autocast:
+        """The ``precision`` context of the networks' passes (a no-op for float32)."""
+        return th.autocast(self.device.type, dtype=th.bfloat16, enabled=self.precision == "bfloat16")
+
     def train(self, gradient_steps: int, batch_size: int = 1024) -> None:
         self._pretrain_once(batch_size)
         self.policy.set_training_mode(True)
@@ -335,14 +351,15 @@ class MATD3(GuidanceMixin, PersistenceMixin, OffPolicyAlgorithm):
             data = self.replay_buffer.sample(batch_size)  # joint transitions: (B, N, ...)
 
             # Targets: y_i = r_i + gamma * (1 - d_i) * min_c Q'_c,i(o', mu'(o'))
-            with th.no_grad():
+            with th.no_grad(), self._autocast():
                 next_actions = scheme.target(self.actor_target(data.next_observations))
                 next_q = th.stack(self.critic_target(data.next_observations, next_actions)).min(dim=0).values
-                target_q = data.rewards + (1.0 - data.dones) * self.gamma * next_q
+            target_q = data.rewards + (1.0 - data.dones) * self.gamma * next_q.float()
 
             # Critic: squared Bellman error per agent, summed over critics (as SB3's TD3)
-            current_q = self.critic(data.observations, data.actions)
-            per_agent = sum(((q - target_q) ** 2).mean(dim=0) for q in current_q)
+            with self._autocast():
+                current_q = self.critic(data.observations, data.actions)
+            per_agent = sum(((q.float() - target_q) ** 2).mean(dim=0) for q in current_q)
             critic_loss = per_agent.mean()
             self.critic.optimizer.zero_grad()
             critic_loss.backward()
@@ -352,9 +369,10 @@ class MATD3(GuidanceMixin, PersistenceMixin, OffPolicyAlgorithm):
 
             # Actor (delayed): maximise Q_i with only agent i's own action from the current policy
             if self._n_updates % self.policy_delay == 0:
-                actor_out = self.actor(data.observations)
-                ego_actions = scheme.relax(actor_out)
-                q = self.critic.q1_forward(data.observations, data.actions, ego_actions)
+                with self._autocast():
+                    actor_out = self.actor(data.observations)
+                    q = self.critic.q1_forward(data.observations, data.actions, scheme.relax(actor_out))
+                actor_out, q = actor_out.float(), q.float()
                 actor_loss = -q.mean()
                 if self.bc_coef > 0:
                     bc = self._bc_term(scheme, actor_out, data)
