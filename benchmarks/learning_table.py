@@ -13,6 +13,14 @@ deviation over the directories of a group (one directory: the value alone).
 "group A is ahead of group B": each run is summarised by its mean over the maps, and p is the share
 of the ways to split the pooled runs into two groups of the same sizes whose difference of means is
 at least the observed one (exact when there are at most 200 000 splits, else 200 000 random ones).
+
+``--paired A B`` tests the same claim on the *episodes*: the evaluations must have played the same
+(map, team size, seed) episodes (``sb3-mapf evaluate`` with the same ``--maps``, ``--agents``,
+``--episodes``, ``--seed``); each episode's outcome is averaged over a group's runs, and p is the
+one-sided sign-flip permutation p of the mean per-episode difference, pooled over the maps (exact for
+at most 17 differing episodes, else 200 000 random sign vectors, ``(hits + 1) / (draws + 1)``). It
+says whether these runs beat the other group on these episodes; with one run per group it says
+nothing of how another training seed would do.
 """
 
 from __future__ import annotations
@@ -40,6 +48,60 @@ def _load(directory: str) -> dict[tuple[str, int], dict]:
         raise SystemExit(f"learning_table: no eval.json at {path} (run sb3-mapf train/evaluate there first)")
     data = json.loads(path.read_text())
     return {(m["map_name"], int(m["n_agents"])): m for m in data["metrics"]}
+
+
+#: Per-episode outcomes of ``--paired``: name -> (function of an episode record, higher is better).
+EPISODE_OUTCOMES = {
+    "success": (lambda e: float(all(e["on_target"]) and not any(e["collisions"])), True),
+    "collided agents": (lambda e: float(np.mean([c > 0 for c in e["collisions"]])), False),
+    "on target": (lambda e: float(np.mean(e["on_target"])), True),
+}
+
+
+def _episodes(directory: str) -> dict[tuple[str, int, int], dict]:
+    path = Path(directory)
+    path = path / "eval.json" if path.is_dir() else path
+    if not path.is_file():
+        raise SystemExit(f"learning_table: no eval.json at {path} (run sb3-mapf train/evaluate there first)")
+    return {
+        (e["map_name"], len(e["on_target"]), int(e["seed"])): e
+        for e in json.loads(path.read_text())["episodes"]
+    }
+
+
+def paired_p(diffs: list[float] | np.ndarray, limit: int = 200_000) -> float:
+    """One-sided sign-flip permutation p of ``mean(diffs) > 0`` (``diffs``: per-episode A - B)."""
+    d = np.asarray(diffs, dtype=float)
+    d = d[d != 0]  # a zero difference is the same under either sign
+    if len(d) == 0:
+        return 1.0
+    observed = d.sum() - 1e-12
+    if 2 ** len(d) <= limit:
+        signs = np.array(list(itertools.product((1.0, -1.0), repeat=len(d))))
+        return float(np.mean(signs @ d >= observed))
+    rng, hits = np.random.default_rng(0), 0
+    for start in range(0, limit, 10_000):
+        signs = rng.choice((1.0, -1.0), size=(min(10_000, limit - start), len(d)))
+        hits += int(np.sum(signs @ d >= observed))
+    return (hits + 1) / (limit + 1)
+
+
+def _paired(groups: dict[str, list[str]], a: str, b: str, n: int) -> None:
+    runs = {g: [_episodes(d) for d in groups[g]] for g in (a, b)}
+    keys = sorted(k for k in runs[a][0] if k[1] == n)
+    if not keys or any(sorted(k for k in r if k[1] == n) != keys for g in (a, b) for r in runs[g]):
+        raise SystemExit(f"learning_table: --paired {a} {b}: the evaluations did not play the same episodes")
+    print(f"\n{n} agents, {a} against {b} on the same {len(keys)} episodes (one-sided sign-flip test):\n")
+    print(f"| outcome | {a} | {b} | episodes {a} ahead / behind | p ({a} ahead) |")
+    print("|---|---|---|---|---|")
+    for name, (outcome, higher) in EPISODE_OUTCOMES.items():
+        va, vb = ([float(np.mean([outcome(r[k]) for r in runs[g]])) for k in keys] for g in (a, b))
+        diff = (np.array(va) - np.array(vb)) * (1.0 if higher else -1.0)
+        scale, unit = (100.0, " %")
+        print(
+            f"| {name} | {scale * np.mean(va):.1f}{unit} | {scale * np.mean(vb):.1f}{unit} | "
+            f"{int(np.sum(diff > 0))} / {int(np.sum(diff < 0))} | {paired_p(diff):.4f} |"
+        )
 
 
 def _cell(values: list[float], unit: str) -> str:
@@ -82,6 +144,12 @@ def main() -> None:
     parser.add_argument(
         "--compare", nargs=2, metavar=("A", "B"), help="permutation test: is group A ahead of B?"
     )
+    parser.add_argument(
+        "--paired",
+        nargs=2,
+        metavar=("A", "B"),
+        help="episode-level test: is group A ahead of B on the same episodes?",
+    )
     args = parser.parse_args()
     groups = []
     for text in args.group:
@@ -93,6 +161,13 @@ def main() -> None:
             )
         groups.append((label, runs))
     maps = list(dict.fromkeys(k[0] for _, runs in groups for run in runs for k in run))
+    if args.paired:
+        dirs = {t.partition("=")[0]: [d for d in t.partition("=")[2].split(",") if d] for t in args.group}
+        missing = [g for g in args.paired if g not in dirs]
+        if missing:
+            raise SystemExit(f"learning_table: --paired names unknown groups {missing}; groups: {list(dirs)}")
+        for n in args.agents:
+            _paired(dirs, *args.paired, n)
     for n in args.agents:
         for name in args.metrics:
             key, unit = METRICS[name]

@@ -28,3 +28,42 @@ def test_permutation_p_sampled_when_too_many_splits():
     a, b = [1.0] * 12, [0.0] * 12  # C(24, 12) = 2.7M splits > limit: sampled, seeded
     p = learning_table.permutation_p(a, b, limit=20_000)
     assert p < 1e-3 and p == learning_table.permutation_p(a, b, limit=20_000)
+
+
+def test_paired_p_by_hand():
+    # three episodes all ahead by 1: of the 8 sign vectors only (+, +, +) reaches 3 -> p = 1/8
+    assert learning_table.paired_p([1.0, 1.0, 1.0]) == pytest.approx(1 / 8)
+    # ties are dropped; one ahead, one behind: sums 0, 0, 2, -2 -> three of four reach 0
+    assert learning_table.paired_p([1.0, -1.0, 0.0, 0.0]) == pytest.approx(3 / 4)
+    assert learning_table.paired_p([0.0, 0.0]) == 1.0 and learning_table.paired_p([-1.0]) == 1.0
+
+
+def test_paired_p_sampled_when_too_many_episodes():
+    p = learning_table.paired_p([1.0] * 30 + [-1.0] * 5, limit=20_000)  # 2^35 sign vectors: sampled
+    assert p < 1e-3 and p == learning_table.paired_p([1.0] * 30 + [-1.0] * 5, limit=20_000)
+    assert learning_table.paired_p([1.0] * 15 + [-1.0] * 15, limit=20_000) > 0.4
+
+
+def test_paired_cli_on_the_same_episodes(tmp_path, capsys, monkeypatch):
+    import json
+    import sys
+
+    def write(name, successes):
+        episodes = [
+            {"map_name": "env1", "seed": s, "on_target": [ok, True], "collisions": [0, 0]}
+            for s, ok in enumerate(successes)
+        ]
+        (tmp_path / name).mkdir()
+        metrics = [
+            {"map_name": "env1", "n_agents": 2, "success_rate": float(sum(successes)) / len(successes)}
+        ]
+        (tmp_path / name / "eval.json").write_text(json.dumps({"episodes": episodes, "metrics": metrics}))
+
+    write("a", [True] * 6)
+    write("b", [False] * 6)
+    argv = ["learning_table", "--agents", "2", "--metrics", "success", "--paired", "A", "B"]
+    argv += ["--group", f"A={tmp_path / 'a'}", "--group", f"B={tmp_path / 'b'}"]
+    monkeypatch.setattr(sys, "argv", argv)
+    learning_table.main()
+    out = capsys.readouterr().out
+    assert "| success | 100.0 % | 0.0 % | 6 / 0 | 0.0156 |" in out  # 1 / 2^6
