@@ -113,3 +113,24 @@ def test_the_page_names_its_command_links_its_figure_and_keeps_the_notes(tmp_pat
     assert "](curves.png)" in text and figure.is_file()  # linked relative to the page
     assert text.endswith("\n\n" + notes) and "stale" not in text
     assert f"page: {page}" in capsys.readouterr().out
+
+
+def test_page_names_the_world_and_the_curriculum_of_the_runs(tmp_path):
+    _write_run(tmp_path / "s0", 0.5, 0.0)
+    (tmp_path / "s0" / "config.yaml").write_text(
+        "env: {physics: mpe, guide: local-astar, arrival: acting}\n"
+        "curriculum: {stages: [{episodes: 200}, {episodes: 200}, {episodes: 300}]}\n"
+    )
+    run = read_run(tmp_path / "s0")
+    assert run.stage_ends == [200, 400]
+    assert run.world == "physics `mpe`, guide `local-astar`, arrival `acting`"
+    page = tmp_path / "p.md"
+    main([str(tmp_path / "s0"), "--out", str(page), "--figure", str(tmp_path / "f.png"), "--title", "A test"])
+    text = page.read_text()
+    assert text.startswith("# A test\n") and "--title 'A test'" in text
+    assert "- World: physics `mpe`, guide `local-astar`, arrival `acting`" in text
+    assert "after 200, 400 episodes" in text
+    # a run dir without a config: the kinematic world's defaults, no stage lines
+    _write_run(tmp_path / "old", 0.5, 0.0)
+    assert read_run(tmp_path / "old").world == "physics `rigid`, guide `astar`, arrival `team`"
+    assert read_run(tmp_path / "old").stage_ends == []
