@@ -248,6 +248,46 @@ def octile_field(mask, cell_index, row, col, out, q1c, q1k, q2c, q2k):
 
 
 @njit(cache=True)
+def grid4_field(mask, row, col, unreachable, out, queue):
+    """4-connected move counts to ``(row, col)`` from every cell into ``out`` ``(H, W)``.
+
+    Breadth-first search over the straight moves the mask allows (actions 1, 3, 5, 7: free
+    destination, on the map), the moves of the grid planners; every move costs 1 and is
+    symmetric, so distances from the target are distances to it. Blocked and unreachable cells get
+    ``unreachable``. ``queue`` is workspace of at least ``H * W`` entries (each cell is queued
+    once).
+
+    :return: the largest finite distance (the target's 4-connected eccentricity)
+    """
+    h, w = mask.shape
+    for r in range(h):
+        for c in range(w):
+            out[r, c] = unreachable
+    out[row, col] = 0
+    queue[0] = row * w + col
+    head = 0
+    tail = 1
+    far = 0
+    while head < tail:
+        flat = queue[head]
+        head += 1
+        r = flat // w
+        c = flat - r * w
+        d = out[r, c]
+        far = d
+        m = mask[r, c]
+        for a in range(1, 9, 2):
+            if (m >> a) & 1:
+                nr = r + OFFSETS[a, 1]
+                nc = c + OFFSETS[a, 0]
+                if out[nr, nc] == unreachable:
+                    out[nr, nc] = d + 1
+                    queue[tail] = nr * w + nc
+                    tail += 1
+    return far
+
+
+@njit(cache=True)
 def ray_runs(mask, cap, out):
     """Free run (cells, at most ``cap``) from each cell along each move 1..8 into ``out`` ``(H, W, 8)``.
 

@@ -1,11 +1,13 @@
 """Grid MAPF solvers for the whole team: PIBT and LaCAM of ``pymapf``.
 
-``pymapf`` (PyPI, MIT) is pure Python. Its PIBT and LaCAM plan the first 16 ... 128 agents of the
-MovingAI scenario ``random-32-32-10-random-1`` in well under a second (``benchmarks/planner_speed.py``,
-figures in ``docs/PLANNERS.md``); a plan is made once per episode and again only when the world
-leaves it, so the library is used as it is. Cells are ``(col, row)`` in the env's frame; ``pymapf``
-indexes ``grid[row][col]`` and its cells are ``(row, col)``, which is the same grid read the other
-way round, so no flip is needed (only MovingAI ``.scen`` files count rows from the top).
+``pymapf`` (PyPI, MIT) is pure Python. Its search is used as it is; its per-agent distance tables
+(a pure-Python Dijkstra per goal, which stopped the planners at about 512 agents) are replaced by
+the compiled 4-connected BFS of :mod:`sb3_mapf.planners.distances`, passed in through the
+subclasses of :mod:`sb3_mapf.planners.field_solvers`. The plans are the ones ``pymapf``'s own
+classes make; 1 024 agents on ``Berlin_1_256`` plan in seconds (``benchmarks/planner_speed.py``,
+figures in ``docs/PLANNERS.md``). Cells are ``(col, row)`` in the env's frame; ``pymapf`` indexes
+``grid[row][col]`` and its cells are ``(row, col)``, which is the same grid read the other way
+round, so no flip is needed (only MovingAI ``.scen`` files count rows from the top).
 
 Moves are 4-connected: a straight grid move at the env's speed is a whole number of env steps, a
 diagonal one is not (its length is sqrt 2), and the tracking proof needs every robot at a cell
@@ -19,15 +21,16 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from pymapf.algorithms import PIBT, LaCAM, pibt_step
-from pymapf.algorithms.search import distance_table
+from pymapf.algorithms import pibt_step
 from pymapf.core import Agent, MAPFProblem, Solution, find_first_conflict
 from pymapf.core import GridMap as PymapfGrid
 
 from sb3_mapf.envs.maps import GridMap
+from sb3_mapf.planners.distances import GoalDistances
+from sb3_mapf.planners.field_solvers import FieldLaCAM, FieldPIBT
 from sb3_mapf.planners.validity import plan_conflicts
 
-__all__ = ["SOLVERS", "GridPlan", "solve"]
+__all__ = ["SOLVERS", "GridPlan", "pymapf_grid", "pymapf_problem", "solve"]
 
 #: Names of the grid solvers.
 SOLVERS = ("pibt", "lacam")
@@ -65,6 +68,20 @@ def pymapf_grid(grid_map: GridMap) -> PymapfGrid:
     return grid
 
 
+def pymapf_problem(grid_map: GridMap, starts: np.ndarray, goals: np.ndarray) -> MAPFProblem:
+    """``pymapf``'s problem for ``(N, 2)`` ``(col, row)`` starts and goals, agent ``i`` named ``str(i)``.
+
+    :param grid_map: the map
+    :param starts: ``(N, 2)`` start cells
+    :param goals: ``(N, 2)`` goal cells
+    """
+    agents = [
+        Agent(str(i), (int(starts[i, 1]), int(starts[i, 0])), (int(goals[i, 1]), int(goals[i, 0])))
+        for i in range(len(starts))
+    ]
+    return MAPFProblem(pymapf_grid(grid_map), agents)
+
+
 def _to_cells(solution: Solution, n: int) -> np.ndarray:
     """Pad the trimmed per-agent paths (each parks on its goal) into one ``(T + 1, N, 2)`` array."""
     paths = [solution.paths[str(i)] for i in range(n)]
@@ -78,7 +95,7 @@ def _to_cells(solution: Solution, n: int) -> np.ndarray:
 
 
 def _pibt_window(
-    grid: PymapfGrid, starts: np.ndarray, goals: np.ndarray, steps: int, seed: int
+    grid_map: GridMap, starts: np.ndarray, goals: np.ndarray, steps: int, seed: int
 ) -> np.ndarray:
     """``steps`` steps of PIBT (iterative MAPF, Okumura et al. 2022) with ``pymapf``'s ``pibt_step``.
 
@@ -89,11 +106,8 @@ def _pibt_window(
     names = [str(i) for i in range(n)]
     goal_d = {str(i): (int(goals[i, 1]), int(goals[i, 0])) for i in range(n)}
     positions = {str(i): (int(starts[i, 1]), int(starts[i, 0])) for i in range(n)}
-    tables = {name: distance_table(grid, goal) for name, goal in goal_d.items()}
-
-    def distance(name: str, cell: tuple[int, int]) -> float:
-        return tables[name].get(cell, float("inf"))
-
+    distance = GoalDistances(grid_map, goal_d)
+    grid = pymapf_grid(grid_map)
     base = {name: k / (n + 1) for k, name in enumerate(names)}
     priorities = dict(base)
     rng = random.Random(seed)
@@ -146,17 +160,12 @@ def solve(
     starts = np.asarray(starts, dtype=np.int64)
     goals = np.asarray(goals, dtype=np.int64)
     n = len(starts)
-    grid = pymapf_grid(grid_map)
     started = time.perf_counter()
-    agents = [
-        Agent(str(i), (int(starts[i, 1]), int(starts[i, 0])), (int(goals[i, 1]), int(goals[i, 0])))
-        for i in range(n)
-    ]
-    problem = MAPFProblem(grid, agents)
+    problem = pymapf_problem(grid_map, starts, goals)
     if solver == "pibt":
-        engine = PIBT(seed=seed, time_limit=time_limit)
+        engine = FieldPIBT(grid_map, seed=seed, time_limit=time_limit)
     else:
-        engine = LaCAM(time_limit=time_limit, seed=seed)
+        engine = FieldLaCAM(grid_map, time_limit=time_limit, seed=seed)
     solution = engine.solve(problem)
     if solution is not None:
         cells = _to_cells(solution, n)
@@ -166,7 +175,7 @@ def solve(
                 f"pymapf {solver} returned a plan its own check rejects: {solution.first_conflict()}"
             )
     else:
-        cells = _pibt_window(grid, starts, goals, window, seed)
+        cells = _pibt_window(grid_map, starts, goals, window, seed)
         name = "pibt-window"
     plan = GridPlan(cells, name, bool((cells[-1] == goals).all()), time.perf_counter() - started)
     if solver_check and name == "pibt-window" and find_first_conflict(plan.as_paths()) is not None:

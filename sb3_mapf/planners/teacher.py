@@ -31,9 +31,9 @@ from typing import Any, Protocol
 import numpy as np
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 from pymapf.algorithms import pibt_step
-from pymapf.algorithms.search import distance_table
 
 from sb3_mapf.envs.actions import N_ACTIONS
+from sb3_mapf.planners.distances import GoalDistances
 from sb3_mapf.planners.policy import PlannerPolicy, bind_world
 from sb3_mapf.planners.solvers import GridPlan, pymapf_grid
 from sb3_mapf.planners.tracking import (
@@ -62,21 +62,6 @@ class Teacher(Protocol):
     def act(self, world: Any) -> np.ndarray: ...
 
 
-# (map key, goal (row, col)) -> BFS distances; the same targets recur across episodes on small maps
-_DISTANCES: dict[tuple[str, tuple[int, int]], dict] = {}
-_MAX_DISTANCES = 8192
-
-
-def _distance_table(grid_map, goal: tuple[int, int]) -> dict:
-    key = (grid_map.key, goal)
-    table = _DISTANCES.get(key)
-    if table is None:
-        if len(_DISTANCES) >= _MAX_DISTANCES:
-            _DISTANCES.clear()
-        table = _DISTANCES[key] = distance_table(pymapf_grid(grid_map), goal)
-    return table
-
-
 class OneStepPIBT(PlannerPolicy):
     """Iterative PIBT: each grid plan is a single PIBT step from the current cells.
 
@@ -96,6 +81,7 @@ class OneStepPIBT(PlannerPolicy):
     def clear(self) -> None:
         super().clear()
         self._priorities: dict[str, float] = {}
+        self._distances: tuple[dict[str, tuple[int, int]], GoalDistances] | None = None
         self._rng = random.Random(self.seed * 1_000_003 + getattr(self, "_episode_seed", 0))
 
     def _make_plan(self, world, cells: np.ndarray) -> None:
@@ -106,11 +92,9 @@ class OneStepPIBT(PlannerPolicy):
             self._priorities = {name: i / (n + 1) for i, name in enumerate(names)}
         positions = {names[i]: (int(cells[i, 1]), int(cells[i, 0])) for i in range(n)}
         goals = {names[i]: (int(world.target_cells[i, 1]), int(world.target_cells[i, 0])) for i in range(n)}
-        tables = {name: _distance_table(world.grid_map, goals[name]) for name in names}
-
-        def distance(name: str, cell: tuple[int, int]) -> float:
-            return tables[name].get(cell, float("inf"))
-
+        if self._distances is None or self._distances[0] != goals:  # the targets of this episode
+            self._distances = (goals, GoalDistances(world.grid_map, goals))
+        distance = self._distances[1]
         grid = pymapf_grid(world.grid_map)
         nxt = pibt_step(grid, names, positions, goals, self._priorities, distance, rng=self._rng)
         if nxt is None:  # PIBT found no step for everyone: all wait this grid step
@@ -180,7 +164,7 @@ class LocalPIBT:
         self.base = {name: i / (n + 1) for i, name in enumerate(self.names)}
         self.priorities = dict(self.base)
         self.goals = {str(i): (int(t[1]), int(t[0])) for i, t in enumerate(world.target_cells)}
-        self.tables = {name: _distance_table(world.grid_map, goal) for name, goal in self.goals.items()}
+        self.distance = GoalDistances(world.grid_map, self.goals)
         self.rng = random.Random(self.seed * 1_000_003 + int(seed))
         self.recentre_steps = self.n_plans = self.filter_waits = 0
         self.plan_seconds = 0.0
@@ -214,10 +198,7 @@ class LocalPIBT:
         homes = assign_homes(aim_pos, world.grid_map.blocked)
         positions = {name: (int(homes[i, 1]), int(homes[i, 0])) for i, name in enumerate(self.names)}
         forced = {self.names[i]: positions[self.names[i]] for i in np.nonzero(transit)[0]}
-
-        def distance(name: str, cell: tuple[int, int]) -> float:
-            return self.tables[name].get(cell, float("inf"))
-
+        distance = self.distance
         grid = pymapf_grid(world.grid_map)
         nxt = pibt_step(
             grid, self.names, positions, self.goals, self.priorities, distance, forced=forced, rng=self.rng
