@@ -265,3 +265,5 @@ def test_planner_speed_quick_runs(capsys):
     load("planner_speed").main(["--quick", "--no-tracking"])
     out = capsys.readouterr().out
     assert out.count("ours ok, pymapf's ok; solved") == 4 and "INVALID" not in out
+    # the peer (pymapf's own classes, its pure-Python tables) makes the very same plans
+    assert out.count(", same plan") == 4

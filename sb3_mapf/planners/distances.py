@@ -25,7 +25,7 @@ from sb3_mapf.envs import field_kernels
 from sb3_mapf.envs.expert import move_mask
 from sb3_mapf.envs.maps import GridMap
 
-__all__ = ["CACHE_BYTES", "GoalDistances", "distance_dtype", "goal_distances"]
+__all__ = ["CACHE_BYTES", "GoalDistances", "clear_cache", "distance_dtype", "goal_distances"]
 
 #: Byte bound of the process-wide table cache (1 024 goals on ``Berlin_1_256`` take 134 MB).
 CACHE_BYTES = 256 * 2**20
@@ -73,6 +73,13 @@ def goal_distances(grid_map: GridMap, row: int, col: int) -> np.ndarray:
         _, old = _CACHE.popitem(last=False)
         _cached_bytes -= old.nbytes
     return table
+
+
+def clear_cache() -> None:
+    """Forget every cached table (a benchmark times the tables' building with each solve)."""
+    global _cached_bytes
+    _CACHE.clear()
+    _cached_bytes = 0
 
 
 class GoalDistances:

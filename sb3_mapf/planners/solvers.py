@@ -30,7 +30,7 @@ from sb3_mapf.planners.distances import GoalDistances
 from sb3_mapf.planners.field_solvers import FieldLaCAM, FieldPIBT
 from sb3_mapf.planners.validity import plan_conflicts
 
-__all__ = ["SOLVERS", "GridPlan", "pymapf_grid", "pymapf_problem", "solve"]
+__all__ = ["SOLVERS", "GridPlan", "pymapf_grid", "pymapf_problem", "solution_cells", "solve"]
 
 #: Names of the grid solvers.
 SOLVERS = ("pibt", "lacam")
@@ -82,8 +82,13 @@ def pymapf_problem(grid_map: GridMap, starts: np.ndarray, goals: np.ndarray) -> 
     return MAPFProblem(pymapf_grid(grid_map), agents)
 
 
-def _to_cells(solution: Solution, n: int) -> np.ndarray:
-    """Pad the trimmed per-agent paths (each parks on its goal) into one ``(T + 1, N, 2)`` array."""
+def solution_cells(solution: Solution, n: int) -> np.ndarray:
+    """``pymapf``'s trimmed per-agent paths (each parks on its goal) padded into one ``(T + 1, N, 2)``
+    ``(col, row)`` array.
+
+    :param solution: the paths of agents ``"0"`` ... ``str(n - 1)``
+    :param n: the number of agents
+    """
     paths = [solution.paths[str(i)] for i in range(n)]
     horizon = max(len(p) for p in paths)
     out = np.empty((horizon, n, 2), dtype=np.int64)
@@ -168,7 +173,7 @@ def solve(
         engine = FieldLaCAM(grid_map, time_limit=time_limit, seed=seed)
     solution = engine.solve(problem)
     if solution is not None:
-        cells = _to_cells(solution, n)
+        cells = solution_cells(solution, n)
         name = solver
         if solver_check and find_first_conflict(solution.paths) is not None:
             raise RuntimeError(
