@@ -8,9 +8,9 @@ component) on ``random-64-64-10`` (K = 128 ... 512) and ``Berlin_1_256`` (K = 25
 solved on the grid; printed per K and solver: seconds of :func:`sb3_mapf.planners.solve` (its
 distance tables built afresh, the cache cleared first), sum of costs, makespan, the plan checks
 (:func:`sb3_mapf.planners.plan_conflicts` always, pymapf's own O(T N^2) ``find_first_conflict`` up
-to K = 128), and the peer: pymapf's own ``PIBT`` / ``LaCAM`` on the same instance, with the same seed
-and time limit, in a child process stopped after ``--peer-seconds``; its seconds, the ratio, and
-whether it made the same plan.
+to K = 128), and the peer: pymapf's own ``PIBT`` / ``LaCAM`` on the same instance with the same
+seed, in a child process stopped after ``--peer-seconds`` (no time limit of its own: pymapf's would
+count its table building); its seconds, the ratio, and whether it made the same plan.
 
 Part 2 (tracking, ``--episodes N``): the same scenario instances played in the continuous env by
 ``pibt``, ``lacam`` and ``orca`` through :func:`sb3_mapf.evaluation.evaluation.run_episode`, and N
@@ -91,7 +91,8 @@ def sum_of_costs(cells: np.ndarray, goals: np.ndarray) -> int:
 def _peer_child(conn, grid_map, starts, goals, solver: str) -> None:
     started = time.perf_counter()
     problem = pymapf_problem(grid_map, starts, goals)
-    engine = PIBT(seed=0, time_limit=TIME_LIMIT) if solver == "pibt" else LaCAM(time_limit=TIME_LIMIT, seed=0)
+    # no time limit: pymapf's would count its table building too; the parent stops the child instead
+    engine = PIBT(seed=0, time_limit=None) if solver == "pibt" else LaCAM(time_limit=None, seed=0)
     solution = engine.solve(problem)
     seconds = time.perf_counter() - started
     conn.send((seconds, None if solution is None else solution_cells(solution, len(starts))))
