@@ -112,7 +112,7 @@ def test_anytime_lacam_uses_the_compiled_distances():
     assert got.sum_of_costs <= FieldLaCAM(grid_map, seed=2).solve(problem).sum_of_costs
 
 
-def test_observer_and_diagonals_are_refused():
+def test_observer_diagonals_and_another_map_are_refused():
     grid_map = random_map(6, 6, 0.0, seed=0)
     starts, goals = place_random(grid_map, 3, None, np.random.default_rng(0))
     problem = pymapf_problem(grid_map, starts, goals)
@@ -121,6 +121,9 @@ def test_observer_and_diagonals_are_refused():
     diagonal = MAPFProblem(problem.grid, problem.agents, allow_diagonals=True)
     with pytest.raises(ValueError, match="allow_diagonals must be False"):
         FieldLaCAM(grid_map).solve(diagonal)
+    other = random_map(7, 6, 0.0, seed=0)
+    with pytest.raises(ValueError, match=r"problem's grid is 6x6, the distances' map .* is 6x7"):
+        FieldPIBT(other).solve(problem)
 
 
 @pytest.mark.slow

@@ -30,7 +30,13 @@ __all__ = ["FieldLaCAM", "FieldPIBT"]
 Cell = tuple[int, int]
 
 
-def _check(solver: str, problem: MAPFProblem, observer) -> None:
+def _check(solver: str, grid_map: GridMap, problem: MAPFProblem, observer) -> None:
+    shape = (problem.grid.height, problem.grid.width)
+    if shape != (grid_map.height, grid_map.width):
+        raise ValueError(
+            f"{solver}: the problem's grid is {shape[0]}x{shape[1]}, the distances' map {grid_map.name!r} "
+            f"is {grid_map.height}x{grid_map.width}; give the solver the problem's map"
+        )
     if observer is not None:
         raise ValueError(f"{solver} with compiled distances emits no search events; observer must be None")
     if problem.allow_diagonals:
@@ -57,9 +63,13 @@ class FieldPIBT(PIBT):
         self.grid_map = grid_map
 
     def solve(self, problem: MAPFProblem, observer=None) -> Solution | None:
-        """``PIBT.solve`` with the compiled distances: the plan, or ``None`` (unreachable goal, time
-        limit, no valid step, livelock)."""
-        _check("pibt", problem, observer)
+        """``PIBT.solve`` with the compiled distances.
+
+        :param problem: the instance, on ``pymapf``'s view of ``grid_map``, 4-connected
+        :param observer: must be ``None`` (no search events)
+        :return: the plan, or ``None`` (unreachable goal, time limit, no valid step, livelock)
+        """
+        _check("pibt", self.grid_map, problem, observer)
         started = time.perf_counter()
         rng = random.Random(self.seed)
         names = [a.name for a in problem.agents]
@@ -119,8 +129,15 @@ class FieldLaCAM(LaCAM):
     def _search(
         self, problem: MAPFProblem, observer=None, seed: int | None = 0, budget: float | None = None
     ) -> Solution | None:
-        """``LaCAM._search`` with the compiled distances (``LaCAM.solve`` calls it once, or per restart)."""
-        _check("lacam", problem, observer)
+        """``LaCAM._search`` with the compiled distances (``LaCAM.solve`` calls it once, or per restart).
+
+        :param problem: the instance, on ``pymapf``'s view of ``grid_map``, 4-connected
+        :param observer: must be ``None`` (no search events)
+        :param seed: tie-breaking seed of this search
+        :param budget: seconds for this search (``None``: no limit)
+        :return: the plan, or ``None`` (unreachable goal, budget or expansions spent, space exhausted)
+        """
+        _check("lacam", self.grid_map, problem, observer)
         started = time.perf_counter()
         rng = random.Random(seed)
         agents = list(problem.agents)
