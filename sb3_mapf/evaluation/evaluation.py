@@ -19,10 +19,11 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
+from gymnasium import spaces
 
 from sb3_mapf.evaluation.metrics import EpisodeRecord
 from sb3_mapf.evaluation.tables import EvalResult
-from sb3_mapf.maddpg.predict import predict_actions
+from sb3_mapf.maddpg.predict import predict_actions, predict_scores
 
 __all__ = ["Policy", "as_policy", "episode_options", "evaluate", "make_eval_env", "run_episode"]
 
@@ -32,6 +33,11 @@ Policy = Callable[[dict[str, np.ndarray]], dict[str, Any]]
 class ModelPolicy:
     """Wraps an SB3 model: one forward pass for the whole team (decentralized: each row is one agent).
 
+    Behind a shield that ranks moves by scores (``shield="pibt"``) a deterministic model with Discrete
+    actions gives each agent's 9 scores (:func:`~sb3_mapf.maddpg.predict.predict_scores`) instead of
+    their argmax, so the shield falls back on the model's second choice, not on cost-to-go, when the
+    first is taken. :meth:`reset` (called after every ``env.reset``) reads which shield the env has.
+
     :param model: any SB3 model whose ``predict`` accepts a batch of single-agent observations
     :param deterministic: greedy actions (evaluation) or sampled/noisy ones
     """
@@ -39,8 +45,24 @@ class ModelPolicy:
     def __init__(self, model: Any, deterministic: bool = True) -> None:
         self.model = model
         self.deterministic = deterministic
+        #: give scores instead of actions (set by :meth:`reset` from the env's shield)
+        self.scores = False
+
+    def reset(self, env: Any, seed: int) -> None:
+        """Give scores from now on when ``env``'s shield takes them and the model can score its actions.
+
+        :param env: the ``mapf_v0`` env just reset (or a wrapper of it)
+        :param seed: the episode's reset seed (unused: the model acts from observations alone)
+        """
+        raw = env.unwrapped if hasattr(env, "unwrapped") else env
+        # the shield's state says whether it ranks by scores (PibtShield.scored): one place for that fact
+        scored = bool(getattr(getattr(raw, "_shield_state", None), "scored", False))
+        discrete = isinstance(getattr(self.model, "action_space", None), spaces.Discrete)
+        self.scores = scored and discrete and self.deterministic
 
     def __call__(self, obs: dict[str, np.ndarray]) -> dict[str, Any]:
+        if self.scores:
+            return predict_scores(self.model, obs)
         return predict_actions(self.model, obs, deterministic=self.deterministic)
 
 

@@ -18,7 +18,7 @@ from sb3_mapf.maddpg.policies import (
     MlpPolicy,
     SharedActor,
 )
-from sb3_mapf.maddpg.predict import predict_actions
+from sb3_mapf.maddpg.predict import predict_actions, predict_scores
 
 __all__ = [
     "ACTION_SCHEMES",
@@ -38,4 +38,5 @@ __all__ = [
     "ObsSegment",
     "SharedActor",
     "predict_actions",
+    "predict_scores",
 ]
