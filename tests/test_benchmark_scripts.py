@@ -47,6 +47,7 @@ SMOKED = {
     "map_components",
     "physics_cost",
     "shield_cost",
+    "shield_preferences",
     "soak",
     "train_throughput",
     "tune_reward_weights",
@@ -105,6 +106,26 @@ def test_shield_cost_smoke():
     episodes = episodes.splitlines()[2].split()
     assert episodes[:2] == ["8", "random-32-32-10"] and 0.0 <= float(episodes[2]) <= 1.0
     assert float(episodes[3]) == 30.0
+
+
+def test_shield_preferences_smoke(tmp_path: Path):
+    """Greedy preferences and the random walk behind the shield, on the same episodes; the table and the
+    permutation test from the files written."""
+    out = run_script(
+        "shield_preferences", "--methods", "greedy", "random", "--maps", "random-16-16-10-s1",
+        "--agents", "4", "--episodes", "3", "--out", str(tmp_path), "--compare", "greedy", "random",
+        timeout=300,
+    )  # fmt: skip
+    greedy = json.loads((tmp_path / "greedy.json").read_text())["cells"][0]
+    assert greedy["shield"] == "pibt" and sum(greedy["collisions"]) == 0 and sum(greedy["decisions"]) > 0
+    random = json.loads((tmp_path / "random.json").read_text())["cells"][0]
+    assert random["shield"] is None and random["decisions"] == [0, 0, 0]
+    row = next(
+        line for line in out.splitlines() if line.startswith("| greedy | pibt | random-16-16-10-s1 | 4 | 3 |")
+    )
+    assert row.split("|")[6].strip() == f"{100 * sum(greedy['success']) / 3:.0f} %"
+    test_row = next(line for line in out.splitlines() if line.startswith("| random-16-16-10-s1 | 4 |"))
+    assert 0.0 <= float(test_row.split("|")[4]) <= 1.0
 
 
 def test_before_after_smoke():
