@@ -223,6 +223,7 @@ def _fit(
 
 def train_shield_imitation(
     out_dir: str | Path,
+    *,
     maps: Sequence[str] = TRAIN_MAPS,
     team_sizes: Sequence[int] = (8, 16),
     rounds: int = 4,
@@ -342,7 +343,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     args = parser.parse_args(argv)
     th.set_num_threads(1)
     train_shield_imitation(
-        args.out, args.maps, args.agents, args.rounds, args.episodes, args.steps, args.batch_size,
+        args.out, maps=args.maps, team_sizes=args.agents, rounds=args.rounds,
+        episodes_per_round=args.episodes, steps_per_round=args.steps, batch_size=args.batch_size,
         seed=args.seed, time_budget=args.time_budget,
     )  # fmt: skip
 
