@@ -53,6 +53,7 @@ KERNEL_SOURCES = (
     "guides/yield_kernels.py",
     "guides/local_astar_kernels.py",
     "guides/pibt_kernels.py",
+    "guides/pibt_grid_kernels.py",
     "observation/kernels.py",
     "observation/extras.py",
     "rewards/kernels.py",

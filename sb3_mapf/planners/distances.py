@@ -25,7 +25,14 @@ from sb3_mapf.envs import field_kernels
 from sb3_mapf.envs.expert import move_mask
 from sb3_mapf.envs.maps import GridMap
 
-__all__ = ["CACHE_BYTES", "GoalDistances", "clear_cache", "distance_dtype", "goal_distances"]
+__all__ = [
+    "CACHE_BYTES",
+    "GoalDistances",
+    "clear_cache",
+    "distance_dtype",
+    "distance_stack",
+    "goal_distances",
+]
 
 #: Byte bound of the process-wide table cache (1 024 goals on ``Berlin_1_256`` take 134 MB).
 CACHE_BYTES = 256 * 2**20
@@ -73,6 +80,21 @@ def goal_distances(grid_map: GridMap, row: int, col: int) -> np.ndarray:
         _, old = _CACHE.popitem(last=False)
         _cached_bytes -= old.nbytes
     return table
+
+
+def distance_stack(grid_map: GridMap, goals: np.ndarray) -> np.ndarray:
+    """Every robot's table in one array, the compiled PIBT's input: ``(N, H * W)``, row ``i`` the
+    flattened :func:`goal_distances` of goal ``i`` (one copy of the cached tables).
+
+    :param grid_map: the map
+    :param goals: ``(N, 2)`` int goal cells ``(col, row)``
+    :raises ValueError: a goal is off the map or blocked
+    """
+    goals = np.asarray(goals, dtype=np.int64).reshape(-1, 2)
+    out = np.empty((len(goals), grid_map.height * grid_map.width), dtype=distance_dtype(grid_map))
+    for i, (col, row) in enumerate(goals):
+        out[i] = goal_distances(grid_map, int(row), int(col)).ravel()
+    return out
 
 
 def clear_cache() -> None:

@@ -68,7 +68,8 @@ class PlannerPolicy:
     A robot on its target stays there unless the solver moves it aside. ``replan_every`` grid steps
     (``None``: only on deviation or at the plan's end) a new plan is made even on track.
 
-    :param solver: ``"pibt"`` or ``"lacam"``
+    :param solver: a grid solver of :data:`~sb3_mapf.planners.solvers.SOLVERS` (``"pibt"``: the
+        compiled PIBT, ``"lacam"``, ``"pibt-pymapf"``)
     :param seed: the solver's tie-breaking seed (combined with the episode seed at ``reset``)
     :param time_limit: seconds per LaCAM solve
     :param replan_every: replan every this many grid steps, ``None`` for never while on track

@@ -1,10 +1,16 @@
-"""Grid MAPF solvers for the whole team: PIBT and LaCAM of ``pymapf``.
+"""Grid MAPF solvers for the whole team: a compiled PIBT, and LaCAM (and PIBT) of ``pymapf``.
+
+* ``"pibt"``: the compiled PIBT of :mod:`sb3_mapf.planners.grid_pibt` (the ``pibt`` shield's step on
+  4-connected candidates); it also plans the window fallback of every solver.
+* ``"lacam"``: ``pymapf``'s LaCAM (its own PIBT inside is ``pymapf``'s ``pibt_step``).
+* ``"pibt-pymapf"``: ``pymapf``'s PIBT, kept beside the compiled one (its plans differ by the
+  tie-breaking; its complete-solve success is about the same, see ``docs/PLANNERS.md``).
 
 ``pymapf`` (PyPI, MIT) is pure Python. Its search is used as it is; its per-agent distance tables
 (a pure-Python Dijkstra per goal, which stopped the planners at about 512 agents) are replaced by
 the compiled 4-connected BFS of :mod:`sb3_mapf.planners.distances`, passed in through the
-subclasses of :mod:`sb3_mapf.planners.field_solvers`. The plans are the ones ``pymapf``'s own
-classes make; 1 024 agents on ``Berlin_1_256`` plan in seconds (``benchmarks/planner_speed.py``,
+subclasses of :mod:`sb3_mapf.planners.field_solvers`, so their plans are the ones ``pymapf``'s own
+classes make. 1 024 agents on ``Berlin_1_256`` plan in seconds (``benchmarks/planner_speed.py``,
 figures in ``docs/PLANNERS.md``). Cells are ``(col, row)`` in the env's frame; ``pymapf`` indexes
 ``grid[row][col]`` and its cells are ``(row, col)``, which is the same grid read the other way
 round, so no flip is needed (only MovingAI ``.scen`` files count rows from the top).
@@ -16,24 +22,22 @@ centre at every grid step.
 
 from __future__ import annotations
 
-import random
 import time
 from dataclasses import dataclass
 
 import numpy as np
-from pymapf.algorithms import pibt_step
 from pymapf.core import Agent, MAPFProblem, Solution, find_first_conflict
 from pymapf.core import GridMap as PymapfGrid
 
 from sb3_mapf.envs.maps import GridMap
-from sb3_mapf.planners.distances import GoalDistances
 from sb3_mapf.planners.field_solvers import FieldLaCAM, FieldPIBT
+from sb3_mapf.planners.grid_pibt import pibt_plan
 from sb3_mapf.planners.validity import plan_conflicts
 
 __all__ = ["SOLVERS", "GridPlan", "pymapf_grid", "pymapf_problem", "solution_cells", "solve"]
 
 #: Names of the grid solvers.
-SOLVERS = ("pibt", "lacam")
+SOLVERS = ("pibt", "lacam", "pibt-pymapf")
 
 
 @dataclass
@@ -41,8 +45,8 @@ class GridPlan:
     """A joint plan on the grid.
 
     :param cells: ``(T + 1, N, 2)`` int ``(col, row)``; row ``t`` is the configuration at grid step ``t``
-    :param solver: which solver made it (``"pibt"``, ``"lacam"``, or ``"pibt-window"`` when the
-        complete solve failed and a window of PIBT steps was planned instead)
+    :param solver: which solver made it (one of :data:`SOLVERS`, or ``"pibt-window"`` when the
+        complete solve failed and a window of compiled PIBT steps was planned instead)
     :param complete: every agent is at its goal in the last row
     :param seconds: planning wall time
     """
@@ -102,32 +106,29 @@ def solution_cells(solution: Solution, n: int) -> np.ndarray:
 def _pibt_window(
     grid_map: GridMap, starts: np.ndarray, goals: np.ndarray, steps: int, seed: int
 ) -> np.ndarray:
-    """``steps`` steps of PIBT (iterative MAPF, Okumura et al. 2022) with ``pymapf``'s ``pibt_step``.
+    """``steps`` steps of PIBT (iterative MAPF, Okumura et al. 2022), the compiled one of
+    :func:`~sb3_mapf.planners.grid_pibt.pibt_plan`.
 
     What PIBT does when it is not asked for a complete plan: every step moves every agent, and
     priorities grow while an agent is away from its goal, so a partial plan still makes progress.
     """
-    n = len(starts)
-    names = [str(i) for i in range(n)]
-    goal_d = {str(i): (int(goals[i, 1]), int(goals[i, 0])) for i in range(n)}
-    positions = {str(i): (int(starts[i, 1]), int(starts[i, 0])) for i in range(n)}
-    distance = GoalDistances(grid_map, goal_d)
-    grid = pymapf_grid(grid_map)
-    base = {name: k / (n + 1) for k, name in enumerate(names)}
-    priorities = dict(base)
-    rng = random.Random(seed)
-    rows = [np.array(starts, dtype=np.int64)]
-    for _ in range(steps):
-        if positions == goal_d:
-            break
-        nxt = pibt_step(grid, names, positions, goal_d, priorities, distance, rng=rng)
-        if nxt is None:
-            break
-        positions = nxt
-        for name in names:
-            priorities[name] = base[name] if positions[name] == goal_d[name] else priorities[name] + 1
-        rows.append(np.array([(positions[s][1], positions[s][0]) for s in names], dtype=np.int64))
-    return np.stack(rows)
+    return pibt_plan(grid_map, starts, goals, seed=seed, max_steps=steps)[0]
+
+
+def _complete(
+    solver: str, grid_map: GridMap, starts: np.ndarray, goals: np.ndarray, seed: int, time_limit: float
+) -> np.ndarray | None:
+    """The complete solve's cells, ``None`` when it failed."""
+    if solver == "pibt":
+        cells, complete = pibt_plan(grid_map, starts, goals, seed=seed, time_limit=time_limit)
+        return cells if complete else None
+    problem = pymapf_problem(grid_map, starts, goals)
+    if solver == "pibt-pymapf":
+        engine = FieldPIBT(grid_map, seed=seed, time_limit=time_limit)
+    else:
+        engine = FieldLaCAM(grid_map, time_limit=time_limit, seed=seed)
+    solution = engine.solve(problem)
+    return None if solution is None else solution_cells(solution, len(starts))
 
 
 def solve(
@@ -142,20 +143,21 @@ def solve(
 ) -> GridPlan:
     """Plan every agent from ``starts`` to ``goals`` (both ``(N, 2)`` distinct free ``(col, row)`` cells).
 
-    The complete solve (``pymapf``'s ``PIBT`` or ``LaCAM``) is tried first; when it fails (PIBT can
-    livelock, LaCAM can run out of ``time_limit``), ``window`` steps of PIBT are planned instead, so
+    The complete solve (the compiled PIBT, ``pymapf``'s ``LaCAM`` or ``PIBT``) is tried first; when it
+    fails (PIBT can livelock, both can run out of ``time_limit``), ``window`` steps of the compiled
+    PIBT are planned instead, so
     the robots keep moving and the policy plans again at the window's end. Every plan is checked by
     :func:`~sb3_mapf.planners.validity.plan_conflicts` (vectorised), and with ``solver_check`` also
     by ``pymapf``'s own ``find_first_conflict`` (pure Python over all pairs and steps: 6 s at 256
     agents on ``random-64-64-10``, so tests and benchmarks use it, the policy does not); an invalid
     plan raises, it is never executed.
 
-    :param solver: ``"pibt"`` or ``"lacam"``
+    :param solver: one of :data:`SOLVERS`
     :param grid_map: the map
     :param starts: ``(N, 2)`` start cells
     :param goals: ``(N, 2)`` goal cells
-    :param seed: tie-breaking seed of the solver
-    :param time_limit: seconds for LaCAM
+    :param seed: tie-breaking seed of the solver (``>= 0``)
+    :param time_limit: seconds of the complete solve
     :param window: PIBT steps of the fallback plan
     :param solver_check: also run ``pymapf``'s own validity check
     :return: the plan
@@ -164,29 +166,16 @@ def solve(
         raise ValueError(f"unknown grid solver {solver!r}; allowed: {', '.join(SOLVERS)}")
     starts = np.asarray(starts, dtype=np.int64)
     goals = np.asarray(goals, dtype=np.int64)
-    n = len(starts)
     started = time.perf_counter()
-    problem = pymapf_problem(grid_map, starts, goals)
-    if solver == "pibt":
-        engine = FieldPIBT(grid_map, seed=seed, time_limit=time_limit)
-    else:
-        engine = FieldLaCAM(grid_map, time_limit=time_limit, seed=seed)
-    solution = engine.solve(problem)
-    if solution is not None:
-        cells = solution_cells(solution, n)
-        name = solver
-        if solver_check and find_first_conflict(solution.paths) is not None:
-            raise RuntimeError(
-                f"pymapf {solver} returned a plan its own check rejects: {solution.first_conflict()}"
-            )
-    else:
+    cells = _complete(solver, grid_map, starts, goals, seed, time_limit)
+    name = solver
+    if cells is None:
         cells = _pibt_window(grid_map, starts, goals, window, seed)
         name = "pibt-window"
     plan = GridPlan(cells, name, bool((cells[-1] == goals).all()), time.perf_counter() - started)
-    if solver_check and name == "pibt-window" and find_first_conflict(plan.as_paths()) is not None:
-        raise RuntimeError(
-            f"pymapf pibt_step made a plan its own check rejects: {find_first_conflict(plan.as_paths())}"
-        )
+    conflict = find_first_conflict(plan.as_paths()) if solver_check else None
+    if conflict is not None:
+        raise RuntimeError(f"{name} made a plan pymapf's own check rejects: {conflict}")
     problems = plan_conflicts(cells, grid_map.blocked)
     if problems or not (cells[0] == starts).all():
         raise RuntimeError(f"{name} plan is invalid: {problems or 'it does not start at the starts'}")

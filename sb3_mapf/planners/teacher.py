@@ -6,10 +6,11 @@ rollouts visit (DAgger-style). :class:`TeacherWrapper` (a PettingZoo wrapper aro
 and step and writes its action to ``infos[agent]["teacher_action"]``; nothing of it reaches the
 observation, and the env itself knows nothing of planners.
 
-* ``"pibt"``: :class:`OneStepPIBT`, one PIBT step (Okumura et al. 2022, ``pymapf``'s ``pibt_step``)
-  from the agents' current cells, with PIBT's priorities carried from step to step as in iterative
-  PIBT. Each decision plans only the next grid step, so a learner that leaves the plan at every step
-  costs one PIBT step per grid step, not a complete solve.
+* ``"pibt"``: :class:`OneStepPIBT`, one PIBT step (Okumura et al. 2022; the compiled step of
+  :class:`~sb3_mapf.planners.grid_pibt.GridPIBT`, the ``pibt`` shield's) from the agents' current
+  cells, with PIBT's priorities carried from step to step as in iterative PIBT. Each decision plans
+  only the next grid step, so a learner that leaves the plan at every step costs one PIBT step per
+  grid step, not a complete solve.
 * ``"lacam"``: :class:`~sb3_mapf.planners.policy.PlannerPolicy` with LaCAM, which makes a complete
   plan and replans whenever the world leaves it (dearer while the learner deviates).
 * ``"pibt-local"``: :class:`LocalPIBT`, one PIBT step at every env step from each robot's own cell,
@@ -24,18 +25,16 @@ planner's view, not on other robots' alignment. Figures: ``benchmarks/teacher_co
 
 from __future__ import annotations
 
-import random
 import time
 from typing import Any, Protocol
 
 import numpy as np
 from pettingzoo.utils.wrappers import BaseParallelWrapper
-from pymapf.algorithms import pibt_step
 
 from sb3_mapf.envs.actions import N_ACTIONS
-from sb3_mapf.planners.distances import GoalDistances
+from sb3_mapf.planners.grid_pibt import GridPIBT
 from sb3_mapf.planners.policy import PlannerPolicy, bind_world
-from sb3_mapf.planners.solvers import GridPlan, pymapf_grid
+from sb3_mapf.planners.solvers import GridPlan
 from sb3_mapf.planners.tracking import (
     assign_homes,
     plan_actions,
@@ -80,29 +79,18 @@ class OneStepPIBT(PlannerPolicy):
 
     def clear(self) -> None:
         super().clear()
-        self._priorities: dict[str, float] = {}
-        self._distances: tuple[dict[str, tuple[int, int]], GoalDistances] | None = None
-        self._rng = random.Random(self.seed * 1_000_003 + getattr(self, "_episode_seed", 0))
+        self._pibt: GridPIBT | None = None
 
     def _make_plan(self, world, cells: np.ndarray) -> None:
         started = time.perf_counter()
         n = len(cells)
-        names = [str(i) for i in range(n)]
-        if len(self._priorities) != n:
-            self._priorities = {name: i / (n + 1) for i, name in enumerate(names)}
-        positions = {names[i]: (int(cells[i, 1]), int(cells[i, 0])) for i in range(n)}
-        goals = {names[i]: (int(world.target_cells[i, 1]), int(world.target_cells[i, 0])) for i in range(n)}
-        if self._distances is None or self._distances[0] != goals:  # the targets of this episode
-            self._distances = (goals, GoalDistances(world.grid_map, goals))
-        distance = self._distances[1]
-        grid = pymapf_grid(world.grid_map)
-        nxt = pibt_step(grid, names, positions, goals, self._priorities, distance, rng=self._rng)
-        if nxt is None:  # PIBT found no step for everyone: all wait this grid step
-            nxt = positions
-        for i, name in enumerate(names):
-            base = i / (n + 1)
-            self._priorities[name] = base if nxt[name] == goals[name] else self._priorities[name] + 1
-        step = np.array([(nxt[s][1], nxt[s][0]) for s in names], dtype=np.int64)
+        pibt = self._pibt
+        if pibt is None or len(pibt.goals) != n or not np.array_equal(pibt.goals, world.target_cells):
+            # the targets of this episode: fresh priorities and tie-breaking stream
+            pibt = self._pibt = GridPIBT(
+                world.grid_map, world.target_cells, seed=self.seed * 1_000_003 + self._episode_seed
+            )
+        step = pibt.step(cells)
         cells_2 = np.stack([cells, step])
         seconds = time.perf_counter() - started
         self.plan = GridPlan(cells_2, "pibt-step", bool((step == world.target_cells).all()), seconds)
@@ -160,12 +148,8 @@ class LocalPIBT:
         self.world = world
         self.agents = list(raw.possible_agents)
         self.names = [str(i) for i in range(n)]
-        # distinct fractional ranks break priority ties; the +1 per step keeps them distinct
-        self.base = {name: i / (n + 1) for i, name in enumerate(self.names)}
-        self.priorities = dict(self.base)
-        self.goals = {str(i): (int(t[1]), int(t[0])) for i, t in enumerate(world.target_cells)}
-        self.distance = GoalDistances(world.grid_map, self.goals)
-        self.rng = random.Random(self.seed * 1_000_003 + int(seed))
+        # PIBT's priorities (distinct fractional ranks, +1 per step off the target) and stream
+        self.pibt = GridPIBT(world.grid_map, world.target_cells, seed=self.seed * 1_000_003 + int(seed))
         self.recentre_steps = self.n_plans = self.filter_waits = 0
         self.plan_seconds = 0.0
 
@@ -196,28 +180,16 @@ class LocalPIBT:
         transit = (on_border & on_centre[:, ::-1] & moving & ~moving[:, ::-1]).any(axis=1)
         aim_pos = np.where(transit[:, None], world.pos + world.vel, world.pos)
         homes = assign_homes(aim_pos, world.grid_map.blocked)
-        positions = {name: (int(homes[i, 1]), int(homes[i, 0])) for i, name in enumerate(self.names)}
-        forced = {self.names[i]: positions[self.names[i]] for i in np.nonzero(transit)[0]}
-        distance = self.distance
-        grid = pymapf_grid(world.grid_map)
-        nxt = pibt_step(
-            grid, self.names, positions, self.goals, self.priorities, distance, forced=forced, rng=self.rng
-        )
-        if nxt is None:  # the transit robots' cells cannot all hold: plan freely
-            nxt = pibt_step(grid, self.names, positions, self.goals, self.priorities, distance, rng=self.rng)
-        if nxt is None:
-            nxt = positions
-        aim = np.array([(nxt[name][1] + 0.5, nxt[name][0] + 0.5) for name in self.names])
+        priority = self.pibt.priority.copy()  # the step's priorities, the safety filter's order
+        # the robots in transit hold the cell they enter (PIBT never asks them to move)
+        nxt = self.pibt.step(homes, hold=transit)
+        aim = nxt + 0.5
         n = len(self.names)
         pos = np.repeat(world.pos, N_ACTIONS, axis=0)
         ends, hit = world.resolve_walls(pos, np.tile(world.moves, (n, 1)))
         gap = np.hypot(*(ends - np.repeat(aim, N_ACTIONS, axis=0)).T)
         gap[hit] = np.inf  # a move a wall would shorten is a collision; stop never is
         labels = np.argmin(gap.reshape(n, N_ACTIONS), axis=1)
-        priority = np.array([self.priorities[name] for name in self.names])
-        for name in self.names:
-            at_goal = nxt[name] == self.goals[name]
-            self.priorities[name] = self.base[name] if at_goal else self.priorities[name] + 1
         safe, waits = safe_actions(world, labels, priority)
         self.n_plans += 1
         self.filter_waits += waits
