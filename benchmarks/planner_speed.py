@@ -1,22 +1,25 @@
-"""Planning time of PIBT and LaCAM (pymapf's search, compiled distances) on MovingAI maps, beside
-pymapf's own classes (pure-Python distance tables), and what the tracked plans achieve.
+"""Planning time of the compiled PIBT, and of pymapf's PIBT and LaCAM (compiled distances), on MovingAI
+maps, beside pymapf's own classes (pure-Python distance tables), and what the tracked plans achieve.
 
 Part 1 (planning): the first K agents of a MovingAI scenario (``random-32-32-10-random-1.scen``,
 K = 8 ... 128), then seeded random instances of the env's own placement
 (:func:`sb3_mapf.envs.placement.place_random`, each agent's start and target in one connected
 component) on ``random-64-64-10`` (K = 128 ... 512) and ``Berlin_1_256`` (K = 256, 512, 1 024),
-solved on the grid; printed per K and solver: seconds of :func:`sb3_mapf.planners.solve` (its
-distance tables built afresh, the cache cleared first), sum of costs, makespan, the plan checks
+solved on the grid by the solvers ``pibt-pymapf`` (pymapf's PIBT), ``pibt`` (the compiled PIBT) and
+``lacam``; printed per K and solver: seconds of :func:`sb3_mapf.planners.solve` (its distance tables
+built afresh, the cache cleared first), sum of costs, makespan, the plan checks
 (:func:`sb3_mapf.planners.plan_conflicts` always, pymapf's own O(T N^2) ``find_first_conflict`` up
-to K = 128), and the peer: pymapf's own ``PIBT`` / ``LaCAM`` on the same instance with the same
-seed, in a child process stopped after ``--peer-seconds`` (no time limit of its own: pymapf's would
-count its table building); its seconds, the ratio, and whether it made the same plan.
+to K = 128). For ``pibt``: its seconds again with the tables cached, and the ratio of
+``pibt-pymapf``'s seconds to its own (both with tables built). For ``pibt-pymapf`` and ``lacam``:
+the peer, pymapf's own ``PIBT`` / ``LaCAM`` on the same instance with the same seed, in a child
+process stopped after ``--peer-seconds`` (no time limit of its own: pymapf's would count its table
+building); its seconds, the ratio, and whether it made the same plan.
 
 Part 2 (tracking, ``--episodes N``): the same scenario instances played in the continuous env by
 ``pibt``, ``lacam`` and ``orca`` through :func:`sb3_mapf.evaluation.evaluation.run_episode`, and N
 seeded random episodes per K; printed: success rate, collisions, steps.
 
-    python benchmarks/planner_speed.py --no-tracking   # part 1, about 10 minutes of one core
+    python benchmarks/planner_speed.py --no-tracking   # part 1, about 12 minutes of one core
     python benchmarks/planner_speed.py --quick         # K = 8, 16 only, a few seconds
 """
 
@@ -51,6 +54,9 @@ MOVINGAI = MOVINGAI_DIR  # the benchmark files shipped in the package
 TIME_LIMIT = 60.0
 #: pymapf's own check is all pairs x all steps in Python: run up to this team size.
 PYMAPF_CHECK_MAX_K = 128
+#: The grid solvers of part 1, in their order on each instance; the peer class of those pymapf runs.
+SOLVERS = ("pibt-pymapf", "pibt", "lacam")
+PEERS = {"pibt-pymapf": PIBT, "lacam": LaCAM}
 
 
 def first_k_agents(scen: str | Path, k: int, height: int) -> dict[str, list[tuple[int, int]]]:
@@ -92,7 +98,7 @@ def _peer_child(conn, grid_map, starts, goals, solver: str) -> None:
     started = time.perf_counter()
     problem = pymapf_problem(grid_map, starts, goals)
     # no time limit: pymapf's would count its table building too; the parent stops the child instead
-    engine = PIBT(seed=0, time_limit=None) if solver == "pibt" else LaCAM(time_limit=None, seed=0)
+    engine = PIBT(seed=0, time_limit=None) if PEERS[solver] is PIBT else LaCAM(time_limit=None, seed=0)
     solution = engine.solve(problem)
     seconds = time.perf_counter() - started
     conn.send((seconds, None if solution is None else solution_cells(solution, len(starts))))
@@ -114,8 +120,12 @@ def peer_solve(grid_map, starts, goals, solver: str, limit: float) -> tuple[floa
     return result
 
 
-def plan_row(grid_map, inst, solver: str, peer_seconds: float) -> str:
-    """One row: our solve's seconds, cost, makespan and checks, then the peer's seconds and plan."""
+def plan_row(
+    grid_map, inst, solver: str, peer_seconds: float, pymapf_pibt: float | None
+) -> tuple[str, float]:
+    """One row and our seconds: the solve's seconds, cost, makespan and checks, then for ``pibt`` its
+    seconds with cached tables and ``pymapf_pibt / seconds``, for the others the peer's seconds and plan.
+    """
     starts, goals = np.array(inst["starts"]), np.array(inst["targets"])
     clear_cache()  # every row pays for its own distance tables
     t = time.perf_counter()
@@ -132,39 +142,52 @@ def plan_row(grid_map, inst, solver: str, peer_seconds: float) -> str:
         f"{dt:7.3f} s  soc {sum_of_costs(cells, goals):6d}  makespan {len(cells) - 1:4d}  "
         f"check: ours {ours}, pymapf's {theirs}; {done}"
     )
+    if solver not in PEERS:
+        t = time.perf_counter()
+        solve(solver, grid_map, starts, goals, time_limit=TIME_LIMIT)
+        cached = time.perf_counter() - t
+        row += f"  | tables cached {cached:7.3f} s"
+        if pymapf_pibt is not None:
+            row += f"  | pymapf pibt / compiled pibt: x {pymapf_pibt / dt:5.1f}"
+        return row, dt
     if peer_seconds <= 0:
-        return row
+        return row, dt
     peer = peer_solve(grid_map, starts, goals, solver, peer_seconds)
     if peer is None:
-        return row + f"  | old tables > {peer_seconds:.0f} s (stopped), x > {peer_seconds / dt:.0f}"
+        return row + f"  | old tables > {peer_seconds:.0f} s (stopped), x > {peer_seconds / dt:.0f}", dt
     seconds, peer_cells = peer
     same = (
         "failed"
         if peer_cells is None
         else ("same plan" if np.array_equal(peer_cells, cells) else "OTHER plan")
     )
-    return row + f"  | old tables {seconds:7.3f} s, x {seconds / dt:5.1f}, {same}"
+    return row + f"  | old tables {seconds:7.3f} s, x {seconds / dt:5.1f}, {same}", dt
+
+
+def _instance_rows(label: str, grid_map, inst, peer_seconds: float) -> None:
+    seconds: dict[str, float] = {}
+    for solver in SOLVERS:
+        row, seconds[solver] = plan_row(grid_map, inst, solver, peer_seconds, seconds.get("pibt-pymapf"))
+        print(f"{label}  {solver:11s}  {row}", flush=True)
 
 
 def part_planning(quick: bool, peer_seconds: float) -> None:
-    print("== planning time on the grid (pymapf 0.9.0 search, compiled distances; one core) ==")
+    print("== planning time on the grid (compiled PIBT; pymapf 0.9.0 search, compiled distances; 1 core) ==")
     print("(| old tables: pymapf's own PIBT / LaCAM on the same instance; x: its time / ours)")
     m32 = load_map(MOVINGAI / "random-32-32-10.map")
     scen = MOVINGAI / "random-32-32-10-random-1.scen"
+    warm = first_k_agents(scen, 2, m32.height)  # load the compiled kernels before any timing
+    solve("pibt", m32, np.array(warm["starts"]), np.array(warm["targets"]))
     for k in (8, 16) if quick else (8, 16, 32, 64, 128):
         inst = first_k_agents(scen, k, m32.height)
-        for solver in ("pibt", "lacam"):
-            row = plan_row(m32, inst, solver, peer_seconds)
-            print(f"random-32-32-10 random-1  K={k:4d}  {solver:5s}  {row}", flush=True)
+        _instance_rows(f"random-32-32-10 random-1  K={k:4d}", m32, inst, peer_seconds)
     if quick:
         return
     for name, ks in (("random-64-64-10", (128, 256, 512)), ("Berlin_1_256", (256, 512, 1024))):
         grid_map = get_map(name)
         for k in ks:
             inst = env_instance(grid_map, k, seed=k)
-            for solver in ("pibt", "lacam"):
-                row = plan_row(grid_map, inst, solver, peer_seconds)
-                print(f"{name:15s} seed={k:<4d} K={k:4d}  {solver:5s}  {row}", flush=True)
+            _instance_rows(f"{name:15s} seed={k:<4d} K={k:4d}", grid_map, inst, peer_seconds)
 
 
 def play(method: str, map_path: Path, inst, max_steps: int, seed: int):

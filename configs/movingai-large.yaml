@@ -3,8 +3,9 @@
 #
 #   sb3-mapf benchmark --config configs/movingai-large.yaml --results docs/results/MOVINGAI_LARGE.md
 #
-# pymapf's planners are pure Python: at K >= 256 its per-agent distance tables dominate the planning
-# time (docs/PLANNERS.md), so this runs few episodes.
+# The planners read compiled BFS distance tables and pibt is a compiled PIBT (1 024 agents on
+# Berlin_1_256 plan in about 2 s, docs/PLANNERS.md); lacam's search is still pymapf's pure Python.
+# The tracked episodes of 512 robots are what costs here, so this runs few episodes.
 name: movingai-large
 env:
   n_agents: 8

@@ -123,7 +123,7 @@ def test_unknown_method_names_the_allowed_ones():
 
 
 # ---------------------------------------------------------------- plans
-@pytest.mark.parametrize("solver", ["pibt", "lacam"])
+@pytest.mark.parametrize("solver", ["pibt", "lacam", "pibt-pymapf"])
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_small_map_plans_are_valid(solver, seed):
     grid_map = random_map(8, 8, 0.2, seed=seed)
@@ -137,7 +137,7 @@ def test_small_map_plans_are_valid(solver, seed):
 
 
 @needs_movingai
-@pytest.mark.parametrize("solver", ["pibt", "lacam"])
+@pytest.mark.parametrize("solver", ["pibt", "lacam", "pibt-pymapf"])
 def test_benchmark_map_k32_plan_is_valid(solver):
     grid_map = load_map(MOVINGAI / "random-32-32-10.map")
     inst = load("planner_speed").first_k_agents(
@@ -264,6 +264,8 @@ def test_orca_obstacles_cover_blocked_cells_and_border():
 def test_planner_speed_quick_runs(capsys):
     load("planner_speed").main(["--quick", "--no-tracking"])
     out = capsys.readouterr().out
-    assert out.count("ours ok, pymapf's ok; solved") == 4 and "INVALID" not in out
-    # the peer (pymapf's own classes, its pure-Python tables) makes the very same plans
+    assert out.count("ours ok, pymapf's ok; solved") == 6 and "INVALID" not in out
+    # the peer (pymapf's own classes, its pure-Python tables) makes the very same plans as the
+    # pymapf solvers with compiled distances; the compiled PIBT is set beside pymapf's PIBT
     assert out.count(", same plan") == 4
+    assert out.count("pymapf pibt / compiled pibt: x") == 2

@@ -1,7 +1,12 @@
 """Centralized MAPF planners and a classical decentralized baseline, as policies of ``mapf_v0``.
 
-* ``pibt``, ``lacam``: a grid MAPF solver (``pymapf``) plans for the whole team, the robots track
-  the plan in the continuous world (:class:`PlannerPolicy`; usable at any state, e.g. as a teacher).
+* ``pibt``, ``lacam``: a grid MAPF solver plans for the whole team, the robots track the plan in the
+  continuous world (:class:`PlannerPolicy`; usable at any state, e.g. as a teacher). ``pibt`` is the
+  compiled PIBT of :mod:`sb3_mapf.planners.grid_pibt` (the ``pibt`` shield's step; it also serves the
+  PIBT teachers and every solver's window fallback), ``lacam`` is ``pymapf``'s LaCAM (with its own
+  pure-Python PIBT step inside) reading compiled BFS distances; ``pymapf``'s PIBT is the solver
+  ``"pibt-pymapf"`` of :func:`solve`. 1 024 robots on ``Berlin_1_256`` plan in about 2 s
+  (``docs/PLANNERS.md``).
 * ``orca``: each robot follows its own shortest path with ORCA velocities (:class:`ORCAPolicy`).
 
 All of them are policies ``obs_dict -> action_dict`` with ``reset(env, seed)``, evaluated by
@@ -32,7 +37,7 @@ __all__ = [
 
 
 def pibt_policy(seed: int = 0, **kwargs: Any) -> PlannerPolicy:
-    """The ``pibt`` method: PIBT plans, the robots track them (:class:`PlannerPolicy`)."""
+    """The ``pibt`` method: the compiled PIBT plans, the robots track them (:class:`PlannerPolicy`)."""
     return PlannerPolicy("pibt", seed=seed, **kwargs)
 
 
