@@ -1,5 +1,6 @@
 """Compiled loops of PIBT (numba): one step of priority inheritance with backtracking on plain arrays
-(:func:`pibt_grid_step`, usable by grid planners too), and the ``pibt`` shield's per-step kernels (the
+(:func:`pibt_grid_step`, also the grid planners' and teachers' step through
+:mod:`sb3_mapf.envs.guides.pibt_grid_kernels`), and the ``pibt`` shield's per-step kernels (the
 robots' ranked moves, the moves' execution in the continuous world). The shield's rules and its safety
 proof are in :mod:`sb3_mapf.envs.guides.pibt_shield`.
 
