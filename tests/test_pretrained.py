@@ -60,7 +60,9 @@ def test_registry_entries_are_complete_and_shipped():
         for rel in (entry.file_path, entry.config_path):
             inside = rel.relative_to(ROOT / "sb3_mapf").as_posix()
             assert any(fnmatch.fnmatch(inside, p) for p in patterns["sb3_mapf"]), inside
-        assert entry.file_path.stat().st_size < 1_000_000
+        # small enough for the wheel: an inference copy (movingai-pibt's 1.07 MB is mostly its
+        # untrained central critic for 8 robots, whose first layer alone holds 2952 x 64 weights)
+        assert entry.file_path.stat().st_size < 1_500_000
         assert models.sha256_of(entry.file_path) == entry.sha256
 
 

@@ -99,6 +99,25 @@ MODELS: dict[str, PretrainedModel] = {
             ),
             sha256="f412bf8f20233e822e53147960acef5365c5fd1391a094d6c6c92b6ff523f658",
         ),
+        PretrainedModel(
+            name="movingai-pibt",
+            file="movingai-pibt.zip",
+            config="movingai-pibt.yaml",
+            command=(
+                "python -m sb3_mapf.training.shield_imitation --out runs/shield-imitation --rounds 8 "
+                "--episodes 10 --steps 2500 --agents 8 16 24 --time-budget 960 && "
+                "python -m sb3_mapf.models ship runs/shield-imitation movingai-pibt"
+            ),
+            description=(
+                "MADDPG-shaped shared actor whose 9 outputs rank each robot's moves for the pibt shield "
+                "(its config: env shield='pibt', obs_extras=['cost_to_go']): imitation of LaCAM's next "
+                "move first and the rest by cost-to-go, the 8 grid symmetries, DAgger through the shield, "
+                "on generated random and room maps with 8-24 robots. It matches PIBT with greedy "
+                "preferences under the same shield, no more (docs/results/SHIELD_PREFERENCES.md): the "
+                "greedy rule learned; its critic is untrained."
+            ),
+            sha256="3b00db5ef4bb68974b4e68b596843b4085d1b573727ac45c987db7b3095e478a",
+        ),
     )
 }
 
