@@ -5,7 +5,7 @@
 # curriculum env1 -> env5 (1000 episodes each, start-target range growing from small to
 # large), gamma 0.95, tau 0.01, batch 1024, central critic of five layers (4 hidden x 512), reward weights of
 # Table 2; evaluated on env1-env5 and the unseen map with 3, 4 and 6 robots, 100
-# episodes per map (Tables 3-4). Long (1.5-3 h per seed on one CPU core): docs/results/PAPER.md has the
+# episodes per map (Tables 3-4). Long (about 4 h per seed on one core of a 2-core CPU): docs/results/PAPER_WORLD.md has the
 # runs, their wall times and the paper's tables beside ours.
 name: paper
 env:
