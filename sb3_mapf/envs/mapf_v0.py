@@ -65,9 +65,9 @@ class MAPFParallelEnv(ParallelEnv):
     Every argument is keyword-only. The env knows nothing of planners: the centralized teacher of
     training is a wrapper (``make_vec_env(..., teacher=...)``).
 
-    :param episodes: the map and its episodes (:class:`~sb3_mapf.envs.options.EpisodeOptions`:
-        ``map_name``, ``max_steps``, ``start_target_range``, ``scenario``, ``scenario_offset``); the
-        attribute ``max_steps`` is the current episode's limit (set by ``reset``, see :func:`auto_max_steps`)
+    :param episodes: the map and its episodes (:class:`~sb3_mapf.envs.options.EpisodeOptions`: ``map_name``,
+        ``max_steps``, ``start_target_range``, ``scenario``, ``scenario_offset``, ``arrival``); the attribute
+        ``max_steps`` is the current episode's limit (set by ``reset``, see :func:`auto_max_steps`)
     :param team: :class:`~sb3_mapf.envs.options.TeamOptions` (``n_agents``)
     :param physics: :class:`~sb3_mapf.envs.options.PhysicsOptions` (``max_speed``, ``agent_radius``,
         ``goal_tolerance``, ``dt``, ``cell_size``, ``max_accel``, ``action_delay``, ``obs_noise``; its
