@@ -85,8 +85,8 @@ def cost_table(agents: list[int], steps: int, rounds: int) -> None:
         shielded = mapf_v0.parallel_env(shield="pibt", **kwargs)
         plain.reset(seed=0)
         shielded.reset(seed=0)
-        timer = Timed(shielded._shield_state)
-        shielded._shield_state.actions = timer
+        timer = Timed(shielded.shield_state)
+        shielded.shield_state.actions = timer
         time_round(plain, shielded, timer, 2)  # compiles the kernels
         best = [np.inf, np.inf, np.inf]
         for _ in range(rounds):
@@ -110,7 +110,7 @@ def success_table(agents: list[int], episodes: int, max_steps: int | str) -> Non
         for episode in range(episodes):
             env.reset(seed=episode)
             while env.agents:
-                deciding = int((env._shield_state.left == 0).sum())
+                deciding = int((env.shield_state.left == 0).sum())
                 _, _, terminated, _, infos = env.step(greedy(env))
                 steps += 1
                 decisions += deciding

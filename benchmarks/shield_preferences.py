@@ -62,7 +62,7 @@ class CountingEnv:
         return self.env.reset(**kwargs)
 
     def step(self, actions: dict[str, Any]) -> Any:
-        state = self.env._shield_state
+        state = self.env.shield_state
         if state is not None:
             self.decisions += int((state.left == 0).sum())
         out = self.env.step(actions)

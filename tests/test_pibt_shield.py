@@ -180,7 +180,7 @@ def run_shielded(seed: int, n_agents: int, grid: GridMap, scored: bool, radius: 
     )
     env.reset(seed=seed)
     rng = np.random.default_rng(seed)
-    state = env._shield_state
+    state = env.shield_state
     state.log = np.zeros((20_000, 2), dtype=np.int64)
     messages = 0
     while env.agents:

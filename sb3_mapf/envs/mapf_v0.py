@@ -98,7 +98,7 @@ class MAPFParallelEnv(ParallelEnv):
     action_delay: tuple[int, int] = (0, 0)
     obs_noise: float = 0.0
     arrival: str = "team"
-    _shield_state = None
+    shield_state = None
 
     def __init__(
         self,
@@ -125,7 +125,7 @@ class MAPFParallelEnv(ParallelEnv):
         self.arrival = options.episodes.arrival
         self.guide = options.guidance.guide
         self.shield = options.guidance.shield
-        self._shield_state = shield_state(self.shield, ph)  # refuses a physics it cannot make safe
+        self.shield_state = shield_state(self.shield, ph)  # refuses a physics it cannot make safe
         self.n_agents = options.team.n_agents
         #: the argument (``"auto"`` or an int); ``max_steps`` is the current episode's limit
         self.max_steps_setting: int | str = options.episodes.max_steps
@@ -287,8 +287,8 @@ class MAPFParallelEnv(ParallelEnv):
         if self.obs_noise > 0:
             world.noise_rng = np.random.default_rng(self._rng.integers(2**63))
         world.reset(start_cells + 0.5, target_cells, delays)
-        if self._shield_state is not None:
-            self._shield_state.reset(world)
+        if self.shield_state is not None:
+            self.shield_state.reset(world)
         n = self.n_agents
         self.agents = list(self.possible_agents)
         self._t = 0
@@ -333,13 +333,13 @@ class MAPFParallelEnv(ParallelEnv):
     def step(self, actions: Mapping[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
         if not self.agents:
             raise RuntimeError("mapf_v0: the episode is over (or reset() was never called); call reset()")
-        state, scores = self._shield_state, None
+        state, scores = self.shield_state, None
         if state is not None and state.scored:
             acts, scores = parse_scored_actions(actions, self.agents, self._agent_index)
         else:
             acts = parse_actions(actions, self.agents, self._agent_index)
         world = self.world
-        done_before = self._counters.arrived()  # robots done for learning (EpisodeOptions.arrival)
+        done_before = None if self.arrival == "team" else self._counters.arrived()  # done for learning
         if self.arrival == "parked":
             acts = np.where(done_before, 0, acts)
         if self.shield is not None:  # from the state before the move, as the agents saw it

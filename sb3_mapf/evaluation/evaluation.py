@@ -56,7 +56,7 @@ class ModelPolicy:
         """
         raw = env.unwrapped if hasattr(env, "unwrapped") else env
         # the shield's state says whether it ranks by scores (PibtShield.scored): one place for that fact
-        scored = bool(getattr(getattr(raw, "_shield_state", None), "scored", False))
+        scored = bool(getattr(getattr(raw, "shield_state", None), "scored", False))
         discrete = isinstance(getattr(self.model, "action_space", None), spaces.Discrete)
         self.scores = scored and discrete and self.deterministic
 

@@ -118,7 +118,7 @@ class LacamLabeller:
         from sb3_mapf.planners.solvers import solve
 
         raw = env.unwrapped
-        state = raw._shield_state  # the cells the robots move into: the shield's own record of them
+        state = raw.shield_state  # the cells the robots move into: the shield's own record of them
         if state is None:
             raise ValueError("LacamLabeller needs an env with shield='pibt'")
         world = raw.world
@@ -174,7 +174,7 @@ def rollout(
     terminated: dict[str, bool] = {}
     while env.agents:
         batch = np.stack([obs[a] for a in agents])
-        deciding = env.unwrapped._shield_state.left == 0
+        deciding = env.unwrapped.shield_state.left == 0
         teacher = labeller.labels(env)
         rows.append(batch[deciding])
         labels.append(teacher[deciding])

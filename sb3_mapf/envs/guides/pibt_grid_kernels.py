@@ -19,7 +19,7 @@ import numpy as np
 from numba import njit
 
 from sb3_mapf.envs.constants import KERNEL_STAMP, drop_stale_cache
-from sb3_mapf.envs.guides.pibt_kernels import pibt_grid_step, tie_noise
+from sb3_mapf.envs.guides.pibt_kernels import insert_ranked, pibt_grid_step, tie_noise
 
 #: ``(dx, dy)`` of the candidates: stay, E, N, W, S.
 GRID4 = np.array([[0, 0], [1, 0], [0, 1], [-1, 0], [0, -1]], dtype=np.int64)
@@ -52,15 +52,7 @@ def rank_grid4(cur, nxt, dist, free, width, salt, cand):
             v = cur[i] + GRID4[a, 0] + GRID4[a, 1] * width
             if c < 0 or c >= width or v < 0 or v >= n_cells or not free[v]:
                 continue
-            key = float(dist[i, v]) + tie_noise(i, a, salt)
-            q = m
-            while q > 0 and keys[q - 1] > key:
-                keys[q] = keys[q - 1]
-                cells[q] = cells[q - 1]
-                q -= 1
-            keys[q] = key
-            cells[q] = v
-            m += 1
+            m = insert_ranked(keys, cells, m, float(dist[i, v]) + tie_noise(i, a, salt), v)
         for q in range(m):
             cand[i, q] = cells[q]
 

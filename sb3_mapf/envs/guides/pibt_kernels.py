@@ -278,6 +278,20 @@ def tie_noise(i, a, salt):
     return float(z >> np.uint64(11)) * (TIE_NOISE / 9007199254740992.0)
 
 
+@njit(cache=True, inline="always")
+def insert_ranked(keys, vals, m, key, val):
+    """Insert ``val`` with ``key`` into the ``m`` first entries of ``keys``/``vals``, kept in ascending
+    key order (an equal key goes after those already there); return the new length ``m + 1``."""
+    q = m
+    while q > 0 and keys[q - 1] > key:
+        keys[q] = keys[q - 1]
+        vals[q] = vals[q - 1]
+        q -= 1
+    keys[q] = key
+    vals[q] = val
+    return m + 1
+
+
 @njit(cache=True)
 def rank_moves(deciding, cells, proposed, scores, fields, cell_index, move_mask, width, salt, cand):
     """Each deciding robot's candidate cells in its order of preference (``cand[i]``, ``-1`` after).
@@ -319,15 +333,7 @@ def rank_moves(deciding, cells, proposed, scores, fields, cell_index, move_mask,
                 key += tie_noise(i, a, salt)
             else:
                 key = -scores[i, a]
-            # insertion: equal keys keep the lower action first
-            q = m
-            while q > 0 and keys[q - 1] > key:
-                keys[q] = keys[q - 1]
-                acts[q] = acts[q - 1]
-                q -= 1
-            keys[q] = key
-            acts[q] = a
-            m += 1
+            m = insert_ranked(keys, acts, m, key, a)  # equal keys keep the lower action first
         for q in range(m):
             a = acts[q]
             cand[i, q] = (rw + OFFSETS[a, 1]) * width + c + OFFSETS[a, 0]

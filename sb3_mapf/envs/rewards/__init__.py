@@ -209,7 +209,7 @@ def account(
 def settle(
     arrival: str,
     counters: EpisodeCounters,
-    done_before: np.ndarray,
+    done_before: np.ndarray | None,
     terms: np.ndarray,
     total: np.ndarray,
     n_on: int,
@@ -220,8 +220,8 @@ def settle(
 
     :param arrival: ``"team"``, ``"parked"`` or ``"acting"``
     :param counters: the episode's counters after the step
-    :param done_before: ``(N,)`` the robots that had arrived before the step; under a per-robot
-        ``arrival`` their ``terms`` and ``total`` are zeroed in place (nothing is paid after a robot's end)
+    :param done_before: ``(N,)`` the robots that had arrived before the step (``None`` under ``"team"``);
+        under a per-robot ``arrival`` their ``terms`` and ``total`` are zeroed in place
     :param terms: ``(N, 5)`` the weighted Eq. 19 terms
     :param total: ``(N,)`` their sums
     :param n_on: agents on target after the step
