@@ -42,6 +42,7 @@ from typing import Any
 __all__ = [
     "KINDS",
     "METHODS",
+    "METHOD_ENV_KEYS",
     "MODEL_CHOICES",
     "MODEL_LABEL",
     "POLICY_KINDS",
@@ -58,6 +59,7 @@ __all__ = [
     "planner_methods",
     "policy_names",
     "resolve",
+    "trained_env",
 ]
 
 #: What a method is: a scripted rule, a classical planner, a learned model to train, or a trained model.
@@ -66,6 +68,9 @@ KINDS = ("scripted", "planner", "learned", "model")
 POLICY_KINDS = ("scripted", "planner")
 #: How a learned method trains: from the config's ``algo`` section, or as a shared SB3 learner.
 TRAINERS = ("config", "shared")
+#: The env settings a method may fix for itself (:attr:`Method.env`): what its policy sees (guide,
+#: observation channels) and the shield its actions go through; never the episodes.
+METHOD_ENV_KEYS = ("guide", "obs_extras", "shield")
 
 
 def resolve(target: str | Callable[..., Any]) -> Any:
@@ -109,6 +114,11 @@ class Method:
     :param pretrained: a shared learner behaviour-cloned on the config's labels before it learns, with the
         MADDPG family's pretraining budget (:mod:`sb3_mapf.training.pretrain`; how much:
         :func:`sb3_mapf.benchmark.learners.shared_pretraining`)
+    :param env: ``mapf_v0`` settings the method acts under, over the config's env wherever it is
+        evaluated (:func:`sb3_mapf.training.train.method_env_kwargs`): ``cs-pibt`` is the A* expert's move
+        under ``{"shield": "pibt"}``; a trained model gets the observation settings and the shield of the
+        config it was trained with (:func:`model_method`). The episodes (starts, targets, limits) stay
+        the config's, so every method still plays the same ones.
     """
 
     label: str
@@ -120,6 +130,7 @@ class Method:
     trainer: str = "config"
     deterministic: bool = False
     pretrained: bool = False
+    env: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -138,6 +149,13 @@ class Method:
             raise ValueError(f"only a shared learner is pretrained by the benchmark: {self.label!r}")
         # frozen all the way down: an entry's arguments cannot be edited by whoever reads them
         object.__setattr__(self, "algo_kwargs", MappingProxyType(dict(self.algo_kwargs)))
+        unknown = sorted(set(self.env) - set(METHOD_ENV_KEYS))
+        if unknown:
+            raise ValueError(
+                f"method {self.label!r}: env settings {unknown} are not ones a method may fix; allowed: "
+                f"{list(METHOD_ENV_KEYS)}"
+            )
+        object.__setattr__(self, "env", MappingProxyType(dict(self.env)))
 
     @property
     def needs_training(self) -> bool:
@@ -252,6 +270,16 @@ METHODS: dict[str, Method] = {
     "pibt": Method("PIBT (centralized planner)", "planner", factory="sb3_mapf.planners:pibt_policy"),
     "lacam": Method("LaCAM (centralized planner)", "planner", factory="sb3_mapf.planners:lacam_policy"),
     "orca": Method("ORCA (decentralized, RVO2)", "planner", factory="sb3_mapf.planners:orca_policy"),
+    # CS-PIBT with greedy preferences (Veerapaneni et al. 2024): each robot's A* move first, the rest by
+    # cost-to-go, and PIBT among neighbours within 2 cells picks moves that never collide; the baseline
+    # that learned preferences behind the same shield must beat (sb3_mapf.envs.guides.pibt_shield).
+    "cs-pibt": Method(
+        "CS-PIBT, greedy preferences (pibt shield)",
+        "scripted",
+        factory=f"{_SCRIPTED}:astar_policy",
+        deterministic=True,
+        env={"shield": "pibt"},
+    ),
 }
 
 
@@ -300,7 +328,8 @@ def model_method(name: str) -> Method:
     model does not depend on the seed (``deterministic``): the benchmark evaluates it once.
 
     :param name: ``"pretrained:NAME"``, a model ``.zip`` or a run directory
-    :raises ValueError: an unknown shipped model (listing the names there are), a missing file
+    :raises ValueError: an unknown shipped model (listing the names there are), a missing file, a
+        training config that does not load (:func:`trained_env`)
     """
     from sb3_mapf.models.loading import find_model
 
@@ -309,8 +338,30 @@ def model_method(name: str) -> Method:
     except FileNotFoundError as exc:
         raise ValueError(str(exc)) from None
     return Method(
-        MODEL_LABEL.format(name), "model", factory=partial(_trained_model, name), deterministic=True
+        MODEL_LABEL.format(name),
+        "model",
+        factory=partial(_trained_model, name),
+        deterministic=True,
+        env=trained_env(name),
     )
+
+
+def trained_env(name: str) -> dict[str, Any]:
+    """The settings of :data:`METHOD_ENV_KEYS` in the config model ``name`` was trained with (its guide,
+    observation channels and shield), so that it acts as it learned; ``{}`` when no config is known
+    (the benchmark then checks its observation shape against the env's).
+
+    :raises ValueError: the model's config does not load (it names the file and the field)
+    """
+    from sb3_mapf.config import load_config
+    from sb3_mapf.models.loading import trained_config
+
+    config = trained_config(name)
+    if config is None:
+        return {}
+    env = load_config(config).env
+    # a tuple, not the config's list: an entry's settings cannot be edited by whoever reads them
+    return {k: tuple(v) if isinstance(v, list) else v for k in METHOD_ENV_KEYS for v in [getattr(env, k)]}
 
 
 def _trained_model(name: str, seed: int = 0) -> Any:

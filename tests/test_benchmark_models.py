@@ -4,6 +4,7 @@ page as a learned method."""
 
 from __future__ import annotations
 
+import json
 import shutil
 from pathlib import Path
 
@@ -12,11 +13,11 @@ import pytest
 
 from sb3_mapf import load, methods, models
 from sb3_mapf.benchmark.field_page import FIELD_METRICS, field_page
-from sb3_mapf.benchmark.runner import check_model_fits, method_dir, run_benchmark, train_method
+from sb3_mapf.benchmark.runner import check_method_fits, method_dir, run_benchmark, train_method
 from sb3_mapf.config import ConfigError, load_config
 from sb3_mapf.evaluation.evaluation import evaluate
 from sb3_mapf.methods import get_method
-from sb3_mapf.training.train import eval_env_kwargs
+from sb3_mapf.training.train import eval_env_kwargs, evaluate_with_config, method_env_kwargs
 
 ROOT = Path(__file__).resolve().parents[1]
 MOVINGAI = ROOT / "configs" / "movingai.yaml"
@@ -48,7 +49,8 @@ def _tiny(extra: list[str] = ()) -> object:
 
 
 def test_config_takes_shipped_models_and_model_files(model_dir):
-    assert load_config(MOVINGAI).benchmark.methods[-1] == SHIPPED  # the recipe shows the learned model
+    # the recipe shows both learned models, and the greedy ranking the shielded one must beat
+    assert load_config(MOVINGAI).benchmark.methods[-3:] == ["cs-pibt", SHIPPED, "pretrained:movingai-pibt"]
     zip_file = str(model_dir / "model.zip")
     cfg = load_config(None, [f'benchmark.methods=[yield, "{SHIPPED}", "{zip_file}", "{model_dir}"]'])
     assert cfg.benchmark.methods == ["yield", SHIPPED, zip_file, str(model_dir)]
@@ -94,15 +96,53 @@ def test_bad_model_entries_are_clear_errors(tmp_path):
         load_config(None, [f'benchmark.method_kwargs={{"{SHIPPED}": {{x: 1}}}}'])
 
 
-def test_a_model_that_cannot_act_in_the_env_fails_before_any_run(tmp_path):
-    with pytest.raises(ValueError, match=r"trained with env.guide = 'yield' .* env.guide = 'astar'"):
-        run_benchmark(_tiny(["env.guide=astar"]), tmp_path / "a")
+def test_a_model_acts_with_the_observation_and_shield_it_was_trained_with(model_dir):
+    # the shipped models' configs say what they see and which shield their actions go through
+    config = _tiny(["env.guide=astar", "env.obs_extras=[cost_to_go]"])
+    assert methods.trained_env(SHIPPED) == {"guide": "yield", "obs_extras": (), "shield": None}
+    assert method_env_kwargs(config, SHIPPED)["guide"] == "yield"
+    assert method_env_kwargs(config, SHIPPED)["obs_extras"] == ()
+    shielded = method_env_kwargs(config, "pretrained:movingai-pibt")
+    assert (shielded["guide"], shielded["obs_extras"], shielded["shield"]) == (
+        "astar",
+        ("cost_to_go",),
+        "pibt",
+    )
+    # a policy that fixes nothing gets the config's env; cs-pibt only its shield
+    assert method_env_kwargs(config, "yield") == eval_env_kwargs(config)
+    assert method_env_kwargs(config, "cs-pibt") == {**eval_env_kwargs(config), "shield": "pibt"}
+    check_method_fits(config, SHIPPED)  # its own guide and channels: it fits whatever the config's are
+    # a model file without its training config: only its observation shape can say what it needs
+    assert get_method(str(model_dir)).env == {}
     with pytest.raises(
         ValueError, match=r"expects observations of shape \(279,\), the benchmark's env gives"
     ):
-        check_model_fits(_tiny(["env.obs_extras=[cost_to_go]"]), SHIPPED)
+        check_method_fits(config, str(model_dir))
+    check_method_fits(_tiny(), "yield")  # a policy that fixes nothing has nothing to check
+
+
+def test_a_method_the_env_refuses_fails_before_any_run(tmp_path):
+    config = _tiny(["env.physics=mpe", "benchmark.methods=[yield, cs-pibt]"])
+    with pytest.raises(
+        ValueError, match=r"cs-pibt acts with env.shield = 'pibt', which this env refuses: .*mpe"
+    ):
+        run_benchmark(config, tmp_path / "a")
     assert not (tmp_path / "a" / "yield").exists()  # nothing was evaluated
-    check_model_fits(_tiny(), "yield")  # a policy has nothing to check
+    with pytest.raises(ValueError, match=r"env settings \['map_name'\] are not ones a method may fix"):
+        methods.Method("x", "scripted", factory="m:f", env={"map_name": "env1"})
+
+
+def test_cs_pibt_is_the_astar_expert_behind_the_pibt_shield():
+    # the same episodes played by the astar policy with shield="pibt" give cs-pibt's records exactly
+    config = _tiny(["eval.agents=[5]"])
+    kwargs = {**eval_env_kwargs(config), "shield": "pibt"}
+    direct = evaluate(get_method("astar").make_policy(0), maps=config.eval.maps, n_agents=[5], episodes=2,
+                      seed=config.eval.seed, scenarios=config.eval.scenarios, **kwargs)  # fmt: skip
+    ours = evaluate_with_config(get_method("cs-pibt").make_policy(0), config, "cs-pibt")
+    assert [r.to_dict() for r in ours.episodes] == [r.to_dict() for r in direct.episodes]
+    assert all((r.collisions == 0).all() for r in ours.episodes)  # the shield's guarantee
+    plain = evaluate_with_config(get_method("astar").make_policy(0), config, "astar")
+    assert [r.to_dict() for r in plain.episodes] != [r.to_dict() for r in ours.episodes]
 
 
 def test_the_benchmark_evaluates_the_model_like_the_others(tmp_path, monkeypatch):
@@ -116,7 +156,7 @@ def test_the_benchmark_evaluates_the_model_like_the_others(tmp_path, monkeypatch
         episodes=2,
         seed=config.eval.seed,
         scenarios=config.eval.scenarios,
-        **eval_env_kwargs(config),
+        **method_env_kwargs(config, SHIPPED),  # its own guide: the benchmark's env names none
     )
     # decentralized: every step is one forward of the shared actor, one row per robot
     batches: list[int] = []
@@ -183,3 +223,13 @@ def test_the_plot_draws_the_learned_line(tmp_path, monkeypatch):
     assert np.isclose(learned[0]["y"][0], expected)
     assert "## random-32-32-10" in field_page(config, report)
     assert methods.MODEL_LABEL.format(SHIPPED) in field_page(config, report)
+
+
+def test_evaluate_runs_cs_pibt_by_name_behind_its_shield(tmp_path, capsys):
+    from sb3_mapf.cli import main
+
+    out = tmp_path / "eval"
+    args = ["--maps", "random-32-32-10", "--agents", "8", "--episodes", "1", "--out", str(out)]
+    assert main(["evaluate", "cs-pibt", *args]) == 0
+    data = json.loads((out / "eval.json").read_text())
+    assert data["episodes"][0]["collisions"] == [0] * 8  # the shield's guarantee, by name alone

@@ -67,6 +67,7 @@ def test_every_registered_method_resolves():
         "pibt",
         "lacam",
         "orca",
+        "cs-pibt",
     ]
     for name, method in METHODS.items():
         if method.needs_training:
@@ -105,10 +106,10 @@ def test_every_method_named_in_the_configs_resolves(path):
 def test_derived_values():
     assert methods.algorithm_names() == ("maddpg", "matd3")
     assert set(methods.policy_names()) == {"MlpPolicy", "IndependentPolicy", "KNearestPolicy"}
-    policies = ("astar", "yield", "random", "local-astar", "pibt", "lacam", "orca")
+    policies = ("astar", "yield", "random", "local-astar", "pibt", "lacam", "orca", "cs-pibt")
     assert methods.method_names(methods.POLICY_KINDS) == policies
     # yield is offered too (it was not before)
-    assert _model_help("evaluate").endswith("astar, yield, random, local-astar, pibt, lacam, orca")
+    assert _model_help("evaluate").endswith("astar, yield, random, local-astar, pibt, lacam, orca, cs-pibt")
     assert _model_help("render") == _model_help("evaluate")
     assert load_config().benchmark.methods == list(METHODS)
 

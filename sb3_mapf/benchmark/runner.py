@@ -40,7 +40,7 @@ __all__ = [
     "PAPER_TOTAL_COLLISION_RATE",
     "PRETRAIN_KEYS",
     "build_shared_learner",
-    "check_model_fits",
+    "check_method_fits",
     "method_config",
     "method_dir",
     "run_benchmark",
@@ -67,48 +67,42 @@ def method_dir(method: str) -> str:
     return method.replace(":", "-").replace("/", "-").replace("\\", "-")
 
 
-#: Env settings a model's observation depends on without its shape showing it (the shape is checked).
-_OBSERVATION_SETTINGS = ("guide",)
+def check_method_fits(config: ExperimentConfig, method: str) -> None:
+    """Check, before any run, that a method that fixes env settings for itself (:attr:`Method.env
+    <sb3_mapf.methods.Method.env>`: ``cs-pibt``'s shield, a trained model's guide, observation channels
+    and shield) can act in the benchmark's env with them, and that a trained model's observations have
+    the env's shape. Other methods pass.
 
-
-def check_model_fits(config: ExperimentConfig, method: str) -> None:
-    """Check that a trained model (``kind="model"``) can act in the benchmark's env, before any run.
-
-    Its observations must have the env's shape (the observation channels, ``env.obs_extras``), and the
-    env must show the guide it was trained with (``env.guide``, when its training config is known: the
-    shipped model's, or the ``config.yaml`` of its run). Other methods pass.
-
-    :raises ValueError: naming the model, what it expects and what the benchmark's env gives
+    :raises ValueError: the env refuses the method's settings (e.g. the ``pibt`` shield with ``mpe``
+        physics), or a model whose observation shape is not the env's, naming what it expects and what
+        the env gives
     """
-    from sb3_mapf.config import load_config
     from sb3_mapf.evaluation.evaluation import make_eval_env
-    from sb3_mapf.models.loading import trained_config
-    from sb3_mapf.training.train import eval_env_kwargs
+    from sb3_mapf.training.train import method_env_kwargs
 
     entry = get_method(method)
-    if entry.kind != "model":
+    if entry.kind != "model" and not entry.env:
         return
-    trained_with = trained_config(method)
-    if trained_with is not None:
-        env_then = load_config(trained_with).env
-        for key in _OBSERVATION_SETTINGS:
-            then, now = getattr(env_then, key), getattr(config.env, key)
-            if then != now:
-                raise ValueError(
-                    f"benchmark.methods: {method} was trained with env.{key} = {then!r} (its observation "
-                    f"shows it) and the benchmark's env has env.{key} = {now!r}; set env.{key}: {then}"
-                )
-    model = entry.make_policy(0)
-    env = make_eval_env(config.eval.maps[0], int(config.eval.agents[0]), **eval_env_kwargs(config))
+    kwargs = method_env_kwargs(config, method)
+    try:
+        env = make_eval_env(config.eval.maps[0], int(config.eval.agents[0]), **kwargs)
+    except ValueError as exc:
+        fixed = ", ".join(f"env.{k} = {v!r}" for k, v in entry.env.items())
+        raise ValueError(
+            f"benchmark.methods: {method} acts with {fixed}, which this env refuses: {exc}"
+        ) from None
     try:
         shape = tuple(env.observation_space(env.possible_agents[0]).shape)
     finally:
         env.close()
-    expected = tuple(model.observation_space.shape)
+    if entry.kind != "model":
+        return
+    expected = tuple(entry.make_policy(0).observation_space.shape)
     if shape != expected:
         raise ValueError(
             f"benchmark.methods: {method} expects observations of shape {expected}, the benchmark's env "
-            f"gives {shape} (env.obs_extras = {list(config.env.obs_extras)}: set the ones it was trained on)"
+            f"gives {shape} (env.obs_extras = {list(kwargs.get('obs_extras', []))}; no training config "
+            "of the model says which channels it was trained on: set the ones it was)"
         )
 
 
@@ -150,7 +144,7 @@ def run_benchmark(config: ExperimentConfig, out_dir: str | Path, command: str = 
     """
     for method in config.benchmark.methods:
         shared_pretraining(config, method)  # a bad pretraining option fails now, not after hours of runs
-        check_model_fits(config, method)  # and a model that cannot act in this env
+        check_method_fits(config, method)  # and a method that cannot act in this env
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     save_config(config, out / "config.yaml")
@@ -319,6 +313,14 @@ def _model_source(method: str) -> str:
         "a trained model loaded, not trained here; decentralized: one batched forward of the shared actor "
         "per step, each agent from its own observation"
     )
+    shield = get_method(method).env.get("shield")
+    if shield == "pibt":
+        acts += (
+            ", its 9 outputs ranking the agent's moves for the pibt shield (PIBT among the robots within "
+            "2 cells, with messages)"
+        )
+    elif shield is not None:
+        acts += f", its actions through the {shield} shield"
     if models.is_pretrained(method):
         entry = models.get(method[len(models.PREFIX) :])
         return f"{acts} (the shipped `sb3_mapf/models/{entry.file}`, SHA-256 `{entry.sha256[:12]}…`)"

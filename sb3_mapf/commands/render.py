@@ -43,12 +43,12 @@ def run(args: argparse.Namespace) -> int:
     except (ConfigError, FileNotFoundError, ValueError) as exc:
         return fail(str(exc))
     from sb3_mapf.evaluation.plots import render_trajectory
-    from sb3_mapf.training.train import eval_env_kwargs
+    from sb3_mapf.training.train import method_env_kwargs
 
-    kwargs = eval_env_kwargs(config)
-    if args.scen is not None:
-        kwargs["scenario"] = args.scen
     try:
+        kwargs = method_env_kwargs(config, args.model)
+        if args.scen is not None:
+            kwargs["scenario"] = args.scen
         path = render_trajectory(
             policy, args.out, map_name=args.map_name, n_agents=args.agents, seed=args.seed, **kwargs
         )

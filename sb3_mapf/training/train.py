@@ -297,8 +297,23 @@ def eval_env_kwargs(config: ExperimentConfig) -> dict[str, Any]:
     return kwargs
 
 
+def method_env_kwargs(config: ExperimentConfig, method: str) -> dict[str, Any]:
+    """The env arguments method ``method`` is evaluated with: :func:`eval_env_kwargs`, with the settings
+    the method fixes for itself on top (:attr:`sb3_mapf.methods.Method.env`: ``cs-pibt``'s shield, a
+    trained model's guide, observation channels and shield); the episodes stay the config's.
+
+    :param method: a registered method, or a trained model's spec (``pretrained:NAME``, a model file or
+        a run directory: :func:`sb3_mapf.methods.trained_env`)
+    """
+    from sb3_mapf.methods import METHODS, trained_env
+
+    fixed = METHODS[method].env if method in METHODS else trained_env(method)
+    return {**eval_env_kwargs(config), **fixed}
+
+
 def evaluate_with_config(policy: Any, config: ExperimentConfig, method: str) -> Any:
-    """Evaluate a model or policy on the episodes the config's ``eval`` section names."""
+    """Evaluate a model or policy on the episodes the config's ``eval`` section names, with the env
+    settings the method fixes for itself (:func:`method_env_kwargs`)."""
     from sb3_mapf.evaluation.evaluation import evaluate
 
     return evaluate(
@@ -310,7 +325,7 @@ def evaluate_with_config(policy: Any, config: ExperimentConfig, method: str) -> 
         deterministic=config.eval.deterministic,
         method=method,
         scenarios=config.eval.scenarios,
-        **eval_env_kwargs(config),
+        **method_env_kwargs(config, method),
     )
 
 
