@@ -59,7 +59,6 @@ __all__ = [
     "planner_methods",
     "policy_names",
     "resolve",
-    "trained_env",
 ]
 
 #: What a method is: a scripted rule, a classical planner, a learned model to train, or a trained model.
@@ -116,8 +115,9 @@ class Method:
         :func:`sb3_mapf.benchmark.learners.shared_pretraining`)
     :param env: ``mapf_v0`` settings the method acts under, over the config's env wherever it is
         evaluated (:func:`sb3_mapf.training.train.method_env_kwargs`): ``cs-pibt`` is the A* expert's move
-        under ``{"shield": "pibt"}``; a trained model gets the observation settings and the shield of the
-        config it was trained with (:func:`model_method`). The episodes (starts, targets, limits) stay
+        under ``{"shield": "pibt"}``. A trained model's entry fixes none: it acts with the observation
+        settings and the shield of the config it was trained with, which the training layer reads
+        (:func:`sb3_mapf.training.train.method_env`). The episodes (starts, targets, limits) stay
         the config's, so every method still plays the same ones.
     """
 
@@ -328,8 +328,7 @@ def model_method(name: str) -> Method:
     model does not depend on the seed (``deterministic``): the benchmark evaluates it once.
 
     :param name: ``"pretrained:NAME"``, a model ``.zip`` or a run directory
-    :raises ValueError: an unknown shipped model (listing the names there are), a missing file, a
-        training config that does not load (:func:`trained_env`)
+    :raises ValueError: an unknown shipped model (listing the names there are), a missing file
     """
     from sb3_mapf.models.loading import find_model
 
@@ -342,26 +341,7 @@ def model_method(name: str) -> Method:
         "model",
         factory=partial(_trained_model, name),
         deterministic=True,
-        env=trained_env(name),
     )
-
-
-def trained_env(name: str) -> dict[str, Any]:
-    """The settings of :data:`METHOD_ENV_KEYS` in the config model ``name`` was trained with (its guide,
-    observation channels and shield), so that it acts as it learned; ``{}`` when no config is known
-    (the benchmark then checks its observation shape against the env's).
-
-    :raises ValueError: the model's config does not load (it names the file and the field)
-    """
-    from sb3_mapf.config import load_config
-    from sb3_mapf.models.loading import trained_config
-
-    config = trained_config(name)
-    if config is None:
-        return {}
-    env = load_config(config).env
-    # a tuple, not the config's list: an entry's settings cannot be edited by whoever reads them
-    return {k: tuple(v) if isinstance(v, list) else v for k in METHOD_ENV_KEYS for v in [getattr(env, k)]}
 
 
 def _trained_model(name: str, seed: int = 0) -> Any:

@@ -17,7 +17,7 @@ from sb3_mapf.benchmark.runner import check_method_fits, method_dir, run_benchma
 from sb3_mapf.config import ConfigError, load_config
 from sb3_mapf.evaluation.evaluation import evaluate
 from sb3_mapf.methods import get_method
-from sb3_mapf.training.train import eval_env_kwargs, evaluate_with_config, method_env_kwargs
+from sb3_mapf.training.train import eval_env_kwargs, evaluate_with_config, method_env, method_env_kwargs
 
 ROOT = Path(__file__).resolve().parents[1]
 MOVINGAI = ROOT / "configs" / "movingai.yaml"
@@ -99,7 +99,7 @@ def test_bad_model_entries_are_clear_errors(tmp_path):
 def test_a_model_acts_with_the_observation_and_shield_it_was_trained_with(model_dir):
     # the shipped models' configs say what they see and which shield their actions go through
     config = _tiny(["env.guide=astar", "env.obs_extras=[cost_to_go]"])
-    assert methods.trained_env(SHIPPED) == {"guide": "yield", "obs_extras": (), "shield": None}
+    assert method_env(SHIPPED) == {"guide": "yield", "obs_extras": (), "shield": None}
     assert method_env_kwargs(config, SHIPPED)["guide"] == "yield"
     assert method_env_kwargs(config, SHIPPED)["obs_extras"] == ()
     shielded = method_env_kwargs(config, "pretrained:movingai-pibt")
@@ -113,7 +113,7 @@ def test_a_model_acts_with_the_observation_and_shield_it_was_trained_with(model_
     assert method_env_kwargs(config, "cs-pibt") == {**eval_env_kwargs(config), "shield": "pibt"}
     check_method_fits(config, SHIPPED)  # its own guide and channels: it fits whatever the config's are
     # a model file without its training config: only its observation shape can say what it needs
-    assert get_method(str(model_dir)).env == {}
+    assert method_env(str(model_dir)) == {}
     with pytest.raises(
         ValueError, match=r"expects observations of shape \(279,\), the benchmark's env gives"
     ):

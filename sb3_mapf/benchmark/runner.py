@@ -31,7 +31,7 @@ from sb3_mapf.benchmark.learners import (
 from sb3_mapf.config import ExperimentConfig, save_config
 from sb3_mapf.evaluation.tables import EvalResult, finite_json, format_value, markdown_table
 from sb3_mapf.methods import get_method
-from sb3_mapf.training.train import evaluate_with_config, train
+from sb3_mapf.training.train import evaluate_with_config, method_env, method_env_kwargs, train
 
 # method_config, shared_pretraining, ... live in sb3_mapf.benchmark.learners; named here for older imports
 __all__ = [
@@ -68,26 +68,25 @@ def method_dir(method: str) -> str:
 
 
 def check_method_fits(config: ExperimentConfig, method: str) -> None:
-    """Check, before any run, that a method that fixes env settings for itself (:attr:`Method.env
-    <sb3_mapf.methods.Method.env>`: ``cs-pibt``'s shield, a trained model's guide, observation channels
-    and shield) can act in the benchmark's env with them, and that a trained model's observations have
-    the env's shape. Other methods pass.
+    """Check, before any run, that a method that fixes env settings for itself
+    (:func:`~sb3_mapf.training.train.method_env`: ``cs-pibt``'s shield, a trained model's guide,
+    observation channels and shield) can act in the benchmark's env with them, and that a trained
+    model's observations have the env's shape. Other methods pass.
 
     :raises ValueError: the env refuses the method's settings (e.g. the ``pibt`` shield with ``mpe``
         physics), or a model whose observation shape is not the env's, naming what it expects and what
         the env gives
     """
     from sb3_mapf.evaluation.evaluation import make_eval_env
-    from sb3_mapf.training.train import method_env_kwargs
 
-    entry = get_method(method)
-    if entry.kind != "model" and not entry.env:
+    entry, fixed_env = get_method(method), method_env(method)
+    if entry.kind != "model" and not fixed_env:
         return
     kwargs = method_env_kwargs(config, method)
     try:
         env = make_eval_env(config.eval.maps[0], int(config.eval.agents[0]), **kwargs)
     except ValueError as exc:
-        fixed = ", ".join(f"env.{k} = {v!r}" for k, v in entry.env.items())
+        fixed = ", ".join(f"env.{k} = {v!r}" for k, v in fixed_env.items())
         raise ValueError(
             f"benchmark.methods: {method} acts with {fixed}, which this env refuses: {exc}"
         ) from None
@@ -313,7 +312,7 @@ def _model_source(method: str) -> str:
         "a trained model loaded, not trained here; decentralized: one batched forward of the shared actor "
         "per step, each agent from its own observation"
     )
-    shield = get_method(method).env.get("shield")
+    shield = method_env(method).get("shield")
     if shield == "pibt":
         acts += (
             ", its 9 outputs ranking the agent's moves for the pibt shield (PIBT among the robots within "

@@ -297,18 +297,44 @@ def eval_env_kwargs(config: ExperimentConfig) -> dict[str, Any]:
     return kwargs
 
 
-def method_env_kwargs(config: ExperimentConfig, method: str) -> dict[str, Any]:
-    """The env arguments method ``method`` is evaluated with: :func:`eval_env_kwargs`, with the settings
-    the method fixes for itself on top (:attr:`sb3_mapf.methods.Method.env`: ``cs-pibt``'s shield, a
-    trained model's guide, observation channels and shield); the episodes stay the config's.
+def trained_env(spec: str) -> dict[str, Any]:
+    """The settings of :data:`~sb3_mapf.methods.METHOD_ENV_KEYS` in the config the model ``spec`` was
+    trained with (its guide, observation channels and shield), so that it acts as it learned; ``{}`` when
+    no config is known (the benchmark then checks its observation shape against the env's).
+
+    :param spec: ``pretrained:NAME``, a model file or a run directory
+    :raises ValueError: the model's config does not load (it names the file and the field)
+    """
+    from sb3_mapf.methods import METHOD_ENV_KEYS
+    from sb3_mapf.models.loading import trained_config
+
+    config = trained_config(spec)
+    if config is None:
+        return {}
+    env = load_config(config).env
+    # a tuple, not the config's list: what a method acts with cannot be edited by whoever reads it
+    return {k: tuple(v) if isinstance(v, list) else v for k in METHOD_ENV_KEYS for v in [getattr(env, k)]}
+
+
+def method_env(method: str) -> dict[str, Any]:
+    """The env settings method ``method`` fixes for itself: a registered method's
+    :attr:`~sb3_mapf.methods.Method.env` (``cs-pibt``: its shield), a trained model's :func:`trained_env`.
 
     :param method: a registered method, or a trained model's spec (``pretrained:NAME``, a model file or
-        a run directory: :func:`sb3_mapf.methods.trained_env`)
+        a run directory)
     """
-    from sb3_mapf.methods import METHODS, trained_env
+    from sb3_mapf.methods import METHODS
 
-    fixed = METHODS[method].env if method in METHODS else trained_env(method)
-    return {**eval_env_kwargs(config), **fixed}
+    return dict(METHODS[method].env) if method in METHODS else trained_env(method)
+
+
+def method_env_kwargs(config: ExperimentConfig, method: str) -> dict[str, Any]:
+    """The env arguments method ``method`` is evaluated with: :func:`eval_env_kwargs` with
+    :func:`method_env` on top; the episodes (starts, targets, limits) stay the config's.
+
+    :param method: as for :func:`method_env`
+    """
+    return {**eval_env_kwargs(config), **method_env(method)}
 
 
 def evaluate_with_config(policy: Any, config: ExperimentConfig, method: str) -> Any:
