@@ -15,7 +15,8 @@ was trained with), or a scripted method or planner of :data:`sb3_mapf.methods.ME
 (:func:`sb3_mapf.evaluation.evaluation.episode_options`: the scenario's blocks first, then seeded
 instances; ``max_steps="auto"``). Per episode it records success, sum of costs (simulated seconds,
 censored at the limit), collisions, and under the shield the messages the robots sent and the decisions
-they took; ``--out DIR`` writes ``DIR/<method>.json``.
+they took (the env's ``shield_messages`` and ``shield_decided`` infos, summed by ``run_episode``);
+``--out DIR`` writes ``DIR/<method>.json``.
 
 ``--table DIR`` prints the table of every ``*.json`` there; ``--compare A B`` adds per map and team
 size the one-sided permutation test of ``benchmarks/learning_table.py`` (:func:`permutation_p`) that
@@ -40,34 +41,6 @@ from learning_table import permutation_p  # noqa: E402
 from sb3_mapf.evaluation.evaluation import as_policy, episode_options, make_eval_env, run_episode  # noqa: E402
 
 GREEDY = "greedy"
-
-
-class CountingEnv:
-    """A ``mapf_v0`` env that adds up the shield's messages and its deciding robots (``run_episode``
-    sees the env itself through ``unwrapped``)."""
-
-    def __init__(self, env: Any) -> None:
-        self.env = env
-        self.messages = self.decisions = 0
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self.env, name)
-
-    @property
-    def unwrapped(self) -> Any:
-        return self.env
-
-    def reset(self, **kwargs: Any) -> Any:
-        self.messages = self.decisions = 0
-        return self.env.reset(**kwargs)
-
-    def step(self, actions: dict[str, Any]) -> Any:
-        state = self.env.shield_state
-        if state is not None:
-            self.decisions += int((state.left == 0).sum())
-        out = self.env.step(actions)
-        self.messages += sum(int(i.get("shield_messages", 0)) for i in out[4].values())
-        return out
 
 
 def method_policy(name: str) -> tuple[Any, dict[str, Any]]:
@@ -111,15 +84,15 @@ def run_method(
     for k in agents:
         for map_name in maps:
             scenario = load_scenario(scen[map_name]) if map_name in scen else None
-            env = CountingEnv(make_eval_env(map_name, k, **env_kwargs))
+            env = make_eval_env(map_name, k, **env_kwargs)
             rows = {"success": [], "sum_of_costs": [], "collisions": [], "messages": [], "decisions": []}
             for e in range(episodes):
                 record = run_episode(env, policy, seed + e, episode_options(scenario, k, e))
                 rows["success"].append(float(record.success))
                 rows["sum_of_costs"].append(float(record.charged_time.sum()))
                 rows["collisions"].append(int(record.collisions.sum()))
-                rows["messages"].append(env.messages)
-                rows["decisions"].append(env.decisions)
+                rows["messages"].append(int(record.messages.sum()))  # empty (0) without the shield
+                rows["decisions"].append(int(record.decisions.sum()))
             env.close()
             cells.append({"map": map_name, "agents": k, "shield": env_kwargs.get("shield"), **rows})
             print(f"{name} {map_name} K={k}: success {np.mean(rows['success']):.2f}", flush=True)

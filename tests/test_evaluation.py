@@ -97,8 +97,9 @@ def test_tables_markdown(env1_episodes):
     assert "| env1 | 50.0 % | 0.0 % |" in md  # Table 4
     assert "| env2 | 100.0 % | 100.0 % |" in md
     assert "| total (sum over maps) | 150.0 % | 100.0 % |" in md
-    # env1 summary: success, on target, any collision, collision per agent, time, bound, ratio, SoC, makespan
-    assert "| env1 | 50.0 % | 75.0 % | 50.0 % | 25.0 % | 0.475 | 0.175 | 2.71 | 0.950 | 0.700 |" in md
+    # env1 summary: success, on target, any collision, collision per agent, time, bound, ratio, SoC, makespan,
+    # and no shield: no messages per decision, no chain
+    assert "| env1 | 50.0 % | 75.0 % | 50.0 % | 25.0 % | 0.475 | 0.175 | 2.71 | 0.950 | 0.700 | – | – |" in md
 
 
 def test_tables_files_round_trip(env1_episodes, tmp_path):
@@ -121,3 +122,89 @@ def test_tables_files_round_trip(env1_episodes, tmp_path):
     assert data["episodes"][1]["time_to_target"] == [0.3, None]
     assert data["collision_totals"]["2"] == pytest.approx([1.5, 1.0])
     assert data["metrics"][0]["per_agent"]["time_to_target"] == pytest.approx([0.25, 0.7])
+
+
+def _shielded(ep, messages, decisions, max_chain):
+    ep.messages, ep.decisions, ep.max_chain = np.asarray(messages), np.asarray(decisions), max_chain
+    return ep
+
+
+def test_shield_communication_aggregates(env1_episodes):
+    # ep 0: 3 + 2 messages over 2 + 2 decisions, chain 1; ep 1: 0 + 4 over 3 + 1, chain 2
+    _shielded(env1_episodes[0], [3, 2], [2, 2], 1)
+    _shielded(env1_episodes[1], [0, 4], [3, 1], 2)
+    a = compute_map_metrics(env1_episodes).aggregates
+    assert a["messages_per_decision"] == pytest.approx(9 / 8)  # over all episodes, not a mean of ratios
+    assert a["max_chain"] == 2
+    bare = compute_map_metrics([_ep("m", 0, [0.1], [True], [0], [0.1])]).aggregates
+    assert math.isnan(bare["messages_per_decision"]) and math.isnan(bare["max_chain"])
+
+
+def test_shield_communication_is_optional_but_whole():
+    ep = _ep("m", 0, [0.1, 0.2], [True, True], [0, 0], [0.1, 0.1])
+    assert not ep.shielded and ep.messages.shape == ep.decisions.shape == (0,) and ep.max_chain == 0
+    with pytest.raises(ValueError, match="messages has 1 entries, expected 0 or 2"):
+        EpisodeRecord("m", 0, 1, 1.0, [0.1, 0.2], [1, 1], [0, 0], [0.1, 0.1], messages=[1], decisions=[1])
+    with pytest.raises(ValueError, match="both given or both empty, got 2 and 0"):
+        EpisodeRecord("m", 0, 1, 1.0, [0.1, 0.2], [1, 1], [0, 0], [0.1, 0.1], messages=[1, 2])
+
+
+def test_episode_record_round_trips_through_its_dict():
+    ep = _shielded(_ep("m", 3, [0.1, NAN], [True, False], [0, 1], [0.1, 0.2]), [5, 0], [4, 1], 3)
+    d = ep.to_dict()
+    assert d["messages"] == [5, 0] and d["decisions"] == [4, 1] and d["max_chain"] == 3
+    assert EpisodeRecord(**json.loads(json.dumps(d))).to_dict() == d
+    bare = _ep("m", 3, [0.1], [True], [0], [0.1]).to_dict()
+    assert bare["messages"] == bare["decisions"] == [] and bare["max_chain"] == 0
+    assert EpisodeRecord(**bare).to_dict() == bare
+
+
+def test_tables_show_the_shield_columns(env1_episodes, tmp_path):
+    _shielded(env1_episodes[0], [3, 2], [2, 2], 1)
+    _shielded(env1_episodes[1], [0, 4], [3, 1], 2)
+    res = _result(env1_episodes)  # env2 ran without the shield
+    md = res.to_markdown()
+    assert "| msgs / decision (pibt shield) | longest chain (pibt shield) |" in md
+    assert "| 0.950 | 0.700 | 1.12 | 2 |" in md  # env1: 9 / 8 messages per decision
+    assert "| 1.100 | 0.600 | – | – |" in md  # env2: no shield
+    paths = res.write(tmp_path)
+    with paths["summary_csv"].open() as fh:
+        summary = list(csv.DictReader(fh))
+    assert float(summary[0]["messages_per_decision"]) == pytest.approx(9 / 8)
+    assert math.isnan(float(summary[1]["max_chain"]))
+    data = json.loads(paths["json"].read_text())
+    assert data["metrics"][0]["max_chain"] == 2 and data["metrics"][1]["messages_per_decision"] is None
+    assert data["episodes"][1]["messages"] == [0, 4] and data["episodes"][2]["decisions"] == []
+
+
+def test_run_episode_adds_up_the_shields_infos():
+    # the push of tests/test_pibt_shield.py twice in 4 steps: per push 3 + 2 messages, both decide
+    from sb3_mapf.envs import mapf_v0
+    from sb3_mapf.envs.maps import GridMap
+    from sb3_mapf.evaluation.evaluation import run_episode
+
+    env = mapf_v0.parallel_env(
+        n_agents=2, map_name=GridMap(np.zeros((1, 5), dtype=bool)), shield="pibt", max_speed=0.5,
+        max_steps=4, scenario={"starts": [(0, 0), (1, 0)], "targets": [(3, 0), (1, 0)]},
+    )  # fmt: skip
+    record = run_episode(env, lambda obs: {"agent_0": 1, "agent_1": 0}, seed=0)
+    assert record.steps == 4
+    assert record.messages.tolist() == [6, 4] and record.decisions.tolist() == [2, 2]
+    assert record.max_chain == 1
+
+
+def test_evaluate_records_the_shields_communication():
+    from sb3_mapf.evaluation.evaluation import evaluate
+    from sb3_mapf.methods import get_method
+
+    kwargs = dict(maps=["env2"], n_agents=[6], episodes=2, seed=0, max_steps=60)
+    shielded = evaluate(get_method("astar").make_policy(0), shield="pibt", **kwargs)
+    a = shielded.metrics[0].aggregates
+    # every robot decides at step 0 (all start at a centre), so there are decisions to divide by
+    assert all(e.shielded and (e.decisions >= 1).all() for e in shielded.episodes)
+    assert np.isfinite(a["messages_per_decision"]) and a["messages_per_decision"] >= 0
+    assert a["max_chain"] >= 1  # at 6 robots in env2 some robot is asked to make room
+    bare = evaluate(get_method("astar").make_policy(0), **kwargs)
+    assert not any(e.shielded for e in bare.episodes)
+    assert math.isnan(bare.metrics[0].aggregates["messages_per_decision"])
+    assert math.isnan(bare.metrics[0].aggregates["max_chain"])

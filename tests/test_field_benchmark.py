@@ -98,3 +98,21 @@ def test_field_benchmark_writes_the_page_and_the_plot(tmp_path, capsys):
     assert (results.parent / "movingai-success-vs-agents.png").stat().st_size > 10_000
     code = main(["benchmark", "--config", "configs/movingai.yaml", "--scen", "nope.scen"])
     assert code == 2 and "--scen gives 1 scenario file(s) for 5 map(s)" in capsys.readouterr().err
+
+
+def test_field_page_shows_the_shields_messages_per_decision():
+    from sb3_mapf.benchmark.field_page import field_page
+    from sb3_mapf.benchmark.runner import BenchmarkReport
+
+    kwargs = dict(maps=["env2"], n_agents=[6], episodes=2, seed=0, max_steps=60)
+    shielded = evaluate(get_method("astar").make_policy(0), shield="pibt", **kwargs)
+    bare = evaluate(get_method("yield").make_policy(0), **kwargs)
+    report = BenchmarkReport(results={"astar": {0: shielded}, "yield": {0: bare}}, wall_time_s={})
+    config = load_config(None, ["eval.maps=[env2]", "eval.agents=[6]"])
+    lines = field_page(config, report).splitlines()
+    at = next(i for i, line in enumerate(lines) if line.startswith("Messages per decision (pibt shield only"))
+    assert "robots within 2 cells" in lines[at]
+    assert lines[at + 2] == "| method | K = 6 |"
+    mpd = shielded.get("env2", 6).aggregates["messages_per_decision"]
+    assert lines[at + 4] == f"| {get_method('astar').label} | {mpd:.2f} |"
+    assert lines[at + 5] == f"| {get_method('yield').label} | – |"  # no shield, no messages

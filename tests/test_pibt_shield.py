@@ -188,7 +188,11 @@ def run_shielded(seed: int, n_agents: int, grid: GridMap, scored: bool, radius: 
             proposals = {a: rng.random(N_ACTIONS) for a in env.agents}
         else:
             proposals = {a: int(rng.integers(N_ACTIONS)) for a in env.agents}
+        at_centre = np.abs(env.world.pos - np.floor(env.world.pos) - 0.5).max(axis=1) <= 1e-9
         _, _, _, _, infos = env.step(proposals)
+        # a robot decides exactly when it stood at a cell centre; only deciders send messages
+        assert [i["shield_decided"] for i in infos.values()] == at_centre.tolist()
+        assert all(i["shield_decided"] or i["shield_messages"] == 0 for i in infos.values())
         assert _min_distance(env.world.pos) >= 2 * radius - 1e-9
         assert all(i["collisions"] == 0 for i in infos.values()), infos
         # every message of the step is between robots within 2 cells (their cells at the decision)
@@ -218,6 +222,44 @@ def test_greedy_robot_runs_centre_to_centre_at_full_speed():
     # the expert's ties go east first: 2 east moves (2 steps each), then 3 diagonal ones (4 steps each:
     # E, N, E, N, the staircase)
     assert steps == 16 and executed == [1] * 4 + [1, 3] * 6
+
+
+def test_a_robot_decides_at_the_centres_only():
+    # one robot down a corridor at half a cell per step: it decides at steps 0, 2, 4, ...; alone it
+    # sends nothing and asks no one to make room (chain 0)
+    grid = GridMap(np.zeros((1, 6), dtype=bool))
+    env = mapf_v0.parallel_env(
+        n_agents=1, map_name=grid, shield="pibt", max_speed=0.5,
+        scenario={"starts": [(0, 0)], "targets": [(5, 0)]},
+    )  # fmt: skip
+    env.reset(seed=0)
+    decided, sent, chains = [], [], []
+    while env.agents:
+        _, _, _, _, infos = env.step({"agent_0": 1})  # east
+        decided.append(infos["agent_0"]["shield_decided"])
+        sent.append(infos["agent_0"]["shield_messages"])
+        chains.append(infos["agent_0"]["shield_chain"])
+    assert decided == [True, False] * 5  # 5 cells of 2 steps each
+    assert sent == chains == [0] * 10
+
+
+def test_a_push_costs_five_messages():
+    # a row of 5 cells: robot 0 at cell 0 heads east for cell 3, robot 1 sits on its target, cell 1.
+    # Step 0, both at a centre decide: each sends its priority to the other (1 + 1), robot 0 claims
+    # cell 1 (a message to robot 1, who holds it) and asks robot 1 to make room (1), robot 1 answers
+    # (1) and moves on to cell 2 while robot 0 follows: 3 + 2 messages, a chain of 1. Step 1 both are
+    # half-way: no decision, no message. Step 2 the same push again.
+    env = mapf_v0.parallel_env(
+        n_agents=2, map_name=GridMap(np.zeros((1, 5), dtype=bool)), shield="pibt", max_speed=0.5,
+        max_steps=4, scenario={"starts": [(0, 0), (1, 0)], "targets": [(3, 0), (1, 0)]},
+    )  # fmt: skip
+    env.reset(seed=0)
+    steps = []
+    for _ in range(4):
+        _, _, _, _, infos = env.step({"agent_0": 1, "agent_1": 0})
+        steps.append([(i["shield_decided"], i["shield_messages"], i["shield_chain"]) for i in infos.values()])
+    assert steps == [[(True, 3, 1), (True, 2, 1)], [(False, 0, 0), (False, 0, 0)]] * 2
+    np.testing.assert_allclose(env.world.pos[:, 0], [2.5, 3.5])
 
 
 def test_scores_rank_the_moves():

@@ -34,6 +34,12 @@ FIELD_METRICS = (
     ),
     ("makespan", "Makespan (simulated s; the last agent's time to target)", "s"),
     ("agent_collision_rate", "Agents with a collision (share of agent-episodes)", "%"),
+    (
+        "messages_per_decision",
+        "Messages per decision (pibt shield only: the messages a deciding robot sent to robots within 2 "
+        "cells; – for methods without it)",
+        "",
+    ),
 )
 
 

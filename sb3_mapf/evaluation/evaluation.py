@@ -117,7 +117,8 @@ def run_episode(env: Any, policy: Policy, seed: int, options: dict[str, Any] | N
     :param policy: ``obs_dict -> action_dict``
     :param seed: the reset seed
     :param options: reset options (e.g. a scenario block, :func:`episode_options`)
-    :return: the episode record
+    :return: the episode record; under the ``pibt`` shield with each robot's messages and decisions and
+        the longest chain, summed from the infos ``shield_messages``, ``shield_decided``, ``shield_chain``
     """
     obs, infos = env.reset(seed=seed, options=options)
     reset_hook = getattr(policy, "reset", None)
@@ -126,6 +127,11 @@ def run_episode(env: Any, policy: Policy, seed: int, options: dict[str, Any] | N
     raw = env.unwrapped if hasattr(env, "unwrapped") else env
     agents = list(env.agents)
     last = {a: dict(infos.get(a, {})) for a in agents}
+    index = {a: i for i, a in enumerate(agents)}
+    # the pibt shield's communication, added up over the steps where the infos carry it
+    messages = np.zeros(len(agents), dtype=np.int64)
+    decisions = np.zeros_like(messages)
+    shielded, max_chain = False, 0
     steps = 0
     while env.agents:
         actions = policy({a: obs[a] for a in env.agents})
@@ -133,6 +139,11 @@ def run_episode(env: Any, policy: Policy, seed: int, options: dict[str, Any] | N
         steps += 1
         for a, info in infos.items():
             last[a] = info
+            if "shield_decided" in info:
+                shielded = True
+                messages[index[a]] += info["shield_messages"]
+                decisions[index[a]] += info["shield_decided"]
+                max_chain = max(max_chain, info["shield_chain"])
         if all(terminations.get(a, False) or truncations.get(a, False) for a in agents):
             break
     dt, max_speed = float(raw.dt), float(raw.max_speed)
@@ -146,6 +157,9 @@ def run_episode(env: Any, policy: Policy, seed: int, options: dict[str, Any] | N
         collisions=[int(last[a]["collisions"]) for a in agents],
         lower_bound=[float(last[a]["shortest_path_length"]) / max_speed * dt for a in agents],
         path_length=[float(last[a].get("path_length", np.nan)) for a in agents],
+        messages=messages if shielded else [],
+        decisions=decisions if shielded else [],
+        max_chain=max_chain,
     )
     return record
 

@@ -16,6 +16,10 @@ Conventions (also in the README):
 * **A* lower bound** of an agent: its shortest-path length at reset divided by the
   maximum speed, times ``dt`` — the time it would take alone at full speed. The ratio is
   mean time / mean lower bound over all agents and episodes of a map.
+* **Messages per decision** (``pibt`` shield only): the messages the robots sent over the episodes
+  of a map (each to a robot within 2 cells) over the decisions they took (one per robot and step at
+  a cell centre); **longest chain**: the longest inheritance chain of any step of those episodes.
+  Both are NaN ("–" in tables) for episodes without the shield.
 """
 
 from __future__ import annotations
@@ -38,6 +42,8 @@ AGGREGATE_METRICS: dict[str, tuple[str, str]] = {
     "ratio_to_lower_bound": ("time / A* bound", "x"),
     "sum_of_costs": ("sum of costs (s)", "s"),
     "makespan": ("makespan (s)", "s"),
+    "messages_per_decision": ("msgs / decision (pibt shield)", ""),
+    "max_chain": ("longest chain (pibt shield)", "count"),
 }
 
 
@@ -54,6 +60,9 @@ class EpisodeRecord:
     :param collisions: collisions of the agent during the episode
     :param lower_bound: shortest-path time alone at full speed (s)
     :param path_length: cells travelled
+    :param messages: messages the agent sent over the episode under the ``pibt`` shield (empty: no shield)
+    :param decisions: decisions the agent took under the ``pibt`` shield (empty: no shield)
+    :param max_chain: the episode's longest inheritance chain of the ``pibt`` shield (0: no shield)
     """
 
     map_name: str
@@ -65,6 +74,9 @@ class EpisodeRecord:
     collisions: np.ndarray
     lower_bound: np.ndarray
     path_length: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    messages: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    decisions: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    max_chain: int = 0
 
     def __post_init__(self) -> None:
         self.time_to_target = np.asarray(self.time_to_target, dtype=float)
@@ -72,10 +84,23 @@ class EpisodeRecord:
         self.collisions = np.asarray(self.collisions, dtype=int)
         self.lower_bound = np.asarray(self.lower_bound, dtype=float)
         self.path_length = np.asarray(self.path_length, dtype=float)
+        self.messages = np.asarray(self.messages, dtype=int)
+        self.decisions = np.asarray(self.decisions, dtype=int)
+        self.max_chain = int(self.max_chain)
         n = len(self.time_to_target)
         for name in ("on_target", "collisions", "lower_bound"):
             if len(getattr(self, name)) != n:
                 raise ValueError(f"EpisodeRecord.{name} has {len(getattr(self, name))} entries, expected {n}")
+        for name in ("messages", "decisions"):  # optional: empty without the shield
+            if len(getattr(self, name)) not in (0, n):
+                raise ValueError(
+                    f"EpisodeRecord.{name} has {len(getattr(self, name))} entries, expected 0 or {n}"
+                )
+        if len(self.messages) != len(self.decisions):
+            raise ValueError(
+                f"EpisodeRecord.messages and .decisions are both given or both empty, got "
+                f"{len(self.messages)} and {len(self.decisions)} entries"
+            )
 
     @property
     def n_agents(self) -> int:
@@ -90,6 +115,11 @@ class EpisodeRecord:
     def success(self) -> bool:
         return bool(self.on_target.all() and (self.collisions == 0).all())
 
+    @property
+    def shielded(self) -> bool:
+        """Whether the episode ran under the ``pibt`` shield (its messages and decisions are recorded)."""
+        return len(self.decisions) > 0
+
     def to_dict(self) -> dict[str, Any]:
         return {
             "map_name": self.map_name,
@@ -101,6 +131,9 @@ class EpisodeRecord:
             "collisions": self.collisions.tolist(),
             "lower_bound": self.lower_bound.tolist(),
             "path_length": self.path_length.tolist(),
+            "messages": self.messages.tolist(),
+            "decisions": self.decisions.tolist(),
+            "max_chain": self.max_chain,
         }
 
 
@@ -157,6 +190,9 @@ def compute_map_metrics(records: list[EpisodeRecord]) -> MapMetrics:
     bounds = np.stack([r.lower_bound for r in records])
     mean_bound = float(bounds.mean())
     mean_time = float(times.mean())
+    shielded = [r for r in records if r.shielded]
+    decisions = sum(int(r.decisions.sum()) for r in shielded)
+    messages = sum(int(r.messages.sum()) for r in shielded)
     aggregates = {
         "success_rate": float(np.mean([r.success for r in records])),
         "on_target_share": float(on_target.mean()),
@@ -167,6 +203,8 @@ def compute_map_metrics(records: list[EpisodeRecord]) -> MapMetrics:
         "ratio_to_lower_bound": mean_time / mean_bound if mean_bound > 0 else float("nan"),
         "sum_of_costs": float(times.sum(axis=1).mean()),
         "makespan": float(times.max(axis=1).mean()),
+        "messages_per_decision": messages / decisions if decisions > 0 else float("nan"),
+        "max_chain": float(max(r.max_chain for r in shielded)) if shielded else float("nan"),
     }
     return MapMetrics(
         map_name=names.pop(),

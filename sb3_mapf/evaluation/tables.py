@@ -17,13 +17,17 @@ __all__ = ["EvalResult", "format_value", "markdown_table", "table_paths"]
 
 
 def format_value(value: float, unit: str) -> str:
-    """Format a metric for a table: rates as percentages, times with 3 decimals."""
+    """Format a metric for a table: rates as percentages, ratios (``"x"``) and plain numbers (``""``) with
+    2 decimals, counts (``"count"``) whole (1 decimal for a mean over seeds that is not), times with 3
+    decimals; ``"–"`` for a missing or non-finite value."""
     if value is None or not np.isfinite(value):
         return "–"
     if unit == "%":
         return f"{100 * value:.1f} %"
-    if unit == "x":
+    if unit in ("x", ""):
         return f"{value:.2f}"
+    if unit == "count":
+        return f"{value:.0f}" if float(value).is_integer() else f"{value:.1f}"
     return f"{value:.3f}"
 
 

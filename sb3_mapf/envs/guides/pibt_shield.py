@@ -61,7 +61,8 @@ Physics that can move a robot off that lattice (``mpe``'s forces, an acceleratio
 delay) or positions seen with noise are refused (:func:`check_pibt_physics`): the claim does not
 cover them.
 
-**Communication** (measured in ``infos``): see :func:`~sb3_mapf.envs.guides.pibt_kernels.pibt_grid_step`
+**Communication** (measured in ``infos``: ``shield_messages`` a robot sent and ``shield_decided``, whether
+it decided, at each step): see :func:`~sb3_mapf.envs.guides.pibt_kernels.pibt_grid_step`
 and docs/ENVIRONMENT.md; every message is between robots within 2 cells (Chebyshev) of each other.
 """
 
@@ -151,6 +152,8 @@ class PibtShield:
         self.steps_per_cell = steps_per_cell(physics.max_speed)
         #: ``(N,)`` messages each robot sent at the last step (0 while it is in the middle of a move)
         self.messages = np.zeros(0, dtype=np.int64)
+        #: ``(N,)`` which robots decided at the last step (stood at a cell centre before it)
+        self.decided = np.zeros(0, dtype=bool)
         #: longest inheritance chain (robots asked to make room one after the other) of the last step
         self.chain = 0
         #: message rounds of the last step (see :func:`~sb3_mapf.envs.guides.pibt_kernels.pibt_grid_step`)
@@ -186,6 +189,7 @@ class PibtShield:
         self.cand = np.empty((n, N_ACTIONS), dtype=np.int64)
         self.no_scores = np.zeros((n, N_ACTIONS))
         self.messages = np.zeros(n, dtype=np.int64)
+        self.decided = np.zeros(n, dtype=bool)
         self.stats = np.zeros(4, dtype=np.int64)
         self.log = np.zeros((0, 2), dtype=np.int64)
         self.chain = self.rounds = 0
@@ -207,6 +211,7 @@ class PibtShield:
             self.left, self.cand, self.occ_now, self.occ_next, self.messages, self.log, self.stats,
         )  # fmt: skip
         tables = world.tables
+        np.equal(self.left, 0, out=self.decided)  # the kernel starts the deciders' moves: look before
         pibt_kernels.shield_step(
             state, proposed, scores, world.field_moves, tables.cell_index, tables.move_mask, self.free,
             self.steps_per_cell, self.clock, out,
@@ -217,15 +222,16 @@ class PibtShield:
         return out
 
     def add_infos(self, infos: dict[str, dict], agents: list[str]) -> None:
-        """Write the last step's ``shield_messages`` (per robot), ``shield_chain`` and ``shield_rounds``
-        into each agent's info.
+        """Write the last step's ``shield_messages`` and ``shield_decided`` (per robot), ``shield_chain``
+        and ``shield_rounds`` into each agent's info.
 
         :param infos: the step's ``{agent: info}``
         :param agents: the agents in world order
         """
         chain, rounds = self.chain, self.rounds
-        for a, sent in zip(agents, self.messages.tolist(), strict=True):
+        for a, sent, decided in zip(agents, self.messages.tolist(), self.decided.tolist(), strict=True):
             info = infos[a]
             info["shield_messages"] = sent
+            info["shield_decided"] = decided
             info["shield_chain"] = chain
             info["shield_rounds"] = rounds
