@@ -41,7 +41,9 @@ __all__ = [
     "EXTRAS",
     "TRAIN_MAPS",
     "LacamLabeller",
+    "greedy_orderings",
     "move_orderings",
+    "plackett_luce_log_prob",
     "plackett_luce_loss",
     "rollout",
     "train_shield_imitation",
@@ -70,18 +72,35 @@ def move_orderings(cost_to_go: np.ndarray, first: np.ndarray) -> np.ndarray:
     return np.argsort(cost, axis=1, kind="stable")
 
 
-def plackett_luce_loss(scores: th.Tensor, orderings: th.Tensor) -> th.Tensor:
-    """Mean Plackett-Luce negative log-likelihood of ``orderings`` under ``scores``.
+def greedy_orderings(cost_to_go: np.ndarray) -> np.ndarray:
+    """Orderings of the 9 moves by the cost-to-go of the reached cell alone, best first (ties in action
+    order): the greedy rule's, :func:`move_orderings` without a teacher's move.
 
-    ``-log P(order) = sum_k logsumexp(s[order[k:]]) - s[order[k]]``; the term ``k = 0`` is the
-    cross-entropy of the first move.
+    :param cost_to_go: ``(B, 81)`` the observations' ``cost_to_go`` channel
+    :return: ``(B, 9)`` int64 actions
+    """
+    return np.argsort(np.asarray(cost_to_go, dtype=np.float64)[:, _REACHED], axis=1, kind="stable")
+
+
+def plackett_luce_log_prob(scores: th.Tensor, orderings: th.Tensor) -> th.Tensor:
+    """Plackett-Luce log-likelihood of each ordering under its scores.
+
+    ``log P(order) = sum_k s[order[k]] - logsumexp(s[order[k:]])``; the term ``k = 0`` is the log
+    softmax of the first move.
 
     :param scores: ``(B, 9)`` the actor's scores (logits)
     :param orderings: ``(B, 9)`` int64 actions, best first
+    :return: ``(B,)``
     """
     ranked = scores.gather(1, orderings)
     suffix = th.logcumsumexp(ranked.flip(1), dim=1).flip(1)
-    return (suffix - ranked).sum(1).mean()
+    return (ranked - suffix).sum(1)
+
+
+def plackett_luce_loss(scores: th.Tensor, orderings: th.Tensor) -> th.Tensor:
+    """Mean Plackett-Luce negative log-likelihood of ``orderings`` under ``scores``
+    (:func:`plackett_luce_log_prob`); its first term is the cross-entropy of the first move."""
+    return -plackett_luce_log_prob(scores, orderings).mean()
 
 
 class LacamLabeller:

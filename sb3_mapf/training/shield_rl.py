@@ -1,0 +1,274 @@
+"""RL through the ``pibt`` shield: a policy gradient over the move orderings a shared actor gives PIBT.
+
+Behind ``shield="pibt"`` the actor's 9 scores are a Plackett-Luce distribution over orderings of the
+moves (:func:`~sb3_mapf.training.shield_imitation.plackett_luce_log_prob`). Here each deciding robot
+*samples* an ordering (its scores plus Gumbel noise, sorted: an exact Plackett-Luce draw, Yellott 1977),
+the shield turns the team's orderings into moves, and REINFORCE (Williams 1992) raises the
+log-likelihood of the orderings that were followed by less delay:
+
+* a robot's *cost* is the env step at which it reached its target for good (on it at that step and at
+  every later one), the episode's limit for a robot that never did: its share of the sum of costs;
+* the return of its decision at step ``t`` is ``-(cost - t)``, the steps it still needed; its baseline
+  is ``d / max_speed``, the steps of its remaining shortest path (``d`` the distance field at its cell),
+  so the advantage is minus the *delay* still to come. Any function of the state is a baseline that
+  keeps the gradient unbiased; this one removes how far the robot still is;
+* advantages are normalized per iteration, and a small Plackett-Luce imitation term of the greedy
+  ordering (the cost-to-go channel's) keeps the actor near the rule it starts from.
+
+A robot's return holds only its own delay: it is the credit a decentralized robot can be given, and it
+misses what its moves cost its neighbours (PIBT's pushes). The actor starts from a model made for the
+shield (``pretrained:movingai-pibt``, the imitation of orderings) and is saved with that model's
+training config, so ``sb3-mapf evaluate RUN_DIR`` runs it behind the shield. Maps are generated ones.
+
+Run: ``python -m sb3_mapf.training.shield_rl --out runs/shield-rl``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch as th
+
+from sb3_mapf.envs.field_kernels import field_distance
+from sb3_mapf.envs.layout import obs_layout
+from sb3_mapf.training.shield_imitation import greedy_orderings, plackett_luce_log_prob
+
+__all__ = ["RL_MAPS", "reinforce_loss", "rl_rollout", "sample_orderings", "settled_steps", "train_shield_rl"]
+
+#: Generated training maps: the random family at both obstacle densities (never a benchmark instance).
+RL_MAPS = ("random-32-32-10-s1", "random-32-32-20-s1", "random-32-32-20-s2", "room-32-32-8-s1")
+
+
+def sample_orderings(
+    scores: np.ndarray, rng: np.random.Generator, temperature: float = 1.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """Plackett-Luce draws of move orderings: ``scores / temperature`` plus Gumbel noise, sorted.
+
+    :param scores: ``(N, 9)`` the actor's scores
+    :param temperature: > 0; lower is closer to the scores' own order
+    :return: the perturbed scores ``(N, 9)`` float64 (what the shield ranks) and the orderings ``(N, 9)``
+        int64, best first
+    """
+    perturbed = np.asarray(scores, dtype=np.float64) / temperature + rng.gumbel(size=np.shape(scores))
+    return perturbed, np.argsort(-perturbed, axis=1, kind="stable")
+
+
+def settled_steps(on_target: np.ndarray, limit: int) -> np.ndarray:
+    """The step at which each robot reached its target for good.
+
+    :param on_target: ``(T, N)`` bool, robot on its target after step ``t + 1``
+    :param limit: the cost of a robot not on its target at the end (the episode's step limit)
+    :return: ``(N,)`` int64: ``1 +`` the last step index it was off target (0 if never), or ``limit``
+    """
+    on = np.asarray(on_target, dtype=bool)
+    steps, n = on.shape
+    out = np.full(n, int(limit), dtype=np.int64)
+    for i in range(n):
+        if steps and on[-1, i]:
+            off = np.flatnonzero(~on[:, i])
+            out[i] = int(off[-1]) + 2 if off.size else 1
+    return out
+
+
+def rl_rollout(
+    env: Any, seed: int, actor: th.nn.Module, rng: np.random.Generator, temperature: float = 1.0
+) -> dict[str, Any]:
+    """One episode behind the shield with sampled orderings.
+
+    :param env: a ``mapf_v0`` env with ``shield="pibt"`` and the observation the actor reads
+    :return: ``obs`` ``(M, D)`` and ``orderings`` ``(M, 9)`` of the decisions, their ``advantage`` ``(M,)``
+        (minus the delay still to come, in env steps), ``success`` and ``sum_of_costs`` (steps)
+    """
+    obs, _ = env.reset(seed=seed)
+    raw = env.unwrapped
+    world, state = raw.world, raw.shield_state
+    cell_index = world.tables.cell_index
+    agents = list(env.possible_agents)
+    rows, orders, who, when, left = [], [], [], [], []
+    on_target, t, success = [], 0, False
+    while env.agents:
+        batch = np.stack([obs[a] for a in agents])
+        deciding = np.flatnonzero(state.left == 0)
+        with th.no_grad():
+            scores = actor(th.as_tensor(batch)).numpy()
+        perturbed, ordering = sample_orderings(scores, rng, temperature)
+        if deciding.size:
+            cells = np.floor(world.pos[deciding]).astype(np.int64)
+            rows.append(batch[deciding])
+            orders.append(ordering[deciding])
+            who.append(deciding)
+            when.append(np.full(deciding.size, t))
+            left.append([field_distance(world.field_moves[i], cell_index[r, c]) for i, (c, r) in
+                         zip(deciding, cells, strict=True)])  # fmt: skip
+        obs, _, terminated, _, infos = env.step({a: perturbed[i] for i, a in enumerate(agents)})
+        t += 1
+        on_target.append([bool(infos[a]["on_target"]) for a in agents])
+        success = all(terminated.values())
+    cost = settled_steps(np.array(on_target), int(raw.max_steps))
+    robot, step = np.concatenate(who), np.concatenate(when)
+    baseline = np.concatenate([np.asarray(d, dtype=np.float64) for d in left]) / float(raw.max_speed)
+    return {
+        "obs": np.concatenate(rows),
+        "orderings": np.concatenate(orders),
+        "advantage": -(cost[robot] - step - baseline),
+        "success": bool(success),
+        "sum_of_costs": float(cost.sum()),
+    }
+
+
+def reinforce_loss(
+    scores: th.Tensor, orderings: th.Tensor, advantages: th.Tensor, greedy: th.Tensor, imitation_coef: float
+) -> th.Tensor:
+    """``-mean(A * log P(ordering)) - imitation_coef * mean(log P(greedy ordering))``.
+
+    :param scores: ``(B, 9)`` the actor's scores
+    :param orderings: ``(B, 9)`` the sampled orderings
+    :param advantages: ``(B,)`` normalized advantages
+    :param greedy: ``(B, 9)`` the greedy orderings (cost-to-go first) the imitation term keeps close
+    """
+    policy = -(advantages * plackett_luce_log_prob(scores, orderings)).mean()
+    return policy - imitation_coef * plackett_luce_log_prob(scores, greedy).mean()
+
+
+def train_shield_rl(
+    out_dir: str | Path,
+    *,
+    init: str = "pretrained:movingai-pibt",
+    maps: Sequence[str] = RL_MAPS,
+    team_sizes: Sequence[int] = (32, 64, 128),
+    iterations: int = 30,
+    episodes_per_iteration: int = 4,
+    batch_size: int = 4096,
+    learning_rate: float = 1e-4,
+    temperature: float = 1.0,
+    imitation_coef: float = 0.1,
+    seed: int = 0,
+    time_budget: float | None = None,
+    log: Callable[[str], None] = print,
+) -> Any:
+    """Fine-tune a shield model's actor by REINFORCE over orderings through the shield; save it.
+
+    :param out_dir: where ``model.zip`` and ``config.yaml`` go (a run directory ``sb3_mapf.load`` reads)
+    :param init: the model to start from (its training config gives the observation and the shield)
+    :param maps: generated map names the episodes cycle through
+    :param team_sizes: team sizes the episodes cycle through
+    :param iterations: collect-then-update iterations
+    :param episodes_per_iteration: episodes per iteration (on-policy: the data of one iteration only)
+    :param batch_size: decisions per gradient step (one pass over the iteration's decisions)
+    :param learning_rate: Adam's step size
+    :param temperature: of the sampled orderings
+    :param imitation_coef: weight of the greedy ordering's log-likelihood
+    :param seed: seeds the episodes and the samples
+    :param time_budget: stop after the iteration that passes this many seconds
+    :param log: receives one line per iteration
+    :return: the fine-tuned model (saved)
+    """
+    from sb3_mapf import load
+    from sb3_mapf.config import load_config, save_config
+    from sb3_mapf.envs import mapf_v0
+    from sb3_mapf.envs.map_generators import generated_map
+    from sb3_mapf.models.loading import trained_config
+
+    for name in maps:
+        generated_map(name)  # refuses anything but a generated map's name, naming it
+    sizes = [int(k) for k in team_sizes]
+    if not maps or not sizes or min(sizes) < 1:
+        raise ValueError(
+            f"maps and team_sizes must be non-empty, team sizes positive: {maps!r}, {team_sizes!r}"
+        )
+    for label, value in (("iterations", iterations), ("episodes_per_iteration", episodes_per_iteration),
+                         ("batch_size", batch_size)):  # fmt: skip
+        if int(value) < 1:
+            raise ValueError(f"{label} must be >= 1, got {value!r}")
+    if not temperature > 0:
+        raise ValueError(f"temperature must be > 0, got {temperature!r}")
+    source = trained_config(init)
+    if source is None:
+        raise ValueError(f"{init!r} has no training config: give a model made for the pibt shield")
+    config = load_config(source)
+    if config.env.shield != "pibt" or "cost_to_go" not in config.env.obs_extras:
+        raise ValueError(
+            f"{init!r} was trained with env.shield = {config.env.shield!r}, env.obs_extras = "
+            f"{list(config.env.obs_extras)}: RL through the shield needs shield 'pibt' and 'cost_to_go'"
+        )
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    th.manual_seed(seed)
+    # the replay buffer is never used here: a 1-slot one keeps the load small at any team size
+    model = load(init, device="cpu", custom_objects={"buffer_size": 1})
+    actor = model.actor
+    optimizer = th.optim.Adam(actor.parameters(), lr=learning_rate)
+    ctg = obs_layout(list(config.env.obs_extras)).cost_to_go
+    env_kwargs = dict(shield="pibt", obs_extras=list(config.env.obs_extras), guide=config.env.guide,
+                      max_steps="auto")  # fmt: skip
+    envs: dict[tuple[str, int], Any] = {}
+    rng = np.random.default_rng(seed)
+    started, episode = time.perf_counter(), 0
+    for it in range(int(iterations)):
+        batch: list[dict[str, Any]] = []
+        for _ in range(int(episodes_per_iteration)):
+            key = (maps[episode % len(maps)], sizes[(episode // len(maps)) % len(sizes)])
+            if key not in envs:
+                envs[key] = mapf_v0.parallel_env(n_agents=key[1], map_name=key[0], **env_kwargs)
+            batch.append(rl_rollout(envs[key], seed * 100_000 + episode, actor, rng, temperature))
+            episode += 1
+        obs = np.concatenate([b["obs"] for b in batch])
+        orderings = np.concatenate([b["orderings"] for b in batch])
+        adv = np.concatenate([b["advantage"] for b in batch])
+        adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+        greedy = greedy_orderings(obs[:, ctg])
+        actor.train(True)
+        perm = rng.permutation(len(obs))
+        for start in range(0, len(obs), int(batch_size)):
+            idx = perm[start : start + int(batch_size)]
+            loss = reinforce_loss(actor(th.as_tensor(obs[idx])), th.as_tensor(orderings[idx]),
+                                  th.as_tensor(adv[idx], dtype=th.float32), th.as_tensor(greedy[idx]),
+                                  imitation_coef)  # fmt: skip
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+        actor.train(False)
+        log(
+            f"iteration {it}: {episode} episodes, {len(obs)} decisions, success "
+            f"{sum(b['success'] for b in batch)}/{len(batch)}, mean sum of costs "
+            f"{np.mean([b['sum_of_costs'] for b in batch]):.0f} steps, {time.perf_counter() - started:.0f} s"
+        )
+        if time_budget is not None and time.perf_counter() - started > time_budget:
+            break
+    for env in envs.values():
+        env.close()
+    model.actor_target.load_state_dict(actor.state_dict())
+    model.save(out / "model.zip")
+    save_config(config, out / "config.yaml")
+    return model
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, required=True, help="run directory for model.zip and config.yaml")
+    parser.add_argument("--init", default="pretrained:movingai-pibt", help="the shield model to start from")
+    parser.add_argument("--maps", nargs="+", default=list(RL_MAPS), help="generated map names")
+    parser.add_argument("--agents", type=int, nargs="+", default=[32, 64, 128], help="team sizes")
+    parser.add_argument("--iterations", type=int, default=30)
+    parser.add_argument("--episodes", type=int, default=4, help="episodes per iteration")
+    parser.add_argument("--learning-rate", type=float, default=1e-4)
+    parser.add_argument("--temperature", type=float, default=1.0)
+    parser.add_argument("--imitation-coef", type=float, default=0.1)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--time-budget", type=float, default=None, help="seconds, checked per iteration")
+    args = parser.parse_args(argv)
+    th.set_num_threads(1)
+    train_shield_rl(
+        args.out, init=args.init, maps=args.maps, team_sizes=args.agents, iterations=args.iterations,
+        episodes_per_iteration=args.episodes, learning_rate=args.learning_rate, temperature=args.temperature,
+        imitation_coef=args.imitation_coef, seed=args.seed, time_budget=args.time_budget,
+    )  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()

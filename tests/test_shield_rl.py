@@ -1,0 +1,120 @@
+"""RL through the ``pibt`` shield (:mod:`sb3_mapf.training.shield_rl`)."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+import torch as th
+
+from sb3_mapf.envs import mapf_v0
+from sb3_mapf.envs.actions import ACTION_NAMES
+from sb3_mapf.envs.maps import GridMap
+from sb3_mapf.training.shield_imitation import EXTRAS, plackett_luce_log_prob
+from sb3_mapf.training.shield_rl import (
+    reinforce_loss,
+    rl_rollout,
+    sample_orderings,
+    settled_steps,
+    train_shield_rl,
+)
+
+E = ACTION_NAMES.index("E")
+
+
+def test_sampled_orderings_follow_plackett_luce():
+    # 3 moves: the frequency of each of the 3! orderings is its Plackett-Luce probability
+    scores = np.array([[1.5, 0.0, -0.7]])
+    rng = np.random.default_rng(0)
+    draws = 60_000
+    perturbed, orders = sample_orderings(np.repeat(scores, draws, axis=0), rng)
+    assert (np.argsort(-perturbed, axis=1, kind="stable") == orders).all()  # the shield ranks the same
+    for perm in itertools.permutations(range(3)):
+        freq = (orders == perm).all(axis=1).mean()
+        p = math.exp(plackett_luce_log_prob(th.tensor(scores), th.tensor([perm])).item())
+        assert freq == pytest.approx(p, abs=0.01), perm
+    # a low temperature keeps the scores' own order
+    _, cold = sample_orderings(np.repeat(scores, 1000, axis=0), rng, temperature=1e-3)
+    assert (cold == [0, 1, 2]).all()
+
+
+def test_settled_is_the_step_a_robot_reached_its_target_for_good():
+    on = np.array([[False, False, True, False], [True, False, True, False], [False, True, True, False],
+                   [True, True, True, True]])  # fmt: skip
+    # robot 0 off at step index 2 -> settled after step 4; robot 1 after step 3; robot 2 from the start;
+    # robot 3 arrives only at the last step
+    assert settled_steps(on, limit=50).tolist() == [4, 3, 1, 4]
+    assert settled_steps(on[:3], limit=50).tolist() == [50, 3, 1, 50]  # off target at the end: the limit
+
+
+def test_a_positive_advantage_raises_the_likelihood_of_its_ordering():
+    scores = th.zeros((1, 9), requires_grad=True)
+    order = th.tensor([[3, 1, 0, 2, 4, 5, 6, 7, 8]])
+    greedy = th.tensor([list(range(9))])
+    for sign in (1.0, -1.0):
+        loss = reinforce_loss(scores, order, th.tensor([sign]), greedy, imitation_coef=0.0)
+        (grad,) = th.autograd.grad(loss, scores)
+        stepped = (scores - 0.1 * grad).detach()
+        before = plackett_luce_log_prob(scores.detach(), order).item()
+        after = plackett_luce_log_prob(stepped, order).item()
+        assert (after > before) if sign > 0 else (after < before)
+    # the imitation term alone pulls toward the greedy ordering
+    loss = reinforce_loss(scores, order, th.tensor([0.0]), greedy, imitation_coef=1.0)
+    (grad,) = th.autograd.grad(loss, scores)
+    assert (
+        plackett_luce_log_prob((scores - 0.1 * grad).detach(), greedy).item()
+        > plackett_luce_log_prob(scores.detach(), greedy).item()
+    )
+
+
+class _East(th.nn.Module):
+    """Scores that put east first by a margin no Gumbel draw closes in practice."""
+
+    def forward(self, obs: th.Tensor) -> th.Tensor:
+        out = th.zeros((obs.shape[0], 9))
+        out[:, E] = 60.0
+        return out
+
+
+def test_an_undelayed_robot_has_zero_advantage_at_every_decision():
+    blocked = np.ones((3, 6), dtype=bool)
+    blocked[1, :] = False
+    env = mapf_v0.parallel_env(
+        n_agents=1, map_name=GridMap(blocked), shield="pibt", obs_extras=list(EXTRAS), max_steps=40,
+        scenario={"starts": [(0, 1)], "targets": [(3, 1)]},
+    )  # fmt: skip
+    out = rl_rollout(env, 0, _East(), np.random.default_rng(0))
+    m = round(1 / env.unwrapped.max_speed)  # env steps per cell
+    # decisions at steps 0, m, 2m (3 cells), arrival at 3m: the steps still needed are the path's own
+    assert len(out["advantage"]) == 3
+    assert out["advantage"] == pytest.approx([0.0, 0.0, 0.0])
+    assert out["success"] and out["sum_of_costs"] == 3 * m
+    assert (out["orderings"][:, 0] == E).all()
+
+
+def test_a_tiny_rl_run_saves_a_model_that_evaluates_behind_the_shield(tmp_path):
+    from sb3_mapf import load
+    from sb3_mapf.cli import main
+
+    lines: list[str] = []
+    train_shield_rl(tmp_path / "run", maps=["random-16-16-10-s1"], team_sizes=[4], iterations=2,
+                    episodes_per_iteration=1, log=lines.append)  # fmt: skip
+    assert len(lines) == 2 and lines[1].startswith("iteration 1: 2 episodes")
+    model = load(tmp_path / "run")
+    assert "shield: pibt" in (tmp_path / "run" / "config.yaml").read_text()
+    args = ["evaluate", str(tmp_path / "run"), "--maps", "random-16-16-10-s2", "--agents", "4"]
+    assert main([*args, "--episodes", "1", "--out", str(tmp_path / "eval")]) == 0
+    assert model.observation_space.shape == load("pretrained:movingai-pibt").observation_space.shape
+
+
+def test_bad_arguments_are_named():
+    with pytest.raises(ValueError, match="random-32-32-10"):
+        train_shield_rl("unused", maps=["random-32-32-10"])  # a benchmark map, not a generated one
+    with pytest.raises(ValueError, match="iterations must be >= 1, got 0"):
+        train_shield_rl("unused", iterations=0)
+    with pytest.raises(ValueError, match="temperature must be > 0"):
+        train_shield_rl("unused", temperature=0.0)
+    with pytest.raises(ValueError, match=r"'pretrained:movingai' was trained with env.shield = None"):
+        train_shield_rl("unused", init="pretrained:movingai")
