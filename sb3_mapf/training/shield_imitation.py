@@ -295,9 +295,11 @@ def train_shield_imitation(
     th.manual_seed(seed)
     env_kwargs = dict(shield="pibt", obs_extras=list(EXTRAS), max_steps="auto")
     venv = make_vec_env("mapf_v0", n_envs=1, seed=seed, n_agents=sizes[0], map_name=maps[0], **env_kwargs)
+    # the replay buffer is never filled here: one slot, or a model of a large team (whose joint rows
+    # grow with it) would not load again on a machine with less memory than a full buffer's
     model = MADDPG(
         "MlpPolicy", venv, learning_rate=learning_rate, seed=seed, device="cpu", learning_starts=0,
-        policy_kwargs=dict(net_arch=dict(pi=list(actor_net), qf=[64, 64])),
+        buffer_size=1, policy_kwargs=dict(net_arch=dict(pi=list(actor_net), qf=[64, 64])),
     )  # fmt: skip
     actor = model.actor
     optimizer = th.optim.Adam(actor.parameters(), lr=learning_rate)
