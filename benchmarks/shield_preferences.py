@@ -51,18 +51,15 @@ def method_policy(name: str) -> tuple[Any, dict[str, Any]]:
     """
     from sb3_mapf.methods import get_method, is_model_name, resolve
 
-    if name == GREEDY:
-        return resolve(get_method("astar").factory)(0), {"shield": "pibt"}
+    if name == GREEDY:  # the registry's cs-pibt: the astar expert's move behind the pibt shield
+        cs_pibt = get_method("cs-pibt")
+        return cs_pibt.make_policy(0), dict(cs_pibt.env)
     if is_model_name(name) or Path(name).exists():
         from sb3_mapf import load
-        from sb3_mapf.config import load_config
-        from sb3_mapf.models.loading import trained_config
-        from sb3_mapf.training.train import eval_env_kwargs
+        from sb3_mapf.training.train import method_env
 
-        config = trained_config(name)
-        kwargs = eval_env_kwargs(load_config(config)) if config is not None else {}
-        kwargs.pop("start_target_range", None)
-        return load(name, device="cpu"), {**kwargs, "shield": "pibt"}
+        # what the model sees (its training config's guide and channels), behind the pibt shield
+        return load(name, device="cpu", acting_only=True), {**method_env(name), "shield": "pibt"}
     method = get_method(name)
     if method.kind not in ("scripted", "planner"):
         raise ValueError(

@@ -348,7 +348,7 @@ def _trained_model(name: str, seed: int = 0) -> Any:
     # the factory's (seed) -> policy shape around the one loader; evaluation acts on the CPU, as the CLI's
     from sb3_mapf.models.loading import load
 
-    return load(name, device="cpu")
+    return load(name, device="cpu", acting_only=True)
 
 
 def method_names(kinds: Iterable[str] = KINDS) -> tuple[str, ...]:

@@ -80,6 +80,17 @@ def test_loads_by_name_without_unpickling_and_acts_for_any_team_size(monkeypatch
         assert predict_actions(by_path, obs) == actions
 
 
+def test_a_model_loaded_to_act_has_a_one_slot_buffer_and_the_same_actions():
+    full = load("pretrained:movingai")
+    acting = load("pretrained:movingai", acting_only=True)
+    assert full.buffer_size > 1 and acting.buffer_size == 1 and acting.replay_buffer.buffer_size == 1
+    env, obs = _env(12, 5)
+    assert predict_actions(acting, obs) == predict_actions(full, obs)
+    # a custom_objects of the caller's own still reaches SB3 beside it
+    tuned = load("pretrained:movingai", acting_only=True, custom_objects={"learning_starts": 7})
+    assert (tuned.buffer_size, tuned.learning_starts) == (1, 7)
+
+
 def test_it_acts_like_its_guide(shipped):
     # trained to reproduce the yield guide: its move is the observation's guide one-hot nearly always
     agree = total = 0

@@ -179,7 +179,7 @@ def policy_or_model(spec: str, seed: int = 0, trust_pickle: bool = False) -> tup
     from sb3_mapf.models.loading import load
 
     try:
-        model = load(spec, device="cpu", trust_pickle=trust_pickle)
+        model = load(spec, device="cpu", trust_pickle=trust_pickle, acting_only=True)
     except FileNotFoundError as exc:
         raise FileNotFoundError(f"{exc}; or a policy method: {', '.join(policies)}") from None
     return model, spec if models.is_pretrained(spec) else type(model).__name__.lower()

@@ -75,6 +75,7 @@ def load(
     device: str = "auto",
     trust_pickle: bool = False,
     algorithm: type | None = None,
+    acting_only: bool = False,
     **kwargs: Any,
 ) -> Any:
     """The model of a run directory, a model file or a shipped model, of the class its file records.
@@ -88,6 +89,9 @@ def load(
         versions; unpickling can run arbitrary code, so only for files you trust)
     :param algorithm: the class the caller expects (``train --resume``: the run's): a file that records
         another is refused; the class of a file without a record. ``None``: the file's record decides
+    :param acting_only: a model to act with (evaluate, predict, render): its replay buffer gets one slot
+        instead of the size it was trained with, whose joint rows grow with the team, so a model of
+        any team loads in little memory; it is not one to go on training
     :param kwargs: further arguments of SB3's ``load`` (``force_reset``, ``custom_objects``, ...)
     :return: a :class:`~sb3_mapf.MADDPG` or :class:`~sb3_mapf.MATD3`, the class the file records (a file
         written before the record existed, which loads only with ``trust_pickle``, loads as
@@ -106,6 +110,8 @@ def load(
         models.check_digest(str(spec)[len(models.PREFIX) :], hashlib.sha256(raw).hexdigest())
     archive = read_archive(raw, name)
     cls = algorithm if algorithm is not None else _recorded_class(archive.algorithm, name)
+    if acting_only:
+        kwargs["custom_objects"] = {"buffer_size": 1, **(kwargs.get("custom_objects") or {})}
     # load_archive refuses a file whose record names another class than cls
     return load_archive(archive, cls, env, device=device, trust_pickle=trust_pickle, **kwargs)
 

@@ -200,7 +200,7 @@ def train_shield_rl(
     out.mkdir(parents=True, exist_ok=True)
     th.manual_seed(seed)
     # the replay buffer is never used here: a 1-slot one keeps the load small at any team size
-    model = load(init, device="cpu", custom_objects={"buffer_size": 1})
+    model = load(init, device="cpu", acting_only=True)
     actor = model.actor
     optimizer = th.optim.Adam(actor.parameters(), lr=learning_rate)
     ctg = obs_layout(list(config.env.obs_extras)).cost_to_go
