@@ -20,6 +20,7 @@ from sb3_mapf.training.shield_rl import (
     settled_steps,
     train_shield_rl,
 )
+from sb3_mapf.training.train import method_env
 
 E = ACTION_NAMES.index("E")
 
@@ -114,7 +115,37 @@ def test_bad_arguments_are_named():
         train_shield_rl("unused", maps=["random-32-32-10"])  # a benchmark map, not a generated one
     with pytest.raises(ValueError, match="iterations must be >= 1, got 0"):
         train_shield_rl("unused", iterations=0)
+    with pytest.raises(ValueError, match="validate_every must be >= 0 iterations, got -1"):
+        train_shield_rl("unused", validate_every=-1)
     with pytest.raises(ValueError, match="temperature must be > 0"):
         train_shield_rl("unused", temperature=0.0)
     with pytest.raises(ValueError, match=r"'pretrained:movingai' was trained with env.shield = None"):
         train_shield_rl("unused", init="pretrained:movingai")
+
+
+def test_validation_keeps_the_best_actor_and_can_keep_the_first(tmp_path):
+    from sb3_mapf import load
+
+    init = load("pretrained:movingai-pibt")
+    lines: list[str] = []
+    # a learning rate that wrecks the actor: validation must hand back one no worse than the start
+    train_shield_rl(tmp_path / "run", maps=["random-16-16-10-s1"], team_sizes=[4], iterations=2,
+                    episodes_per_iteration=1, learning_rate=1.0, validation_maps=["random-16-16-10-s2"],
+                    validate_every=1, validation_episodes=2, log=lines.append)  # fmt: skip
+    validations = [line for line in lines if line.startswith("validation before iteration")]
+    assert [v.split(":")[0] for v in validations] == [f"validation before iteration {i}" for i in range(3)]
+    assert lines[-1].startswith("kept the actor of validation success")
+    kept = load(tmp_path / "run")
+    wins = [int(v.split("success ")[1].split("/")[0]) for v in validations]
+    costs = [v.split("sum of costs ")[1] for v in validations]
+    # the kept actor, validated again on the same episodes, is the best of the three validations
+    env = mapf_v0.parallel_env(n_agents=4, map_name="random-16-16-10-s2", max_steps="auto",
+                               **method_env("pretrained:movingai-pibt"))  # fmt: skip
+    again = [rl_rollout(env, 777_000 + e, kept.actor, np.random.default_rng(0), sample=False) for e in (0, 1)]
+    best = max(range(3), key=lambda i: (wins[i], -float(costs[i].split()[0])))
+    assert sum(r["success"] for r in again) == wins[best] == max(wins)
+    assert f"{np.mean([r['sum_of_costs'] for r in again]):.0f} steps" == costs[best]
+    assert lines[-1] == f"kept the actor of validation success {wins[best]}, mean sum of costs {costs[best]}"
+    if best == 0:  # nothing beat the start: the actor handed back is the initial one, bit for bit
+        for a, b in zip(kept.actor.state_dict().values(), init.actor.state_dict().values(), strict=True):
+            assert th.equal(a, b)

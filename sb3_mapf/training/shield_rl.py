@@ -26,6 +26,7 @@ Run: ``python -m sb3_mapf.training.shield_rl --out runs/shield-rl``.
 from __future__ import annotations
 
 import argparse
+import copy
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -38,10 +39,20 @@ from sb3_mapf.envs.field_kernels import field_distance
 from sb3_mapf.envs.layout import obs_layout
 from sb3_mapf.training.shield_imitation import greedy_orderings, plackett_luce_log_prob
 
-__all__ = ["RL_MAPS", "reinforce_loss", "rl_rollout", "sample_orderings", "settled_steps", "train_shield_rl"]
+__all__ = [
+    "RL_MAPS",
+    "VALIDATION_MAPS",
+    "reinforce_loss",
+    "rl_rollout",
+    "sample_orderings",
+    "settled_steps",
+    "train_shield_rl",
+]
 
 #: Generated training maps: the random family at both obstacle densities (never a benchmark instance).
 RL_MAPS = ("random-32-32-10-s1", "random-32-32-20-s1", "random-32-32-20-s2", "room-32-32-8-s1")
+#: Generated maps that pick the actor to keep: not trained on, never a benchmark instance.
+VALIDATION_MAPS = ("random-32-32-20-s4", "random-32-32-10-s4")
 
 
 def sample_orderings(
@@ -76,11 +87,17 @@ def settled_steps(on_target: np.ndarray, limit: int) -> np.ndarray:
 
 
 def rl_rollout(
-    env: Any, seed: int, actor: th.nn.Module, rng: np.random.Generator, temperature: float = 1.0
+    env: Any,
+    seed: int,
+    actor: th.nn.Module,
+    rng: np.random.Generator,
+    temperature: float = 1.0,
+    sample: bool = True,
 ) -> dict[str, Any]:
     """One episode behind the shield with sampled orderings.
 
     :param env: a ``mapf_v0`` env with ``shield="pibt"`` and the observation the actor reads
+    :param sample: ``False``: the shield ranks the actor's own scores (how it is evaluated)
     :return: ``obs`` ``(M, D)`` and ``orderings`` ``(M, 9)`` of the decisions, their ``advantage`` ``(M,)``
         (minus the delay still to come, in env steps), ``success`` and ``sum_of_costs`` (steps)
     """
@@ -96,7 +113,11 @@ def rl_rollout(
         deciding = np.flatnonzero(state.left == 0)
         with th.no_grad():
             scores = actor(th.as_tensor(batch)).numpy()
-        perturbed, ordering = sample_orderings(scores, rng, temperature)
+        if sample:
+            perturbed, ordering = sample_orderings(scores, rng, temperature)
+        else:
+            perturbed = scores.astype(np.float64)
+            ordering = np.argsort(-perturbed, axis=1, kind="stable")
         if deciding.size:
             cells = np.floor(world.pos[deciding]).astype(np.int64)
             rows.append(batch[deciding])
@@ -147,6 +168,9 @@ def train_shield_rl(
     learning_rate: float = 1e-4,
     temperature: float = 1.0,
     imitation_coef: float = 0.1,
+    validation_maps: Sequence[str] = VALIDATION_MAPS,
+    validate_every: int = 0,
+    validation_episodes: int = 2,
     seed: int = 0,
     time_budget: float | None = None,
     log: Callable[[str], None] = print,
@@ -163,6 +187,12 @@ def train_shield_rl(
     :param learning_rate: Adam's step size
     :param temperature: of the sampled orderings
     :param imitation_coef: weight of the greedy ordering's log-likelihood
+    :param validation_maps: generated maps of the validation episodes (the same ones each time, the
+        actor's own scores ranked)
+    :param validate_every: every this many iterations (and before the first), validate; the actor saved
+        is the one with the most validation successes, then the lowest sum of costs. ``0``: no
+        validation, the last actor is saved
+    :param validation_episodes: validation episodes per map and team size
     :param seed: seeds the episodes and the samples
     :param time_budget: stop after the iteration that passes this many seconds
     :param log: receives one line per iteration
@@ -174,15 +204,18 @@ def train_shield_rl(
     from sb3_mapf.envs.map_generators import generated_map
     from sb3_mapf.models.loading import trained_config
 
-    for name in maps:
+    for name in (*maps, *validation_maps):
         generated_map(name)  # refuses anything but a generated map's name, naming it
+    if int(validate_every) < 0:
+        raise ValueError(f"validate_every must be >= 0 iterations, got {validate_every!r}")
     sizes = [int(k) for k in team_sizes]
     if not maps or not sizes or min(sizes) < 1:
         raise ValueError(
             f"maps and team_sizes must be non-empty, team sizes positive: {maps!r}, {team_sizes!r}"
         )
-    for label, value in (("iterations", iterations), ("episodes_per_iteration", episodes_per_iteration),
-                         ("batch_size", batch_size)):  # fmt: skip
+    counts = {"iterations": iterations, "episodes_per_iteration": episodes_per_iteration,
+              "batch_size": batch_size, "validation_episodes": validation_episodes}  # fmt: skip
+    for label, value in counts.items():
         if int(value) < 1:
             raise ValueError(f"{label} must be >= 1, got {value!r}")
     if not temperature > 0:
@@ -207,15 +240,30 @@ def train_shield_rl(
     env_kwargs = dict(shield="pibt", obs_extras=list(config.env.obs_extras), guide=config.env.guide,
                       max_steps="auto")  # fmt: skip
     envs: dict[tuple[str, int], Any] = {}
+
+    def env_of(key: tuple[str, int]) -> Any:
+        if key not in envs:
+            envs[key] = mapf_v0.parallel_env(n_agents=key[1], map_name=key[0], **env_kwargs)
+        return envs[key]
+
+    def validate(it: int) -> tuple[int, float]:
+        cells = [(m, k, e) for m in validation_maps for k in sizes for e in range(int(validation_episodes))]
+        runs = [rl_rollout(env_of((m, k)), 777_000 + e, actor, rng, sample=False) for m, k, e in cells]
+        wins, cost = sum(r["success"] for r in runs), float(np.mean([r["sum_of_costs"] for r in runs]))
+        log(
+            f"validation before iteration {it}: success {wins}/{len(runs)}, mean sum of costs "
+            f"{cost:.0f} steps"
+        )
+        return wins, -cost
+
     rng = np.random.default_rng(seed)
+    best = (validate(0), copy.deepcopy(actor.state_dict())) if validate_every else None
     started, episode = time.perf_counter(), 0
     for it in range(int(iterations)):
         batch: list[dict[str, Any]] = []
         for _ in range(int(episodes_per_iteration)):
             key = (maps[episode % len(maps)], sizes[(episode // len(maps)) % len(sizes)])
-            if key not in envs:
-                envs[key] = mapf_v0.parallel_env(n_agents=key[1], map_name=key[0], **env_kwargs)
-            batch.append(rl_rollout(envs[key], seed * 100_000 + episode, actor, rng, temperature))
+            batch.append(rl_rollout(env_of(key), seed * 100_000 + episode, actor, rng, temperature))
             episode += 1
         obs = np.concatenate([b["obs"] for b in batch])
         orderings = np.concatenate([b["orderings"] for b in batch])
@@ -238,8 +286,16 @@ def train_shield_rl(
             f"{sum(b['success'] for b in batch)}/{len(batch)}, mean sum of costs "
             f"{np.mean([b['sum_of_costs'] for b in batch]):.0f} steps, {time.perf_counter() - started:.0f} s"
         )
-        if time_budget is not None and time.perf_counter() - started > time_budget:
+        out_of_time = time_budget is not None and time.perf_counter() - started > time_budget
+        if best is not None and ((it + 1) % int(validate_every) == 0 or out_of_time or it + 1 == iterations):
+            score = validate(it + 1)
+            if score > best[0]:
+                best = (score, copy.deepcopy(actor.state_dict()))
+        if out_of_time:
             break
+    if best is not None:
+        actor.load_state_dict(best[1])
+        log(f"kept the actor of validation success {best[0][0]}, mean sum of costs {-best[0][1]:.0f} steps")
     for env in envs.values():
         env.close()
     model.actor_target.load_state_dict(actor.state_dict())
@@ -259,6 +315,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--learning-rate", type=float, default=1e-4)
     parser.add_argument("--temperature", type=float, default=1.0)
     parser.add_argument("--imitation-coef", type=float, default=0.1)
+    parser.add_argument("--validate-every", type=int, default=0, help="iterations; 0: keep the last actor")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--time-budget", type=float, default=None, help="seconds, checked per iteration")
     args = parser.parse_args(argv)
@@ -266,7 +323,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     train_shield_rl(
         args.out, init=args.init, maps=args.maps, team_sizes=args.agents, iterations=args.iterations,
         episodes_per_iteration=args.episodes, learning_rate=args.learning_rate, temperature=args.temperature,
-        imitation_coef=args.imitation_coef, seed=args.seed, time_budget=args.time_budget,
+        imitation_coef=args.imitation_coef, validate_every=args.validate_every, seed=args.seed,
+        time_budget=args.time_budget,
     )  # fmt: skip
 
 
