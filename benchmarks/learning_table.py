@@ -18,7 +18,9 @@ at least the observed one (exact when there are at most 200 000 splits, else 200
 (map, team size, seed) episodes (``sb3-mapf evaluate`` with the same ``--maps``, ``--agents``,
 ``--episodes``, ``--seed``); each episode's outcome is averaged over a group's runs, and p is the
 one-sided sign-flip permutation p of the mean per-episode difference, pooled over the maps (exact for
-at most 17 differing episodes, else 200 000 random sign vectors, ``(hits + 1) / (draws + 1)``). It
+at most 17 differing episodes, else 200 000 random sign vectors, ``(hits + 1) / (draws + 1)``);
+``--per-map`` adds the same test map by map. The outcomes are success, collided agents, on target and
+the sum of costs (each agent's first arrival, the limit for one that never arrived). It
 says whether these runs beat the other group on these episodes; with one run per group it says
 nothing of how another training seed would do.
 """
@@ -50,11 +52,21 @@ def _load(directory: str) -> dict[tuple[str, int], dict]:
     return {(m["map_name"], int(m["n_agents"])): m for m in data["metrics"]}
 
 
-#: Per-episode outcomes of ``--paired``: name -> (function of an episode record, higher is better).
+def _sum_of_costs(e: dict) -> float:
+    # each agent's first arrival, the limit for one that never arrived (EpisodeRecord.charged_time)
+    if "time_limit" not in e or "time_to_target" not in e:
+        return float("nan")
+    limit = float(e["time_limit"])
+    return float(sum(limit if t is None or not np.isfinite(t) else float(t) for t in e["time_to_target"]))
+
+
+#: Per-episode outcomes of ``--paired``: name -> (function of an episode record, higher is better,
+#: unit); an outcome the records do not hold (NaN) is left out.
 EPISODE_OUTCOMES = {
-    "success": (lambda e: float(all(e["on_target"]) and not any(e["collisions"])), True),
-    "collided agents": (lambda e: float(np.mean([c > 0 for c in e["collisions"]])), False),
-    "on target": (lambda e: float(np.mean(e["on_target"])), True),
+    "success": (lambda e: float(all(e["on_target"]) and not any(e["collisions"])), True, "%"),
+    "collided agents": (lambda e: float(np.mean([c > 0 for c in e["collisions"]])), False, "%"),
+    "on target": (lambda e: float(np.mean(e["on_target"])), True, "%"),
+    "sum of costs": (_sum_of_costs, False, "s"),
 }
 
 
@@ -86,22 +98,34 @@ def paired_p(diffs: list[float] | np.ndarray, limit: int = 200_000) -> float:
     return (hits + 1) / (limit + 1)
 
 
-def _paired(groups: dict[str, list[str]], a: str, b: str, n: int) -> None:
+def _paired(groups: dict[str, list[str]], a: str, b: str, n: int, per_map: bool = False) -> None:
     runs = {g: [_episodes(d) for d in groups[g]] for g in (a, b)}
     keys = sorted(k for k in runs[a][0] if k[1] == n)
     if not keys or any(sorted(k for k in r if k[1] == n) != keys for g in (a, b) for r in runs[g]):
         raise SystemExit(f"learning_table: --paired {a} {b}: the evaluations did not play the same episodes")
-    print(f"\n{n} agents, {a} against {b} on the same {len(keys)} episodes (one-sided sign-flip test):\n")
-    print(f"| outcome | {a} | {b} | episodes {a} ahead / behind | p ({a} ahead) |")
-    print("|---|---|---|---|---|")
-    for name, (outcome, higher) in EPISODE_OUTCOMES.items():
-        va, vb = ([float(np.mean([outcome(r[k]) for r in runs[g]])) for k in keys] for g in (a, b))
-        diff = (np.array(va) - np.array(vb)) * (1.0 if higher else -1.0)
-        scale, unit = (100.0, " %")
+    maps = list(dict.fromkeys(k[0] for k in keys))
+    for where, sel in [("all maps", keys)] + (
+        [(m, [k for k in keys if k[0] == m]) for m in maps] if per_map else []
+    ):
         print(
-            f"| {name} | {scale * np.mean(va):.1f}{unit} | {scale * np.mean(vb):.1f}{unit} | "
-            f"{int(np.sum(diff > 0))} / {int(np.sum(diff < 0))} | {paired_p(diff):.4f} |"
+            f"\n{n} agents, {where}, {a} against {b} on the same {len(sel)} episodes "
+            "(one-sided sign-flip test):\n"
         )
+        print(f"| outcome | {a} | {b} | episodes {a} ahead / behind | p ({a} ahead) |")
+        print("|---|---|---|---|---|")
+        for name, (outcome, higher, unit) in EPISODE_OUTCOMES.items():
+            va, vb = (
+                np.array([float(np.mean([outcome(r[k]) for r in runs[g]])) for k in sel]) for g in (a, b)
+            )
+            if np.isnan(va).any() or np.isnan(vb).any():
+                continue
+            diff = (va - vb) * (1.0 if higher else -1.0)
+            scale, fmt, shown = (100.0, "{:.1f}", " %") if unit == "%" else (1.0, "{:.2f}", " s")
+            mean_a, mean_b = (fmt.format(scale * v.mean()) + shown for v in (va, vb))
+            print(
+                f"| {name} | {mean_a} | {mean_b} | "
+                f"{int(np.sum(diff > 0))} / {int(np.sum(diff < 0))} | {paired_p(diff):.4f} |"
+            )
 
 
 def _cell(values: list[float], unit: str) -> str:
@@ -150,6 +174,7 @@ def main() -> None:
         metavar=("A", "B"),
         help="episode-level test: is group A ahead of B on the same episodes?",
     )
+    parser.add_argument("--per-map", action="store_true", help="--paired also map by map")
     args = parser.parse_args()
     groups = []
     for text in args.group:
@@ -167,7 +192,7 @@ def main() -> None:
         if missing:
             raise SystemExit(f"learning_table: --paired names unknown groups {missing}; groups: {list(dirs)}")
         for n in args.agents:
-            _paired(dirs, *args.paired, n)
+            _paired(dirs, *args.paired, n, per_map=args.per_map)
     for n in args.agents:
         for name in args.metrics:
             key, unit = METRICS[name]

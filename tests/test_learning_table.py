@@ -67,3 +67,35 @@ def test_paired_cli_on_the_same_episodes(tmp_path, capsys, monkeypatch):
     learning_table.main()
     out = capsys.readouterr().out
     assert "| success | 100.0 % | 0.0 % | 6 / 0 | 0.0156 |" in out  # 1 / 2^6
+
+
+def test_paired_sum_of_costs_and_per_map(tmp_path, capsys, monkeypatch):
+    import json
+    import sys
+
+    def write(name, times):
+        # two maps, 3 episodes each; agent times in s, None = never arrived (charged the 2.0 s limit)
+        episodes = [
+            {"map_name": m, "seed": s, "on_target": [True, True], "collisions": [0, 0], "time_limit": 2.0,
+             "time_to_target": times[(m, s)]}
+            for (m, s) in times
+        ]  # fmt: skip
+        (tmp_path / name).mkdir()
+        metrics = [{"map_name": m, "n_agents": 2, "success_rate": 1.0} for m in ("env1", "env2")]
+        (tmp_path / name / "eval.json").write_text(json.dumps({"episodes": episodes, "metrics": metrics}))
+
+    fast = {(m, s): [0.5, 0.5] for m in ("env1", "env2") for s in range(3)}
+    slow = {**fast, **{("env2", s): [0.5, None] for s in range(3)}}  # env2: one agent never arrives
+    write("a", fast)
+    write("b", slow)
+    argv = ["learning_table", "--agents", "2", "--metrics", "success", "--paired", "A", "B", "--per-map"]
+    argv += ["--group", f"A={tmp_path / 'a'}", "--group", f"B={tmp_path / 'b'}"]
+    monkeypatch.setattr(sys, "argv", argv)
+    learning_table.main()
+    out = capsys.readouterr().out
+    # pooled: mean sum of costs 1.0 s against (3 * 1.0 + 3 * 2.5) / 6 = 1.75 s; 3 episodes ahead: p = 1/8
+    assert "2 agents, all maps, A against B on the same 6 episodes" in out
+    assert "| sum of costs | 1.00 s | 1.75 s | 3 / 0 | 0.1250 |" in out
+    assert "2 agents, env1, A against B on the same 3 episodes" in out
+    assert "| sum of costs | 1.00 s | 1.00 s | 0 / 0 | 1.0000 |" in out  # env1: the same costs
+    assert "| sum of costs | 1.00 s | 2.50 s | 3 / 0 | 0.1250 |" in out  # env2
