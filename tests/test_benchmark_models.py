@@ -206,7 +206,8 @@ def test_the_plot_draws_the_learned_line(tmp_path, monkeypatch):
 
     from sb3_mapf.benchmark import field_page as page_module
 
-    config = _tiny(["eval.episodes=1", "eval.agents=[3]"])
+    config = _tiny(["eval.episodes=1", "eval.agents=[3]",
+                    f'benchmark.methods=[yield, "{SHIPPED}", "pretrained:movingai-pibt"]'])  # fmt: skip
     report = run_benchmark(config, tmp_path / "bench")
     drawn: list[dict] = []
     plot = Axes.plot
@@ -219,6 +220,13 @@ def test_the_plot_draws_the_learned_line(tmp_path, monkeypatch):
     page_module.plot_success_against_agents(config, report, tmp_path / "p.png")
     learned = [d for d in drawn if d["label"] == "learned (pretrained:movingai)"]
     assert len(learned) == 1 and learned[0]["color"] == "black" and learned[0]["marker"] == "*"
+    # a second model is a line of its own, not drawn over the first's
+    shielded = [d for d in drawn if d["label"] == "learned (pretrained:movingai-pibt)"]
+    assert len(shielded) == 1
+    assert (shielded[0]["marker"], shielded[0]["linestyle"]) != (
+        learned[0]["marker"],
+        learned[0]["linestyle"],
+    )
     expected = 100 * report.results[SHIPPED][0].get("random-32-32-10", 3).aggregates["success_rate"]
     assert np.isclose(learned[0]["y"][0], expected)
     assert "## random-32-32-10" in field_page(config, report)

@@ -75,6 +75,10 @@ def _table(config: ExperimentConfig, report: Any, map_name: str, key: str, unit:
     return markdown_table(["method", *(f"K = {n}" for n in sizes)], rows)
 
 
+#: The lines of trained models, in the order of ``benchmark.methods``: (marker, line style, colour).
+_MODEL_STYLES = (("*", "-", "black"), ("X", "--", "dimgray"), ("P", ":", "black"))
+
+
 def plot_success_against_agents(config: ExperimentConfig, report: Any, path: str | Path) -> Path:
     """One panel per map: success rate (mean over seeds) against K, one line per method.
 
@@ -91,6 +95,7 @@ def plot_success_against_agents(config: ExperimentConfig, report: Any, path: str
     fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.4 * rows), squeeze=False, sharey=True)
     styles = [("o", "-"), ("s", "--"), ("^", "-."), ("D", ":"), ("v", "-"), ("P", "--"), ("X", "-.")]
     for ax, map_name in zip(axes.flat, maps, strict=False):
+        models_drawn = 0
         for i, method in enumerate(report.results):
             means = [np.nanmean(_values(report, method, map_name, n, "success_rate")) * 100 for n in sizes]
             marker, line = styles[i % len(styles)]
@@ -98,8 +103,10 @@ def plot_success_against_agents(config: ExperimentConfig, report: Any, path: str
             style: dict[str, Any] = {"marker": marker, "linestyle": line, "fillstyle": "none",
                                      "markersize": 7 - i % 3}  # fmt: skip
             if get_method(method).kind == "model":
-                # a trained model is what the page is about: a heavy black line with stars, on top
-                style = {"marker": "*", "linestyle": "-", "color": "black", "linewidth": 2.2,
+                # a trained model is what the page is about: a heavy dark line on top, each model its own
+                marker, line, color = _MODEL_STYLES[models_drawn % len(_MODEL_STYLES)]
+                models_drawn += 1
+                style = {"marker": marker, "linestyle": line, "color": color, "linewidth": 2.2,
                          "markersize": 10, "zorder": 5}  # fmt: skip
             ax.plot(sizes, means, label=get_method(method).label, **style)
         ax.set_title(map_name)
