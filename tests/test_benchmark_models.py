@@ -241,3 +241,16 @@ def test_evaluate_runs_cs_pibt_by_name_behind_its_shield(tmp_path, capsys):
     assert main(["evaluate", "cs-pibt", *args]) == 0
     data = json.loads((out / "eval.json").read_text())
     assert data["episodes"][0]["collisions"] == [0] * 8  # the shield's guarantee, by name alone
+
+
+def test_a_set_of_the_shield_on_the_command_line_wins_over_the_model_s_own(tmp_path):
+    from sb3_mapf.cli import main
+
+    args = ["--maps", "random-32-32-10", "--agents", "6", "--episodes", "1"]
+    assert main(["evaluate", SHIPPED, *args, "--out", str(tmp_path / "own")]) == 0
+    assert main(["evaluate", SHIPPED, *args, "--set", "env.shield=pibt", "--out", str(tmp_path / "set")]) == 0
+    own, shielded = (
+        json.loads((tmp_path / d / "eval.json").read_text())["episodes"][0] for d in ("own", "set")
+    )
+    assert own["messages"] == [] and len(shielded["messages"]) == 6  # its own: no shield; asked: the shield
+    assert shielded["collisions"] == [0] * 6

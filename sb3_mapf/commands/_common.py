@@ -140,6 +140,21 @@ def config_for_model(args: argparse.Namespace) -> ExperimentConfig:
     return config_from_args(args)
 
 
+def acting_env_kwargs(args: argparse.Namespace, config: ExperimentConfig) -> dict[str, Any]:
+    """The env arguments ``args.model`` acts with (:func:`sb3_mapf.training.train.method_env_kwargs`:
+    its own guide, observation channels and shield), except where ``--set`` names one of those: what the
+    user asks for on the command line wins (``--set env.shield=pibt`` puts any model behind the shield).
+    """
+    from sb3_mapf.training.train import method_env_kwargs
+
+    kwargs = method_env_kwargs(config, args.model)
+    named = {text.partition("=")[0].strip() for text in args.overrides or []}
+    for key in methods.METHOD_ENV_KEYS:
+        if f"env.{key}" in named:
+            kwargs[key] = getattr(config.env, key)
+    return kwargs
+
+
 def add_trust_pickle_argument(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--trust-pickle",

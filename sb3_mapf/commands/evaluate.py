@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from sb3_mapf.commands._common import (
+    acting_env_kwargs,
     add_eval_selection_arguments,
     add_model_arguments,
     add_scenario_argument,
@@ -66,7 +67,6 @@ def run(args: argparse.Namespace) -> int:
     if args.out is not None and args.out.exists() and not args.out.is_dir():
         return fail(f"--out {str(args.out)!r} is a file; give a directory for the tables")
     from sb3_mapf.evaluation.evaluation import evaluate
-    from sb3_mapf.training.train import method_env_kwargs
 
     try:
         result = evaluate(
@@ -78,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
             seed=seed,
             deterministic=config.eval.deterministic,
             method=label,
-            **method_env_kwargs(config, args.model),
+            **acting_env_kwargs(args, config),
         )
     except ValueError as exc:  # a map, team size or scenario the env cannot use: it says which
         return fail(str(exc))

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from sb3_mapf.commands._common import (
+    acting_env_kwargs,
     add_model_arguments,
     add_trust_pickle_argument,
     config_for_model,
@@ -43,10 +44,9 @@ def run(args: argparse.Namespace) -> int:
     except (ConfigError, FileNotFoundError, ValueError) as exc:
         return fail(str(exc))
     from sb3_mapf.evaluation.plots import render_trajectory
-    from sb3_mapf.training.train import method_env_kwargs
 
     try:
-        kwargs = method_env_kwargs(config, args.model)
+        kwargs = acting_env_kwargs(args, config)
         if args.scen is not None:
             kwargs["scenario"] = args.scen
         path = render_trajectory(
