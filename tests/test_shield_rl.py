@@ -149,3 +149,53 @@ def test_validation_keeps_the_best_actor_and_can_keep_the_first(tmp_path):
     if best == 0:  # nothing beat the start: the actor handed back is the initial one, bit for bit
         for a, b in zip(kept.actor.state_dict().values(), init.actor.state_dict().values(), strict=True):
             assert th.equal(a, b)
+
+
+class _Greedy(th.nn.Module):
+    """Scores by the cost-to-go channel: the way down the distance field first, stay on the target."""
+
+    def forward(self, obs: th.Tensor) -> th.Tensor:
+        from sb3_mapf.envs.layout import obs_layout
+        from sb3_mapf.training.shield_imitation import _REACHED
+
+        ctg = obs[:, obs_layout(list(EXTRAS)).cost_to_go][:, _REACHED]
+        return -60.0 * ctg
+
+
+@pytest.mark.parametrize("credit", ["own", "local"])
+def test_a_robot_settled_on_its_target_has_no_delay_left(credit):
+    # two corridors two cells apart (neighbours for the local credit): robot 0 arrives after one cell
+    # and keeps deciding while robot 1 walks four; neither is ever delayed, so every advantage is 0
+    blocked = np.ones((5, 6), dtype=bool)
+    blocked[1, :] = blocked[3, :] = False
+    env = mapf_v0.parallel_env(
+        n_agents=2, map_name=GridMap(blocked), shield="pibt", obs_extras=list(EXTRAS), max_steps=60,
+        scenario={"starts": [(0, 1), (0, 3)], "targets": [(1, 1), (4, 3)]},
+    )  # fmt: skip
+    out = rl_rollout(env, 0, _Greedy(), np.random.default_rng(0), credit=credit)
+    m = round(1 / env.unwrapped.max_speed)
+    assert out["success"] and out["sum_of_costs"] == m + 4 * m
+    assert len(out["advantage"]) > 4 + 1 + 2  # robot 0 decided again on its target
+    assert out["advantage"] == pytest.approx(np.zeros(len(out["advantage"])))
+    with pytest.raises(ValueError, match=r"credit must be one of \['own', 'local'\], got 'team'"):
+        rl_rollout(env, 0, _Greedy(), np.random.default_rng(0), credit="team")
+
+
+def test_local_credit_charges_a_decision_with_its_neighbours_delay():
+    # a head-on meeting in one corridor: one robot must wait or step back, so someone is delayed; with
+    # local credit the two robots (always within 2 cells at the meeting) share the charge
+    blocked = np.ones((4, 7), dtype=bool)
+    blocked[1, :] = False
+    blocked[2, 3] = False  # a pocket to step aside into
+    env = mapf_v0.parallel_env(
+        n_agents=2, map_name=GridMap(blocked), shield="pibt", obs_extras=list(EXTRAS), max_steps=80,
+        scenario={"starts": [(1, 1), (5, 1)], "targets": [(5, 1), (1, 1)]},
+    )  # fmt: skip
+    own = rl_rollout(env, 0, _Greedy(), np.random.default_rng(0), credit="own")
+    local = rl_rollout(env, 0, _Greedy(), np.random.default_rng(0), credit="local")
+    assert own["success"] and own["sum_of_costs"] == local["sum_of_costs"]
+    assert (own["orderings"] == local["orderings"]).all()  # the same episode, charged differently
+    assert own["advantage"].min() < 0  # someone was delayed
+    # at the first decision both robots are 4 cells apart: no neighbour, the same charge as their own
+    assert local["advantage"][:2] == pytest.approx(own["advantage"][:2])
+    assert not np.allclose(local["advantage"], own["advantage"])

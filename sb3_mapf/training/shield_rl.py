@@ -8,15 +8,19 @@ log-likelihood of the orderings that were followed by less delay:
 
 * a robot's *cost* is the env step at which it reached its target for good (on it at that step and at
   every later one), the episode's limit for a robot that never did: its share of the sum of costs;
-* the return of its decision at step ``t`` is ``-(cost - t)``, the steps it still needed; its baseline
-  is ``d / max_speed``, the steps of its remaining shortest path (``d`` the distance field at its cell),
-  so the advantage is minus the *delay* still to come. Any function of the state is a baseline that
-  keeps the gradient unbiased; this one removes how far the robot still is;
+* the return of its decision at step ``t`` is ``-max(cost - t, 0)``, the steps it still needed; its
+  baseline is ``d / max_speed``, the steps of its remaining shortest path (``d`` the distance field at
+  its cell; for a neighbour in the middle of a move, at the cell it enters, plus the steps left of
+  the move), so the advantage is minus the *delay* still to come. Any function of the state is a
+  baseline that keeps the gradient unbiased; this one removes how far the robot still is. With
+  ``credit="local"`` the delay is the mean over the robot and the robots within 2 cells of it (whom PIBT
+  may push for it, and who may push it);
 * advantages are normalized per iteration, and a small Plackett-Luce imitation term of the greedy
   ordering (the cost-to-go channel's) keeps the actor near the rule it starts from.
 
-A robot's return holds only its own delay: it is the credit a decentralized robot can be given, and it
-misses what its moves cost its neighbours (PIBT's pushes). The actor starts from a model made for the
+With ``credit="own"`` a robot's return holds only its own delay and misses what its moves cost its
+neighbours (PIBT's pushes); ``local`` charges it with theirs too, still what robots within message
+range can know. The actor starts from a model made for the
 shield (``pretrained:movingai-pibt``, the imitation of orderings) and is saved with that model's
 training config, so ``sb3-mapf evaluate RUN_DIR`` runs it behind the shield. Maps are generated ones.
 
@@ -51,6 +55,11 @@ __all__ = [
 
 #: Generated training maps: the random family at both obstacle densities (never a benchmark instance).
 RL_MAPS = ("random-32-32-10-s1", "random-32-32-20-s1", "random-32-32-20-s2", "room-32-32-8-s1")
+#: Whose delay a decision is charged with: ``own`` its robot's; ``local`` the mean over its robot and the
+#: robots within :data:`NEAR_CELLS` cells of it at the decision (those PIBT may push for it).
+CREDITS = ("own", "local")
+#: The neighbourhood of ``local`` credit (Chebyshev cells): the shield's message range.
+NEAR_CELLS = 2
 #: Generated maps that pick the actor to keep: not trained on, never a benchmark instance.
 VALIDATION_MAPS = ("random-32-32-20-s4", "random-32-32-10-s4")
 
@@ -93,20 +102,24 @@ def rl_rollout(
     rng: np.random.Generator,
     temperature: float = 1.0,
     sample: bool = True,
+    credit: str = "own",
 ) -> dict[str, Any]:
     """One episode behind the shield with sampled orderings.
 
     :param env: a ``mapf_v0`` env with ``shield="pibt"`` and the observation the actor reads
     :param sample: ``False``: the shield ranks the actor's own scores (how it is evaluated)
+    :param credit: one of :data:`CREDITS`: whose delay still to come a decision is charged with
     :return: ``obs`` ``(M, D)`` and ``orderings`` ``(M, 9)`` of the decisions, their ``advantage`` ``(M,)``
         (minus the delay still to come, in env steps), ``success`` and ``sum_of_costs`` (steps)
     """
+    if credit not in CREDITS:
+        raise ValueError(f"credit must be one of {list(CREDITS)}, got {credit!r}")
     obs, _ = env.reset(seed=seed)
     raw = env.unwrapped
     world, state = raw.world, raw.shield_state
     cell_index = world.tables.cell_index
     agents = list(env.possible_agents)
-    rows, orders, who, when, left = [], [], [], [], []
+    rows, orders, who, when, left, near = [], [], [], [], [], []
     on_target, t, success = [], 0, False
     while env.agents:
         batch = np.stack([obs[a] for a in agents])
@@ -119,24 +132,38 @@ def rl_rollout(
             perturbed = scores.astype(np.float64)
             ordering = np.argsort(-perturbed, axis=1, kind="stable")
         if deciding.size:
-            cells = np.floor(world.pos[deciding]).astype(np.int64)
+            # the cell each robot holds next (its own at a centre, the one it is entering mid-move)
+            cells = np.stack([state.nxt % state.width, state.nxt // state.width], axis=1)
             rows.append(batch[deciding])
             orders.append(ordering[deciding])
             who.append(deciding)
             when.append(np.full(deciding.size, t))
-            left.append([field_distance(world.field_moves[i], cell_index[r, c]) for i, (c, r) in
-                         zip(deciding, cells, strict=True)])  # fmt: skip
+            # every robot's steps to its target alone from now: what is left of its move, then its
+            # shortest path at full speed (the baseline of its delay still to come)
+            path = np.array([field_distance(world.field_moves[j], cell_index[r, c]) for j, (c, r) in
+                             enumerate(cells)])  # fmt: skip
+            left.append(state.left + path / float(raw.max_speed))
+            if credit == "local":  # the robots within 2 cells (Chebyshev) of each decider, itself included
+                gap = np.abs(cells[deciding, None, :] - cells[None, :, :]).max(axis=2)
+                near.append(gap <= NEAR_CELLS)
         obs, _, terminated, _, infos = env.step({a: perturbed[i] for i, a in enumerate(agents)})
         t += 1
         on_target.append([bool(infos[a]["on_target"]) for a in agents])
         success = all(terminated.values())
     cost = settled_steps(np.array(on_target), int(raw.max_steps))
-    robot, step = np.concatenate(who), np.concatenate(when)
-    baseline = np.concatenate([np.asarray(d, dtype=np.float64) for d in left]) / float(raw.max_speed)
+    advantages = []
+    for k, (deciders, step) in enumerate(zip(who, when, strict=True)):
+        # a robot settled for good has no delay left, whatever the step (its cost lies behind it)
+        delay = np.maximum(cost - step[0], 0) - left[k]  # (N,) every robot's
+        if credit == "own":
+            advantages.append(-delay[deciders])
+        else:
+            mask = near[k]
+            advantages.append(-(mask * delay[None, :]).sum(axis=1) / mask.sum(axis=1))
     return {
         "obs": np.concatenate(rows),
         "orderings": np.concatenate(orders),
-        "advantage": -(cost[robot] - step - baseline),
+        "advantage": np.concatenate(advantages),
         "success": bool(success),
         "sum_of_costs": float(cost.sum()),
     }
@@ -168,6 +195,7 @@ def train_shield_rl(
     learning_rate: float = 1e-4,
     temperature: float = 1.0,
     imitation_coef: float = 0.1,
+    credit: str = "own",
     validation_maps: Sequence[str] = VALIDATION_MAPS,
     validate_every: int = 0,
     validation_episodes: int = 2,
@@ -187,6 +215,7 @@ def train_shield_rl(
     :param learning_rate: Adam's step size
     :param temperature: of the sampled orderings
     :param imitation_coef: weight of the greedy ordering's log-likelihood
+    :param credit: one of :data:`CREDITS` (:func:`rl_rollout`)
     :param validation_maps: generated maps of the validation episodes (the same ones each time, the
         actor's own scores ranked)
     :param validate_every: every this many iterations (and before the first), validate; the actor saved
@@ -218,6 +247,8 @@ def train_shield_rl(
     for label, value in counts.items():
         if int(value) < 1:
             raise ValueError(f"{label} must be >= 1, got {value!r}")
+    if credit not in CREDITS:
+        raise ValueError(f"credit must be one of {list(CREDITS)}, got {credit!r}")
     if not temperature > 0:
         raise ValueError(f"temperature must be > 0, got {temperature!r}")
     source = trained_config(init)
@@ -263,7 +294,9 @@ def train_shield_rl(
         batch: list[dict[str, Any]] = []
         for _ in range(int(episodes_per_iteration)):
             key = (maps[episode % len(maps)], sizes[(episode // len(maps)) % len(sizes)])
-            batch.append(rl_rollout(env_of(key), seed * 100_000 + episode, actor, rng, temperature))
+            batch.append(
+                rl_rollout(env_of(key), seed * 100_000 + episode, actor, rng, temperature, credit=credit)
+            )
             episode += 1
         obs = np.concatenate([b["obs"] for b in batch])
         orderings = np.concatenate([b["orderings"] for b in batch])
@@ -315,6 +348,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--learning-rate", type=float, default=1e-4)
     parser.add_argument("--temperature", type=float, default=1.0)
     parser.add_argument("--imitation-coef", type=float, default=0.1)
+    parser.add_argument(
+        "--credit", choices=CREDITS, default="own", help="whose delay a decision is charged with"
+    )
     parser.add_argument("--validate-every", type=int, default=0, help="iterations; 0: keep the last actor")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--time-budget", type=float, default=None, help="seconds, checked per iteration")
@@ -323,8 +359,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     train_shield_rl(
         args.out, init=args.init, maps=args.maps, team_sizes=args.agents, iterations=args.iterations,
         episodes_per_iteration=args.episodes, learning_rate=args.learning_rate, temperature=args.temperature,
-        imitation_coef=args.imitation_coef, validate_every=args.validate_every, seed=args.seed,
-        time_budget=args.time_budget,
+        imitation_coef=args.imitation_coef, credit=args.credit, validate_every=args.validate_every,
+        seed=args.seed, time_budget=args.time_budget,
     )  # fmt: skip
 
 
