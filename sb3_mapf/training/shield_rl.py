@@ -20,9 +20,11 @@ log-likelihood of the orderings that were followed by less delay:
 
 With ``credit="own"`` a robot's return holds only its own delay and misses what its moves cost its
 neighbours (PIBT's pushes); ``local`` charges it with theirs too, still what robots within message
-range can know. The actor starts from a model made for the
-shield (``pretrained:movingai-pibt``, the imitation of orderings) and is saved with that model's
-training config, so ``sb3-mapf evaluate RUN_DIR`` runs it behind the shield. Maps are generated ones.
+range can know.
+
+The actor starts from a model made for the shield (``pretrained:movingai-pibt``, the imitation of
+orderings) and is saved with that model's training config, so ``sb3-mapf evaluate RUN_DIR`` runs it
+behind the shield. Maps are generated ones.
 
 Run: ``python -m sb3_mapf.training.shield_rl --out runs/shield-rl``.
 """
@@ -44,6 +46,8 @@ from sb3_mapf.envs.layout import obs_layout
 from sb3_mapf.training.shield_imitation import greedy_orderings, plackett_luce_log_prob
 
 __all__ = [
+    "CREDITS",
+    "NEAR_CELLS",
     "RL_MAPS",
     "VALIDATION_MAPS",
     "reinforce_loss",
