@@ -203,7 +203,8 @@ def test_imitation_accuracy_smoke_architectures():
         text=True,
         env={**os.environ, "PYTHONPATH": str(ROOT)},
     )
-    assert bad.returncode == 2 and "--arch 'rnn': actor_arch must be one of ['mlp', 'cnn']" in bad.stderr
+    allowed = "['mlp', 'cnn', 'greedy_prior']"
+    assert bad.returncode == 2 and f"--arch 'rnn': actor_arch must be one of {allowed}" in bad.stderr
 
 
 def test_map_components_smoke():

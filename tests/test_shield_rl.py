@@ -11,9 +11,11 @@ import torch as th
 
 from sb3_mapf.envs import mapf_v0
 from sb3_mapf.envs.actions import ACTION_NAMES
+from sb3_mapf.envs.layout import obs_layout
 from sb3_mapf.envs.maps import GridMap
 from sb3_mapf.training.shield_imitation import EXTRAS, plackett_luce_log_prob
 from sb3_mapf.training.shield_rl import (
+    GREEDY_INIT,
     reinforce_loss,
     rl_rollout,
     sample_orderings,
@@ -110,6 +112,24 @@ def test_a_tiny_rl_run_saves_a_model_that_evaluates_behind_the_shield(tmp_path):
     assert model.observation_space.shape == load("pretrained:movingai-pibt").observation_space.shape
 
 
+def test_rl_from_the_greedy_rule_starts_where_cs_pibt_is(tmp_path):
+    from sb3_mapf import load
+
+    lines: list[str] = []
+    train_shield_rl(tmp_path / "run", init=GREEDY_INIT, maps=["random-16-16-10-s1"], team_sizes=[4],
+                    iterations=1, episodes_per_iteration=1, log=lines.append)  # fmt: skip
+    fresh, trained = load(tmp_path / "run" / "init"), load(tmp_path / "run")
+    assert (
+        trained.policy.actor_arch == "greedy_prior"
+        and "actor_arch: greedy_prior" in (tmp_path / "run" / "config.yaml").read_text()
+    )
+    obs = th.zeros((2, fresh.observation_space.shape[0]))
+    obs[:, obs_layout(list(EXTRAS)).cost_to_go] = th.rand(2, 81)
+    with th.no_grad():
+        assert th.equal(fresh.actor(obs), fresh.actor.prior(obs))  # the greedy rule itself
+        assert not th.equal(trained.actor(obs), fresh.actor(obs))  # one policy-gradient step moved it
+
+
 def test_bad_arguments_are_named():
     with pytest.raises(ValueError, match="random-32-32-10"):
         train_shield_rl("unused", maps=["random-32-32-10"])  # a benchmark map, not a generated one
@@ -155,10 +175,9 @@ class _Greedy(th.nn.Module):
     """Scores by the cost-to-go channel: the way down the distance field first, stay on the target."""
 
     def forward(self, obs: th.Tensor) -> th.Tensor:
-        from sb3_mapf.envs.layout import obs_layout
-        from sb3_mapf.training.shield_imitation import _REACHED
+        from sb3_mapf.envs.layout import REACHED_CELL, obs_layout
 
-        ctg = obs[:, obs_layout(list(EXTRAS)).cost_to_go][:, _REACHED]
+        ctg = obs[:, obs_layout(list(EXTRAS)).cost_to_go][:, REACHED_CELL]
         return -60.0 * ctg
 
 

@@ -94,15 +94,16 @@ def test_encoder_reads_the_maps_as_9x9_images():
 
 
 def test_errors():
-    with pytest.raises(ValueError, match=r"actor_arch must be one of \['mlp', 'cnn'\], got 'rnn'"):
+    allowed = r"\['mlp', 'cnn', 'greedy_prior'\]"
+    with pytest.raises(ValueError, match=rf"actor_arch must be one of {allowed}, got 'rnn'"):
         SharedActor(PAPER, 5, [16], arch="rnn")
     with pytest.raises(ValueError, match=r"100 values match no layout \(sizes: 279 \(paper\), 360"):
         SharedActor(100, 5, [16], arch="cnn")
-    for arch in ACTOR_ARCHS:
+    for arch in set(ACTOR_ARCHS) - {"greedy_prior"}:  # that one needs the cost_to_go channel
         with pytest.raises(ValueError, match=r"observations of 279 values, got shape \(2, 360\)"):
             SharedActor(PAPER, 5, [16], arch=arch)(th.zeros(2, 360))
     venv = make_vec_env("mapf_v0", n_envs=1, seed=0, n_agents=2)
-    with pytest.raises(ValueError, match=r"actor_arch must be one of \['mlp', 'cnn'\], got 'conv'"):
+    with pytest.raises(ValueError, match=rf"actor_arch must be one of {allowed}, got 'conv'"):
         MADDPG("MlpPolicy", venv, policy_kwargs=dict(actor_arch="conv"), device="cpu")
 
 

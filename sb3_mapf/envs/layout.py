@@ -20,12 +20,16 @@ from typing import NamedTuple
 
 import numpy as np
 
-from sb3_mapf.envs.actions import N_ACTIONS
+from sb3_mapf.envs.actions import ACTION_OFFSETS, N_ACTIONS
 
 #: Half-width of the observation window (9 x 9 cells), cells.
 WINDOW_RADIUS = 4
 WINDOW_SIZE = 2 * WINDOW_RADIUS + 1
 WINDOW_CELLS = WINDOW_SIZE * WINDOW_SIZE
+#: Index in a 9x9 window map (row-major, the agent's cell at the centre) of the cell each action reaches.
+REACHED_CELL: np.ndarray = (ACTION_OFFSETS[:, 1] + WINDOW_RADIUS) * WINDOW_SIZE + (
+    ACTION_OFFSETS[:, 0] + WINDOW_RADIUS
+)
 #: "Visible" = centre within this many cells on both axes (the lattice window's outer edge).
 NEIGHBOUR_RANGE = WINDOW_RADIUS + 0.5
 #: Ray length cap (cells) of the personal observation.

@@ -13,6 +13,7 @@ scheme's: :mod:`sb3_mapf.maddpg.action_schemes`.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import torch as th
@@ -23,9 +24,11 @@ from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
 from sb3_mapf.defaults import default_net_arch
+from sb3_mapf.envs.actions import N_ACTIONS
 from sb3_mapf.maddpg.action_schemes import action_scheme_class
 from sb3_mapf.maddpg.buffers import action_vector_dim
 from sb3_mapf.maddpg.critics import CentralCritic, IndependentCritic, KNearestCritic
+from sb3_mapf.maddpg.greedy_prior import GreedyPrior
 from sb3_mapf.maddpg.window_encoder import WindowEncoder, check_actor_arch
 
 __all__ = [
@@ -51,7 +54,12 @@ class SharedActor(nn.Module):
     :param arch: one of :data:`~sb3_mapf.maddpg.window_encoder.ACTOR_ARCHS`: ``"mlp"`` feeds the flat
         observation to the MLP; ``"cnn"`` first runs
         :class:`~sb3_mapf.maddpg.window_encoder.WindowEncoder` over the 9x9 maps of a ``mapf_v0``
-        observation (``obs_dim`` must be a layout's size) and feeds its features to the MLP
+        observation (``obs_dim`` must be a layout's size) and feeds its features to the MLP;
+        ``"greedy_prior"`` adds the MLP's output to
+        :class:`~sb3_mapf.maddpg.greedy_prior.GreedyPrior`'s scores (logits only), its last layer
+        starting at zero: a fresh actor ranks the moves as the greedy rule does behind the pibt shield
+    :param obs_extras: the observation's optional channels (``env.obs_extras``): ``"greedy_prior"``
+        reads its ``cost_to_go`` channel; the other architectures ignore it
     """
 
     def __init__(
@@ -62,6 +70,7 @@ class SharedActor(nn.Module):
         activation_fn: type[nn.Module] = nn.ReLU,
         squash: bool = True,
         arch: str = "mlp",
+        obs_extras: Sequence[str] = (),
     ):
         super().__init__()
         self.obs_dim = obs_dim
@@ -74,6 +83,17 @@ class SharedActor(nn.Module):
         self.mu = nn.Sequential(
             *create_mlp(in_dim, action_dim, net_arch, activation_fn, squash_output=squash)
         )
+        self.prior = None
+        if arch == "greedy_prior":
+            if squash or action_dim != N_ACTIONS:
+                raise ValueError(
+                    f"actor_arch 'greedy_prior' scores the {N_ACTIONS} moves of a Discrete action (logits), "
+                    f"got action_dim {action_dim}, squash {squash}"
+                )
+            self.prior = GreedyPrior(obs_dim, obs_extras)
+            last = self.mu[-1]
+            nn.init.zeros_(last.weight)  # the residual starts at zero: the greedy rule itself
+            nn.init.zeros_(last.bias)
 
     def forward(self, obs: th.Tensor) -> th.Tensor:
         # not while tracing for export: the traced graph has a fixed input size anyway
@@ -81,6 +101,8 @@ class SharedActor(nn.Module):
             raise ValueError(
                 f"the actor takes observations of {self.obs_dim} values, got shape {tuple(obs.shape)}"
             )
+        if self.prior is not None:
+            return self.prior(obs) + self.mu(obs)
         if self.encoder is None:
             return self.mu(obs)
         lead = obs.shape[:-1]  # (..., obs_dim): any batch and agent dimensions
@@ -106,7 +128,9 @@ class MATD3Policy(BasePolicy):
     :param optimizer_kwargs: optimizer keyword arguments
     :param actor_arch: the shared actor's architecture, one of
         :data:`~sb3_mapf.maddpg.window_encoder.ACTOR_ARCHS` (``"mlp"``, the default, or ``"cnn"``: 3x3
-        convolutions over the observation's 9x9 maps before the ``pi`` MLP; see :class:`SharedActor`)
+        convolutions over the observation's 9x9 maps before the ``pi`` MLP; or ``"greedy_prior"``;
+        see :class:`SharedActor`)
+    :param obs_extras: the observation's optional channels, for ``actor_arch="greedy_prior"``
     """
 
     #: The critic's class: what it sees of the joint observation (the central one sees all N agents).
@@ -126,10 +150,12 @@ class MATD3Policy(BasePolicy):
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
         actor_arch: str = "mlp",
+        obs_extras: Sequence[str] = (),
     ):
         if not (isinstance(observation_space, spaces.Box) and len(observation_space.shape) == 1):
             raise ValueError(f"MATD3Policy needs a flat Box observation space, got {observation_space}")
         self.actor_arch = check_actor_arch(actor_arch)
+        self.obs_extras = list(obs_extras)
         #: :class:`~sb3_mapf.maddpg.action_schemes.ActionScheme` subclass: the actor's head, the greedy action
         self.scheme_class = action_scheme_class(action_scheme, action_space)
         self.discrete = isinstance(action_space, spaces.Discrete)
@@ -163,6 +189,7 @@ class MATD3Policy(BasePolicy):
                 self.activation_fn,
                 squash=self.scheme_class.squash,
                 arch=self.actor_arch,
+                obs_extras=self.obs_extras,
             )
 
         def make_critic() -> CentralCritic:
@@ -216,6 +243,7 @@ class MATD3Policy(BasePolicy):
                 optimizer_class=self.optimizer_class,
                 optimizer_kwargs=self.optimizer_kwargs,
                 actor_arch=self.actor_arch,
+                obs_extras=self.obs_extras,
             )
         )
         return data

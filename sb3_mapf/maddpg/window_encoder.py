@@ -31,8 +31,9 @@ from sb3_mapf.envs.layout import (
 __all__ = ["ACTOR_ARCHS", "CONV_CHANNELS", "WindowEncoder", "check_actor_arch", "window_layout"]
 
 #: Architectures of :class:`~sb3_mapf.maddpg.policies.SharedActor`: ``"mlp"`` (the flat observation into
-#: the MLP, the default) and ``"cnn"`` (:class:`WindowEncoder`, then the MLP).
-ACTOR_ARCHS: tuple[str, ...] = ("mlp", "cnn")
+#: the MLP, the default), ``"cnn"`` (:class:`WindowEncoder`, then the MLP) and ``"greedy_prior"`` (the
+#: MLP's scores added to the greedy rule's, :class:`~sb3_mapf.maddpg.greedy_prior.GreedyPrior`).
+ACTOR_ARCHS: tuple[str, ...] = ("mlp", "cnn", "greedy_prior")
 #: Output channels of the encoder's 3x3 convolutions (padding 1, so every map stays 9x9).
 CONV_CHANNELS: tuple[int, ...] = (32, 32)
 

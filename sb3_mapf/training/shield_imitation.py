@@ -34,7 +34,7 @@ import numpy as np
 import torch as th
 
 from sb3_mapf.envs.actions import ACTION_OFFSETS
-from sb3_mapf.envs.layout import WINDOW_RADIUS, WINDOW_SIZE, obs_layout
+from sb3_mapf.envs.layout import REACHED_CELL, obs_layout
 from sb3_mapf.training.symmetries import SYMMETRIES, ObsSymmetry
 
 __all__ = [
@@ -56,8 +56,6 @@ TRAIN_MAPS = (
     "random-32-32-10-s1", "random-32-32-10-s2", "random-32-32-10-s3", "random-32-32-20-s1",
     "room-32-32-8-s1", "room-32-32-8-s2",
 )  # fmt: skip
-#: Window index of the cell each action reaches.
-_REACHED = (ACTION_OFFSETS[:, 1] + WINDOW_RADIUS) * WINDOW_SIZE + ACTION_OFFSETS[:, 0] + WINDOW_RADIUS
 
 
 def move_orderings(cost_to_go: np.ndarray, first: np.ndarray) -> np.ndarray:
@@ -67,7 +65,7 @@ def move_orderings(cost_to_go: np.ndarray, first: np.ndarray) -> np.ndarray:
     :param first: ``(B,)`` int actions ranked first (the teacher's)
     :return: ``(B, 9)`` int64 actions; ties of cost-to-go in action order
     """
-    cost = np.asarray(cost_to_go, dtype=np.float64)[:, _REACHED]
+    cost = np.asarray(cost_to_go, dtype=np.float64)[:, REACHED_CELL]
     cost[np.arange(len(cost)), np.asarray(first, dtype=np.int64)] = -np.inf
     return np.argsort(cost, axis=1, kind="stable")
 
@@ -79,7 +77,7 @@ def greedy_orderings(cost_to_go: np.ndarray) -> np.ndarray:
     :param cost_to_go: ``(B, 81)`` the observations' ``cost_to_go`` channel
     :return: ``(B, 9)`` int64 actions
     """
-    return np.argsort(np.asarray(cost_to_go, dtype=np.float64)[:, _REACHED], axis=1, kind="stable")
+    return np.argsort(np.asarray(cost_to_go, dtype=np.float64)[:, REACHED_CELL], axis=1, kind="stable")
 
 
 def plackett_luce_log_prob(scores: th.Tensor, orderings: th.Tensor) -> th.Tensor:

@@ -24,7 +24,10 @@ range can know.
 
 The actor starts from a model made for the shield (``pretrained:movingai-pibt``, the imitation of
 orderings) and is saved with that model's training config, so ``sb3-mapf evaluate RUN_DIR`` runs it
-behind the shield. Maps are generated ones.
+behind the shield. Or, with ``init=GREEDY_INIT``, from the greedy rule itself: a fresh actor of the
+``greedy_prior`` architecture (:mod:`sb3_mapf.maddpg.greedy_prior`), whose scores are the greedy
+ranking's plus a learned residual that starts at zero, so RL can only move away from ``cs-pibt``
+where the sampled orderings did better. Maps are generated ones.
 
 Run: ``python -m sb3_mapf.training.shield_rl --out runs/shield-rl``.
 """
@@ -47,6 +50,7 @@ from sb3_mapf.training.shield_imitation import greedy_orderings, plackett_luce_l
 
 __all__ = [
     "CREDITS",
+    "GREEDY_INIT",
     "NEAR_CELLS",
     "RL_MAPS",
     "VALIDATION_MAPS",
@@ -66,6 +70,41 @@ CREDITS = ("own", "local")
 NEAR_CELLS = 2
 #: Generated maps that pick the actor to keep: not trained on, never a benchmark instance.
 VALIDATION_MAPS = ("random-32-32-20-s4", "random-32-32-10-s4")
+#: ``init`` that starts from the greedy rule: a fresh ``greedy_prior`` actor (:func:`greedy_prior_model`).
+GREEDY_INIT = "greedy"
+#: The observation's optional channels of a :func:`greedy_prior_model` (the prior reads cost_to_go).
+GREEDY_EXTRAS = ("cost_to_go",)
+
+
+def greedy_prior_model(out_dir: Path, actor_net: Sequence[int] = (128, 128), seed: int = 0) -> Path:
+    """Write a fresh shield model whose actor is the greedy rule (``greedy_prior``, residual zero).
+
+    :param out_dir: the run directory to write ``model.zip`` and ``config.yaml`` into
+    :param actor_net: hidden widths of the residual MLP
+    :return: ``out_dir``, which :func:`sb3_mapf.load` reads
+    """
+    from sb3_mapf import MADDPG, make_vec_env
+    from sb3_mapf.config import load_config, save_config
+
+    extras = list(GREEDY_EXTRAS)
+    env_kwargs = dict(shield="pibt", obs_extras=extras, max_steps="auto")
+    venv = make_vec_env("mapf_v0", n_envs=1, seed=seed, n_agents=8, map_name=RL_MAPS[0], **env_kwargs)
+    policy_kwargs = dict(net_arch=dict(pi=list(actor_net), qf=[64, 64]), actor_arch="greedy_prior",
+                         obs_extras=extras)  # fmt: skip
+    # the critic is never trained here: one buffer slot keeps the file small
+    model = MADDPG("MlpPolicy", venv, seed=seed, device="cpu", buffer_size=1, policy_kwargs=policy_kwargs)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    model.save(out_dir / "model.zip")
+    overrides = [
+        "env.shield=pibt", f"env.obs_extras=[{', '.join(extras)}]", "env.max_steps=auto",
+        f"env.map_name={RL_MAPS[0]}", "env.n_agents=8", "algo.name=maddpg",
+        f"algo.actor_net=[{', '.join(map(str, actor_net))}]", "algo.critic_net=[64, 64]",
+        "algo.kwargs.policy_kwargs.actor_arch=greedy_prior",
+        f"algo.kwargs.policy_kwargs.obs_extras=[{', '.join(extras)}]",
+    ]  # fmt: skip
+    save_config(load_config(None, overrides), out_dir / "config.yaml")
+    venv.close()
+    return out_dir
 
 
 def sample_orderings(
@@ -210,7 +249,9 @@ def train_shield_rl(
     """Fine-tune a shield model's actor by REINFORCE over orderings through the shield; save it.
 
     :param out_dir: where ``model.zip`` and ``config.yaml`` go (a run directory ``sb3_mapf.load`` reads)
-    :param init: the model to start from (its training config gives the observation and the shield)
+    :param init: the model to start from (its training config gives the observation and the shield), or
+        :data:`GREEDY_INIT`: a fresh ``greedy_prior`` actor, the greedy rule (:func:`greedy_prior_model`,
+        written to ``out_dir/init``)
     :param maps: generated map names the episodes cycle through
     :param team_sizes: team sizes the episodes cycle through
     :param iterations: collect-then-update iterations
@@ -255,6 +296,9 @@ def train_shield_rl(
         raise ValueError(f"credit must be one of {list(CREDITS)}, got {credit!r}")
     if not temperature > 0:
         raise ValueError(f"temperature must be > 0, got {temperature!r}")
+    out = Path(out_dir)
+    if init == GREEDY_INIT:
+        init = str(greedy_prior_model(out / "init", seed=seed))
     source = trained_config(init)
     if source is None:
         raise ValueError(f"{init!r} has no training config: give a model made for the pibt shield")
@@ -264,7 +308,6 @@ def train_shield_rl(
             f"{init!r} was trained with env.shield = {config.env.shield!r}, env.obs_extras = "
             f"{list(config.env.obs_extras)}: RL through the shield needs shield 'pibt' and 'cost_to_go'"
         )
-    out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     th.manual_seed(seed)
     # the replay buffer is never used here: a 1-slot one keeps the load small at any team size
@@ -344,7 +387,10 @@ def train_shield_rl(
 def main(argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, required=True, help="run directory for model.zip and config.yaml")
-    parser.add_argument("--init", default="pretrained:movingai-pibt", help="the shield model to start from")
+    parser.add_argument(
+        "--init", default="pretrained:movingai-pibt",
+        help=f"the shield model to start from, or {GREEDY_INIT!r}: the greedy rule (a greedy_prior actor)",
+    )  # fmt: skip
     parser.add_argument("--maps", nargs="+", default=list(RL_MAPS), help="generated map names")
     parser.add_argument("--agents", type=int, nargs="+", default=[32, 64, 128], help="team sizes")
     parser.add_argument("--iterations", type=int, default=30)

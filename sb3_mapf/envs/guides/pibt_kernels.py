@@ -297,8 +297,9 @@ def rank_moves(deciding, cells, proposed, scores, fields, cell_index, move_mask,
     """Each deciding robot's candidate cells in its order of preference (``cand[i]``, ``-1`` after).
 
     With ``proposed[i] >= 0`` the proposed action first, then the others by the cost-to-go of the cell
-    they reach (ties: by :func:`tie_noise`); with ``proposed[i] < 0`` by ``scores[i]``, highest first
-    (ties: lower action). Moves the map does not allow (a wall, a corner cut) are left out; stay never is.
+    they reach; with ``proposed[i] < 0`` by ``scores[i]``, highest first. Ties either way by
+    :func:`tie_noise` (an actor whose scores copy the greedy rule's then ranks as that rule does).
+    Moves the map does not allow (a wall, a corner cut) are left out; stay never is.
 
     :param deciding: ``(N,)`` bool robots that decide now
     :param cells: ``(N, 2)`` int64 ``(col, row)`` of each robot
@@ -333,7 +334,8 @@ def rank_moves(deciding, cells, proposed, scores, fields, cell_index, move_mask,
                 key += tie_noise(i, a, salt)
             else:
                 key = -scores[i, a]
-            m = insert_ranked(keys, acts, m, key, a)  # equal keys keep the lower action first
+            key += tie_noise(i, a, salt)
+            m = insert_ranked(keys, acts, m, key, a)
         for q in range(m):
             a = acts[q]
             cand[i, q] = (rw + OFFSETS[a, 1]) * width + c + OFFSETS[a, 0]
