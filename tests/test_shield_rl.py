@@ -16,6 +16,7 @@ from sb3_mapf.envs.maps import GridMap
 from sb3_mapf.training.shield_imitation import EXTRAS, plackett_luce_log_prob
 from sb3_mapf.training.shield_rl import (
     GREEDY_INIT,
+    fit_value,
     reinforce_loss,
     rl_rollout,
     sample_orderings,
@@ -72,6 +73,28 @@ def test_a_positive_advantage_raises_the_likelihood_of_its_ordering():
     )
 
 
+def test_the_policy_term_is_the_likelihood_of_the_tempered_distribution_the_orderings_came_from():
+    scores = th.randn((4, 9), generator=th.Generator().manual_seed(0), requires_grad=True)
+    order = th.argsort(-scores.detach(), dim=1)
+    adv, greedy = th.tensor([1.0, -0.5, 0.3, 2.0]), order.clone()
+    loss = reinforce_loss(scores, order, adv, greedy, imitation_coef=0.0, temperature=0.25)
+    expected = -(adv * plackett_luce_log_prob(scores / 0.25, order)).mean()
+    assert th.allclose(loss, expected)
+    assert not th.allclose(loss, reinforce_loss(scores, order, adv, greedy, imitation_coef=0.0))
+
+
+def test_the_value_fit_learns_what_a_state_predicts():
+    rng = np.random.default_rng(0)
+    obs = rng.normal(size=(2048, 3)).astype(np.float32)
+    returns = -np.abs(obs[:, 0]) * 4.0  # a crowd's delay, read off the state
+    value = th.nn.Sequential(th.nn.Linear(3, 32), th.nn.ReLU(), th.nn.Linear(32, 1))
+    optimizer = th.optim.Adam(value.parameters(), lr=1e-2)
+    first = fit_value(value, optimizer, obs, returns, 256, rng)
+    for _ in range(30):
+        last = fit_value(value, optimizer, obs, returns, 256, rng)
+    assert last < 0.1 * first and not value.training
+
+
 class _East(th.nn.Module):
     """Scores that put east first by a margin no Gumbel draw closes in practice."""
 
@@ -117,7 +140,7 @@ def test_rl_from_the_greedy_rule_starts_where_cs_pibt_is(tmp_path):
 
     lines: list[str] = []
     train_shield_rl(tmp_path / "run", init=GREEDY_INIT, maps=["random-16-16-10-s1"], team_sizes=[4],
-                    iterations=1, episodes_per_iteration=1, log=lines.append)  # fmt: skip
+                    iterations=1, episodes_per_iteration=1, baseline="value", log=lines.append)  # fmt: skip
     fresh, trained = load(tmp_path / "run" / "init"), load(tmp_path / "run")
     assert (
         trained.policy.actor_arch == "greedy_prior"
@@ -139,6 +162,8 @@ def test_bad_arguments_are_named():
         train_shield_rl("unused", validate_every=-1)
     with pytest.raises(ValueError, match="temperature must be > 0"):
         train_shield_rl("unused", temperature=0.0)
+    with pytest.raises(ValueError, match=r"baseline must be one of \['path', 'value'\], got 'critic'"):
+        train_shield_rl("unused", baseline="critic")
     with pytest.raises(ValueError, match=r"'pretrained:movingai' was trained with env.shield = None"):
         train_shield_rl("unused", init="pretrained:movingai")
 

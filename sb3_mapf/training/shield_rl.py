@@ -14,7 +14,10 @@ log-likelihood of the orderings that were followed by less delay:
   the move), so the advantage is minus the *delay* still to come. Any function of the state is a
   baseline that keeps the gradient unbiased; this one removes how far the robot still is. With
   ``credit="local"`` the delay is the mean over the robot and the robots within 2 cells of it (whom PIBT
-  may push for it, and who may push it);
+  may push for it, and who may push it). With ``baseline="value"`` a learned value of the decision's
+  observation is subtracted too: in a crowd every choice is followed by delay, and without it the
+  choices made there most often (the greedy ones, for an actor that starts as the greedy rule) are
+  pushed down whatever they are worth;
 * advantages are normalized per iteration, and a small Plackett-Luce imitation term of the greedy
   ordering (the cost-to-go channel's) keeps the actor near the rule it starts from.
 
@@ -43,12 +46,14 @@ from typing import Any
 
 import numpy as np
 import torch as th
+from stable_baselines3.common.torch_layers import create_mlp
 
 from sb3_mapf.envs.field_kernels import field_distance
 from sb3_mapf.envs.layout import obs_layout
 from sb3_mapf.training.shield_imitation import greedy_orderings, plackett_luce_log_prob
 
 __all__ = [
+    "BASELINES",
     "CREDITS",
     "GREEDY_INIT",
     "NEAR_CELLS",
@@ -58,6 +63,7 @@ __all__ = [
     "rl_rollout",
     "sample_orderings",
     "settled_steps",
+    "fit_value",
     "train_shield_rl",
 ]
 
@@ -68,6 +74,10 @@ RL_MAPS = ("random-32-32-10-s1", "random-32-32-20-s1", "random-32-32-20-s2", "ro
 CREDITS = ("own", "local")
 #: The neighbourhood of ``local`` credit (Chebyshev cells): the shield's message range.
 NEAR_CELLS = 2
+#: What is subtracted from a decision's return: ``path`` the robot's remaining shortest path (the delay
+#: itself is the advantage); ``value`` also a learned value of its observation (an MLP regressed on
+#: the delays of the previous iterations), which removes how much a crowd delays any choice.
+BASELINES = ("path", "value")
 #: Generated maps that pick the actor to keep: not trained on, never a benchmark instance.
 VALIDATION_MAPS = ("random-32-32-20-s4", "random-32-32-10-s4")
 #: ``init`` that starts from the greedy rule: a fresh ``greedy_prior`` actor (:func:`greedy_prior_model`).
@@ -213,17 +223,43 @@ def rl_rollout(
 
 
 def reinforce_loss(
-    scores: th.Tensor, orderings: th.Tensor, advantages: th.Tensor, greedy: th.Tensor, imitation_coef: float
+    scores: th.Tensor,
+    orderings: th.Tensor,
+    advantages: th.Tensor,
+    greedy: th.Tensor,
+    imitation_coef: float,
+    temperature: float = 1.0,
 ) -> th.Tensor:
-    """``-mean(A * log P(ordering)) - imitation_coef * mean(log P(greedy ordering))``.
+    """``-mean(A * log P_T(ordering)) - imitation_coef * mean(log P(greedy ordering))``.
 
     :param scores: ``(B, 9)`` the actor's scores
     :param orderings: ``(B, 9)`` the sampled orderings
     :param advantages: ``(B,)`` normalized advantages
     :param greedy: ``(B, 9)`` the greedy orderings (cost-to-go first) the imitation term keeps close
+    :param temperature: the orderings were drawn from ``scores / temperature``
+        (:func:`sample_orderings`): the policy term is the likelihood under that distribution
     """
-    policy = -(advantages * plackett_luce_log_prob(scores, orderings)).mean()
+    policy = -(advantages * plackett_luce_log_prob(scores / temperature, orderings)).mean()
     return policy - imitation_coef * plackett_luce_log_prob(scores, greedy).mean()
+
+
+def fit_value(
+    value: th.nn.Module, optimizer: th.optim.Optimizer, obs: np.ndarray, returns: np.ndarray,
+    batch_size: int, rng: np.random.Generator,
+) -> float:  # fmt: skip
+    """One pass of mean-squared regression of ``value(obs)`` on ``returns``; :return: the last loss."""
+    value.train(True)
+    loss = th.zeros(())
+    perm = rng.permutation(len(obs))
+    for start in range(0, len(obs), int(batch_size)):
+        idx = perm[start : start + int(batch_size)]
+        target = th.as_tensor(returns[idx], dtype=th.float32)
+        loss = th.nn.functional.mse_loss(value(th.as_tensor(obs[idx])).squeeze(-1), target)
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    value.train(False)
+    return float(loss)
 
 
 def train_shield_rl(
@@ -239,6 +275,7 @@ def train_shield_rl(
     temperature: float = 1.0,
     imitation_coef: float = 0.1,
     credit: str = "own",
+    baseline: str = "path",
     validation_maps: Sequence[str] = VALIDATION_MAPS,
     validate_every: int = 0,
     validation_episodes: int = 2,
@@ -261,6 +298,8 @@ def train_shield_rl(
     :param temperature: of the sampled orderings
     :param imitation_coef: weight of the greedy ordering's log-likelihood
     :param credit: one of :data:`CREDITS` (:func:`rl_rollout`)
+    :param baseline: one of :data:`BASELINES`: ``path`` the remaining shortest path alone (in
+        :func:`rl_rollout`), ``value`` that and a learned value of the decision's observation
     :param validation_maps: generated maps of the validation episodes (the same ones each time, the
         actor's own scores ranked)
     :param validate_every: every this many iterations (and before the first), validate; the actor saved
@@ -296,6 +335,8 @@ def train_shield_rl(
         raise ValueError(f"credit must be one of {list(CREDITS)}, got {credit!r}")
     if not temperature > 0:
         raise ValueError(f"temperature must be > 0, got {temperature!r}")
+    if baseline not in BASELINES:
+        raise ValueError(f"baseline must be one of {list(BASELINES)}, got {baseline!r}")
     out = Path(out_dir)
     if init == GREEDY_INIT:
         init = str(greedy_prior_model(out / "init", seed=seed))
@@ -315,6 +356,11 @@ def train_shield_rl(
     actor = model.actor
     optimizer = th.optim.Adam(actor.parameters(), lr=learning_rate)
     ctg = obs_layout(list(config.env.obs_extras)).cost_to_go
+    value, value_optimizer = None, None
+    if baseline == "value":
+        obs_dim = int(model.observation_space.shape[0])
+        value = th.nn.Sequential(*create_mlp(obs_dim, 1, [128, 128], th.nn.ReLU))
+        value_optimizer = th.optim.Adam(value.parameters(), lr=1e-3)
     env_kwargs = dict(shield="pibt", obs_extras=list(config.env.obs_extras), guide=config.env.guide,
                       max_steps="auto")  # fmt: skip
     envs: dict[tuple[str, int], Any] = {}
@@ -348,6 +394,13 @@ def train_shield_rl(
         obs = np.concatenate([b["obs"] for b in batch])
         orderings = np.concatenate([b["orderings"] for b in batch])
         adv = np.concatenate([b["advantage"] for b in batch])
+        if value is not None:
+            # minus the delay a decision's state itself predicts (a crowd delays whatever is chosen), then
+            # the value learns this iteration's returns for the next
+            with th.no_grad():
+                predicted = value(th.as_tensor(obs)).squeeze(-1).numpy()
+            fit_value(value, value_optimizer, obs, adv, int(batch_size), rng)
+            adv = adv - predicted
         adv = (adv - adv.mean()) / (adv.std() + 1e-8)
         greedy = greedy_orderings(obs[:, ctg])
         actor.train(True)
@@ -356,7 +409,7 @@ def train_shield_rl(
             idx = perm[start : start + int(batch_size)]
             loss = reinforce_loss(actor(th.as_tensor(obs[idx])), th.as_tensor(orderings[idx]),
                                   th.as_tensor(adv[idx], dtype=th.float32), th.as_tensor(greedy[idx]),
-                                  imitation_coef)  # fmt: skip
+                                  imitation_coef, temperature)  # fmt: skip
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()
@@ -401,6 +454,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument(
         "--credit", choices=CREDITS, default="own", help="whose delay a decision is charged with"
     )
+    parser.add_argument("--baseline", choices=BASELINES, default="path", help="what a return is set against")
     parser.add_argument("--validate-every", type=int, default=0, help="iterations; 0: keep the last actor")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--time-budget", type=float, default=None, help="seconds, checked per iteration")
@@ -409,8 +463,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     train_shield_rl(
         args.out, init=args.init, maps=args.maps, team_sizes=args.agents, iterations=args.iterations,
         episodes_per_iteration=args.episodes, learning_rate=args.learning_rate, temperature=args.temperature,
-        imitation_coef=args.imitation_coef, credit=args.credit, validate_every=args.validate_every,
-        seed=args.seed, time_budget=args.time_budget,
+        imitation_coef=args.imitation_coef, credit=args.credit, baseline=args.baseline,
+        validate_every=args.validate_every, seed=args.seed, time_budget=args.time_budget,
     )  # fmt: skip
 
 
