@@ -31,12 +31,6 @@ Y_PART = np.array([0, 0, 3, 3, 3, 0, 7, 7, 7], dtype=np.int64)
 #: Bound of the tie-breaking noise on cost-to-go, cells: far below the least gap between two path
 #: lengths ``a + b sqrt 2`` of maps up to thousands of cells (``~1 / (2 sqrt 2 b)``).
 TIE_NOISE = 1e-6
-#: Scores within this much of each other count as tied, their order drawn anew at each step (the same
-#: hash, scaled): a learned ranking's tiny differences would otherwise fix the order of near-equal moves
-#: in every state alike, and two robots can then push each other back and forth for ever, which the
-#: greedy rule's drawn ties undo. Below the gap of most distinct neighbour distances (``sqrt 2 - 1``,
-#: ``3 - 2 sqrt 2``, ...), so scores that copy the cost-to-go rank as the greedy rule does.
-SCORE_TIES = 0.05
 #: Stats slots of :func:`pibt_grid_step`.
 STAT_MESSAGES, STAT_CHAIN, STAT_ROUNDS, STAT_LOGGED = 0, 1, 2, 3
 
@@ -304,8 +298,7 @@ def rank_moves(deciding, cells, proposed, scores, fields, cell_index, move_mask,
 
     With ``proposed[i] >= 0`` the proposed action first, then the others by the cost-to-go of the cell
     they reach; with ``proposed[i] < 0`` by ``scores[i]``, highest first. Ties either way by
-    :func:`tie_noise`, for scores scaled to :data:`SCORE_TIES` (an actor whose scores copy the greedy
-    rule's then ranks as that rule does).
+    :func:`tie_noise` (an actor whose scores copy the greedy rule's then ranks as that rule does).
     Moves the map does not allow (a wall, a corner cut) are left out; stay never is.
 
     :param deciding: ``(N,)`` bool robots that decide now
@@ -340,7 +333,7 @@ def rank_moves(deciding, cells, proposed, scores, fields, cell_index, move_mask,
                     key = neighbour_distance(fields[i], cell_index, move_mask, rw, c, a)
                 key += tie_noise(i, a, salt)
             else:
-                key = -scores[i, a] + tie_noise(i, a, salt) * (SCORE_TIES / TIE_NOISE)
+                key = -scores[i, a] + tie_noise(i, a, salt)
             m = insert_ranked(keys, acts, m, key, a)
         for q in range(m):
             a = acts[q]
