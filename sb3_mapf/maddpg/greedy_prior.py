@@ -13,11 +13,17 @@ method) puts the guide's move first, then the others by the cost-to-go of the ce
   one below 1 changes no other place in the order. (A diagonal that would cut a wall's corner may
   reach a cell up to 2 nearer, its distance running round the corner; the shield never ranks it.)
 
-The shield breaks ties of scores as it breaks the greedy rule's ties (a hash of robot, move and step).
-So an actor whose scores are the prior plus a residual that starts at zero *is* the greedy rule at the
-start, and learning changes the ranking only where the residual outweighs a difference of the prior.
-The ranking may still differ from the greedy rule's on moves whose distances differ by less than the
-``float32`` rounding of the channel (about ``1e-6`` cells).
+The actor adds a learned residual, bounded: ``RESIDUAL_BOUND * tanh(mlp(obs))``, its last layer
+starting at zero. The shield counts scores within
+:data:`~sb3_mapf.envs.guides.pibt_kernels.SCORE_TIES` of each other as tied and draws their order at each
+step, as it draws the greedy rule's ties. So a fresh actor *is* the greedy rule (``cs-pibt``), and a
+trained one can only reorder moves whose distances differ by less than ``SCORE_TIES + 2 *
+RESIDUAL_BOUND = 0.1`` cells: it learns how to break the greedy rule's ties, tilting the odds of the
+drawn order, never to rank a farther move above a nearer one (distinct neighbour distances closer than
+0.1, such as ``7 - 5 sqrt 2 ~ 0.07``, are rare). An unbounded residual breaks those ties by a fixed
+function of the observation, and the greedy rule fails in crowds without its drawn ties
+(:data:`~sb3_mapf.envs.guides.pibt_kernels.SCORE_TIES`): RL through the shield from an unbounded
+residual lost every validation episode within 60 iterations.
 """
 
 from __future__ import annotations
@@ -27,12 +33,16 @@ from collections.abc import Sequence
 import torch as th
 from torch import nn
 
+from sb3_mapf.envs.guides.pibt_kernels import SCORE_TIES
 from sb3_mapf.envs.layout import COST_TO_GO_SCALE, REACHED_CELL, obs_layout
 
-__all__ = ["FIRST_BONUS", "GreedyPrior"]
+__all__ = ["FIRST_BONUS", "RESIDUAL_BOUND", "GreedyPrior"]
 
 #: Score added to the guide's move, cells of distance: above ``sqrt 2 - 1``, below 1.
 FIRST_BONUS = 0.5
+#: Bound of the learned residual on each score: half the shield's tie width, so two moves' residuals
+#: differ by at most one tie width.
+RESIDUAL_BOUND = SCORE_TIES / 2
 
 
 class GreedyPrior(nn.Module):

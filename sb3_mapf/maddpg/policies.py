@@ -28,7 +28,7 @@ from sb3_mapf.envs.actions import N_ACTIONS
 from sb3_mapf.maddpg.action_schemes import action_scheme_class
 from sb3_mapf.maddpg.buffers import action_vector_dim
 from sb3_mapf.maddpg.critics import CentralCritic, IndependentCritic, KNearestCritic
-from sb3_mapf.maddpg.greedy_prior import GreedyPrior
+from sb3_mapf.maddpg.greedy_prior import RESIDUAL_BOUND, GreedyPrior
 from sb3_mapf.maddpg.window_encoder import WindowEncoder, check_actor_arch
 
 __all__ = [
@@ -55,9 +55,10 @@ class SharedActor(nn.Module):
         observation to the MLP; ``"cnn"`` first runs
         :class:`~sb3_mapf.maddpg.window_encoder.WindowEncoder` over the 9x9 maps of a ``mapf_v0``
         observation (``obs_dim`` must be a layout's size) and feeds its features to the MLP;
-        ``"greedy_prior"`` adds the MLP's output to
+        ``"greedy_prior"`` adds the MLP's output, bounded (``RESIDUAL_BOUND * tanh``), to
         :class:`~sb3_mapf.maddpg.greedy_prior.GreedyPrior`'s scores (logits only), its last layer
-        starting at zero: a fresh actor ranks the moves as the greedy rule does behind the pibt shield
+        starting at zero: a fresh actor ranks the moves as the greedy rule does behind the pibt shield,
+        a trained one breaks that rule's ties
     :param obs_extras: the observation's optional channels (``env.obs_extras``): ``"greedy_prior"``
         reads its ``cost_to_go`` channel; the other architectures ignore it
     """
@@ -102,7 +103,7 @@ class SharedActor(nn.Module):
                 f"the actor takes observations of {self.obs_dim} values, got shape {tuple(obs.shape)}"
             )
         if self.prior is not None:
-            return self.prior(obs) + self.mu(obs)
+            return self.prior(obs) + RESIDUAL_BOUND * th.tanh(self.mu(obs))
         if self.encoder is None:
             return self.mu(obs)
         lead = obs.shape[:-1]  # (..., obs_dim): any batch and agent dimensions

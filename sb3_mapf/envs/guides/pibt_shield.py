@@ -8,7 +8,8 @@ first: a staircase inside the 2x2 square of cells it crosses; a diagonal action 
 end at a centre, its per-axis step ``max_speed / sqrt 2`` being irrational). Between centres a robot
 continues its move whatever it is told. Each deciding robot ranks its 9 moves: when it is given an
 int action, that action first, then the others by the cost-to-go of the cell they reach (its distance
-field); when it is given 9 scores (e.g. an actor's probabilities), by the scores. Ties either way are
+field); when it is given 9 scores (e.g. an actor's probabilities), by the scores. Ties either way
+(scores within :data:`~sb3_mapf.envs.guides.pibt_kernels.SCORE_TIES` of each other count as tied) are
 broken by a hash of robot, move and step. One step of PIBT
 (:func:`~sb3_mapf.envs.guides.pibt_kernels.pibt_grid_step`) turns the rankings into grid moves, the
 robots in the middle of a move taking part only as holders of their cells. Priorities are PIBT's:
