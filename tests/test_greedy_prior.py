@@ -2,7 +2,8 @@
 
 Exact expectations: its fresh scores rank the moves as the greedy ordering (the guide's move, then the
 rest by cost-to-go) on real observations; behind the shield it moves every robot exactly as ``cs-pibt``
-does, step by step; the arch and channels survive save/load; bad settings are named.
+does, step by step; the residual stays within its bound; the arch and channels survive save/load; bad
+settings are named.
 """
 
 from __future__ import annotations
@@ -13,8 +14,9 @@ import torch as th
 
 from sb3_mapf import MADDPG, load, make_vec_env
 from sb3_mapf.envs import mapf_v0
+from sb3_mapf.envs.guides.pibt_kernels import SCORE_TIES
 from sb3_mapf.envs.layout import obs_layout
-from sb3_mapf.maddpg.greedy_prior import FIRST_BONUS, GreedyPrior
+from sb3_mapf.maddpg.greedy_prior import FIRST_BONUS, RESIDUAL_BOUND, GreedyPrior
 from sb3_mapf.maddpg.policies import SharedActor
 from sb3_mapf.training.shield_imitation import move_orderings
 
@@ -102,6 +104,20 @@ def test_a_trained_residual_changes_the_scores_and_survives_save_load(tmp_path):
     with th.no_grad():
         assert th.equal(again.actor(obs), trained)
     venv.close()
+
+
+def test_the_residual_is_bounded_so_it_only_breaks_the_greedy_rule_s_ties():
+    actor = _fresh_actor()
+    obs = th.rand((256, LAYOUT.size)) * 2 - 1
+    with th.no_grad():
+        for layer in actor.mu:
+            if isinstance(layer, th.nn.Linear):
+                layer.weight.normal_(std=30.0)  # a residual as large as it can get
+        gap = actor(obs) - actor.prior(obs)
+    top = float(gap.abs().max())
+    assert 0.9 * RESIDUAL_BOUND < top <= RESIDUAL_BOUND + 1e-5  # float32 rounding of scores near 10
+    # two moves swap only if their prior scores differ by less than the tie width and both bounds
+    assert SCORE_TIES + 2 * RESIDUAL_BOUND == pytest.approx(0.1)
 
 
 def test_bad_settings_are_named():
