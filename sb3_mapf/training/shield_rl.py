@@ -15,9 +15,8 @@ log-likelihood of the orderings that were followed by less delay:
   baseline that keeps the gradient unbiased; this one removes how far the robot still is. With
   ``credit="local"`` the delay is the mean over the robot and the robots within 2 cells of it (whom PIBT
   may push for it, and who may push it). With ``baseline="value"`` a learned value of the decision's
-  observation is subtracted too: in a crowd every choice is followed by delay, and without it the
-  choices made there most often (the greedy ones, for an actor that starts as the greedy rule) are
-  pushed down whatever they are worth;
+  observation is subtracted too: in a crowd every choice is followed by delay, and what the state
+  predicts of it says nothing of the choice (the same expected gradient, less noise);
 * advantages are normalized per iteration, and a small Plackett-Luce imitation term of the greedy
   ordering (the cost-to-go channel's) keeps the actor near the rule it starts from.
 
@@ -29,8 +28,8 @@ The actor starts from a model made for the shield (``pretrained:movingai-pibt``,
 orderings) and is saved with that model's training config, so ``sb3-mapf evaluate RUN_DIR`` runs it
 behind the shield. Or, with ``init=GREEDY_INIT``, from the greedy rule itself: a fresh actor of the
 ``greedy_prior`` architecture (:mod:`sb3_mapf.maddpg.greedy_prior`), whose scores are the greedy
-ranking's plus a learned residual that starts at zero, so RL can only move away from ``cs-pibt``
-where the sampled orderings did better. Maps are generated ones.
+ranking's plus a learned residual that starts at zero and is bounded to the rule's ties: RL can then
+only change how ``cs-pibt``'s ties are broken. Maps are generated ones.
 
 Run: ``python -m sb3_mapf.training.shield_rl --out runs/shield-rl``.
 """
@@ -59,11 +58,12 @@ __all__ = [
     "NEAR_CELLS",
     "RL_MAPS",
     "VALIDATION_MAPS",
+    "fit_value",
+    "greedy_prior_model",
     "reinforce_loss",
     "rl_rollout",
     "sample_orderings",
     "settled_steps",
-    "fit_value",
     "train_shield_rl",
 ]
 
@@ -395,8 +395,8 @@ def train_shield_rl(
         orderings = np.concatenate([b["orderings"] for b in batch])
         adv = np.concatenate([b["advantage"] for b in batch])
         if value is not None:
-            # minus the delay a decision's state itself predicts (a crowd delays whatever is chosen), then
-            # the value learns this iteration's returns for the next
+            # minus the delay a decision's state itself predicts (a crowd delays whatever is chosen), fitted
+            # on earlier iterations only; then the value learns this iteration's returns for the next
             with th.no_grad():
                 predicted = value(th.as_tensor(obs)).squeeze(-1).numpy()
             fit_value(value, value_optimizer, obs, adv, int(batch_size), rng)
