@@ -279,7 +279,12 @@ def test_a_bad_model_file_is_one_line_naming_it(tmp_path, kind, monkeypatch, cap
     with pytest.raises(ModelFileError) as info:
         load(path)
     assert str(path) in str(info.value) and "\n" not in str(info.value).strip()
-    assert main(["evaluate", str(path), "--maps", "env3", "--agents", "2", "--episodes", "1"]) == 2
-    err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and str(path) in err, err
+    code = main(["evaluate", str(path), "--maps", "env3", "--agents", "2", "--episodes", "1"])
+    if kind == "buffer_size 1e9":
+        # acting never fills a replay buffer: evaluate loads the model with a 1-slot one and runs it
+        assert code == 0
+    else:
+        assert code == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and str(path) in err, err
     assert not (tmp_path / "marker").exists()

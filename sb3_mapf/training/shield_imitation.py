@@ -35,6 +35,7 @@ import torch as th
 
 from sb3_mapf.envs.actions import ACTION_OFFSETS
 from sb3_mapf.envs.layout import REACHED_CELL, obs_layout
+from sb3_mapf.training.shield_models import SHIELD_EXTRAS
 from sb3_mapf.training.symmetries import SYMMETRIES, ObsSymmetry
 
 __all__ = [
@@ -50,7 +51,7 @@ __all__ = [
 ]
 
 #: The observation channels the learner reads besides the paper's 279 values.
-EXTRAS = ("cost_to_go",)
+EXTRAS = SHIELD_EXTRAS
 #: Generated training maps: random and room families (the maze family is left for evaluation).
 TRAIN_MAPS = (
     "random-32-32-10-s1", "random-32-32-10-s2", "random-32-32-10-s3", "random-32-32-20-s1",
@@ -269,10 +270,9 @@ def train_shield_imitation(
     :param log: receives one line per round
     :return: the :class:`~sb3_mapf.MADDPG` model (saved)
     """
-    from sb3_mapf import MADDPG, make_vec_env
-    from sb3_mapf.config import load_config, save_config
     from sb3_mapf.envs import mapf_v0
     from sb3_mapf.envs.map_generators import generated_map
+    from sb3_mapf.training.shield_models import new_shield_model, save_shield_run
 
     if not maps:
         raise ValueError("maps must name at least one generated map")
@@ -292,13 +292,8 @@ def train_shield_imitation(
     out.mkdir(parents=True, exist_ok=True)
     th.manual_seed(seed)
     env_kwargs = dict(shield="pibt", obs_extras=list(EXTRAS), max_steps="auto")
-    venv = make_vec_env("mapf_v0", n_envs=1, seed=seed, n_agents=sizes[0], map_name=maps[0], **env_kwargs)
-    # the replay buffer is never filled here: one slot, or a model of a large team (whose joint rows
-    # grow with it) would not load again on a machine with less memory than a full buffer's
-    model = MADDPG(
-        "MlpPolicy", venv, learning_rate=learning_rate, seed=seed, device="cpu", learning_starts=0,
-        buffer_size=1, policy_kwargs=dict(net_arch=dict(pi=list(actor_net), qf=[64, 64])),
-    )  # fmt: skip
+    model, venv = new_shield_model(maps[0], sizes[0], EXTRAS, actor_net, seed, learning_rate=learning_rate,
+                                   learning_starts=0)  # fmt: skip
     actor = model.actor
     optimizer = th.optim.Adam(actor.parameters(), lr=learning_rate)
     layout = obs_layout(list(EXTRAS))
@@ -336,13 +331,7 @@ def train_shield_imitation(
         if time_budget is not None and time.perf_counter() - started > time_budget:
             break
     model.actor_target.load_state_dict(actor.state_dict())
-    model.save(out / "model.zip")
-    overrides = [
-        "env.shield=pibt", f"env.obs_extras=[{', '.join(EXTRAS)}]", "env.max_steps=auto",
-        f"env.map_name={maps[0]}", f"env.n_agents={sizes[0]}", "algo.name=maddpg",
-        f"algo.actor_net=[{', '.join(map(str, actor_net))}]", "algo.critic_net=[64, 64]",
-    ]  # fmt: skip
-    save_config(load_config(None, overrides), out / "config.yaml")
+    save_shield_run(model, out, maps[0], sizes[0], EXTRAS, actor_net)
     venv.close()
     return model
 

@@ -50,6 +50,7 @@ from stable_baselines3.common.torch_layers import create_mlp
 from sb3_mapf.envs.field_kernels import field_distance
 from sb3_mapf.envs.layout import obs_layout
 from sb3_mapf.training.shield_imitation import greedy_orderings, plackett_luce_log_prob
+from sb3_mapf.training.shield_models import greedy_prior_model
 
 __all__ = [
     "BASELINES",
@@ -59,7 +60,6 @@ __all__ = [
     "RL_MAPS",
     "VALIDATION_MAPS",
     "fit_value",
-    "greedy_prior_model",
     "reinforce_loss",
     "rl_rollout",
     "sample_orderings",
@@ -80,41 +80,9 @@ NEAR_CELLS = 2
 BASELINES = ("path", "value")
 #: Generated maps that pick the actor to keep: not trained on, never a benchmark instance.
 VALIDATION_MAPS = ("random-32-32-20-s4", "random-32-32-10-s4")
-#: ``init`` that starts from the greedy rule: a fresh ``greedy_prior`` actor (:func:`greedy_prior_model`).
+#: ``init`` that starts from the greedy rule: a fresh ``greedy_prior`` actor
+#: (:func:`~sb3_mapf.training.shield_models.greedy_prior_model`).
 GREEDY_INIT = "greedy"
-#: The observation's optional channels of a :func:`greedy_prior_model` (the prior reads cost_to_go).
-GREEDY_EXTRAS = ("cost_to_go",)
-
-
-def greedy_prior_model(out_dir: Path, actor_net: Sequence[int] = (128, 128), seed: int = 0) -> Path:
-    """Write a fresh shield model whose actor is the greedy rule (``greedy_prior``, residual zero).
-
-    :param out_dir: the run directory to write ``model.zip`` and ``config.yaml`` into
-    :param actor_net: hidden widths of the residual MLP
-    :return: ``out_dir``, which :func:`sb3_mapf.load` reads
-    """
-    from sb3_mapf import MADDPG, make_vec_env
-    from sb3_mapf.config import load_config, save_config
-
-    extras = list(GREEDY_EXTRAS)
-    env_kwargs = dict(shield="pibt", obs_extras=extras, max_steps="auto")
-    venv = make_vec_env("mapf_v0", n_envs=1, seed=seed, n_agents=8, map_name=RL_MAPS[0], **env_kwargs)
-    policy_kwargs = dict(net_arch=dict(pi=list(actor_net), qf=[64, 64]), actor_arch="greedy_prior",
-                         obs_extras=extras)  # fmt: skip
-    # the critic is never trained here: one buffer slot keeps the file small
-    model = MADDPG("MlpPolicy", venv, seed=seed, device="cpu", buffer_size=1, policy_kwargs=policy_kwargs)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    model.save(out_dir / "model.zip")
-    overrides = [
-        "env.shield=pibt", f"env.obs_extras=[{', '.join(extras)}]", "env.max_steps=auto",
-        f"env.map_name={RL_MAPS[0]}", "env.n_agents=8", "algo.name=maddpg",
-        f"algo.actor_net=[{', '.join(map(str, actor_net))}]", "algo.critic_net=[64, 64]",
-        "algo.kwargs.policy_kwargs.actor_arch=greedy_prior",
-        f"algo.kwargs.policy_kwargs.obs_extras=[{', '.join(extras)}]",
-    ]  # fmt: skip
-    save_config(load_config(None, overrides), out_dir / "config.yaml")
-    venv.close()
-    return out_dir
 
 
 def sample_orderings(
@@ -287,8 +255,8 @@ def train_shield_rl(
 
     :param out_dir: where ``model.zip`` and ``config.yaml`` go (a run directory ``sb3_mapf.load`` reads)
     :param init: the model to start from (its training config gives the observation and the shield), or
-        :data:`GREEDY_INIT`: a fresh ``greedy_prior`` actor, the greedy rule (:func:`greedy_prior_model`,
-        written to ``out_dir/init``)
+        :data:`GREEDY_INIT`: a fresh ``greedy_prior`` actor, the greedy rule
+        (:func:`~sb3_mapf.training.shield_models.greedy_prior_model`, written to ``out_dir/init``)
     :param maps: generated map names the episodes cycle through
     :param team_sizes: team sizes the episodes cycle through
     :param iterations: collect-then-update iterations
@@ -339,7 +307,7 @@ def train_shield_rl(
         raise ValueError(f"baseline must be one of {list(BASELINES)}, got {baseline!r}")
     out = Path(out_dir)
     if init == GREEDY_INIT:
-        init = str(greedy_prior_model(out / "init", seed=seed))
+        init = str(greedy_prior_model(out / "init", maps[0], seed=seed))
     source = trained_config(init)
     if source is None:
         raise ValueError(f"{init!r} has no training config: give a model made for the pibt shield")
