@@ -272,7 +272,7 @@ def train_shield_imitation(
     """
     from sb3_mapf.envs import mapf_v0
     from sb3_mapf.envs.map_generators import generated_map
-    from sb3_mapf.training.shield_models import new_shield_model, save_shield_run
+    from sb3_mapf.training.shield_models import new_shield_model, save_shield_run, shield_env_kwargs
 
     if not maps:
         raise ValueError("maps must name at least one generated map")
@@ -291,7 +291,7 @@ def train_shield_imitation(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     th.manual_seed(seed)
-    env_kwargs = dict(shield="pibt", obs_extras=list(EXTRAS), max_steps="auto")
+    env_kwargs = shield_env_kwargs(EXTRAS)
     model, venv = new_shield_model(maps[0], sizes[0], EXTRAS, actor_net, seed, learning_rate=learning_rate,
                                    learning_starts=0)  # fmt: skip
     actor = model.actor

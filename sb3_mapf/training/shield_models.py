@@ -13,13 +13,32 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-__all__ = ["CRITIC_NET", "SHIELD_EXTRAS", "greedy_prior_model", "new_shield_model", "save_shield_run"]
+__all__ = [
+    "CRITIC_NET",
+    "SHIELD_EXTRAS",
+    "greedy_prior_model",
+    "new_shield_model",
+    "save_shield_run",
+    "shield_env_kwargs",
+]
 
 #: Hidden widths of the (untrained) critic of a shield model: small, it only has to exist.
 CRITIC_NET = (64, 64)
 #: The observation channels the shield learners read besides the paper's 279 values (the greedy prior
 #: and the ordering targets read cost_to_go).
 SHIELD_EXTRAS = ("cost_to_go",)
+
+
+def shield_env_kwargs(extras: Sequence[str], **more: Any) -> dict[str, Any]:
+    """The ``mapf_v0`` arguments a shield learner trains and acts with: the pibt shield, the observation
+    channels ``extras``, the step limit from each episode's longest path; ``more`` on top (``guide``)."""
+    return {"shield": "pibt", "obs_extras": list(extras), "max_steps": "auto", **more}
+
+
+def _override(key: str, value: Any) -> str:
+    """One ``--set``-style override, a list written as YAML's ``[a, b]``."""
+    shown = f"[{', '.join(map(str, value))}]" if isinstance(value, list | tuple) else value
+    return f"{key}={shown}"
 
 
 def new_shield_model(
@@ -38,8 +57,8 @@ def new_shield_model(
     """
     from sb3_mapf import MADDPG, make_vec_env
 
-    venv = make_vec_env("mapf_v0", n_envs=1, seed=seed, n_agents=n_agents, map_name=map_name, shield="pibt",
-                        obs_extras=list(extras), max_steps="auto")  # fmt: skip
+    venv = make_vec_env("mapf_v0", n_envs=1, seed=seed, n_agents=n_agents, map_name=map_name,
+                        **shield_env_kwargs(extras))  # fmt: skip
     kwargs = dict(net_arch=dict(pi=list(actor_net), qf=list(CRITIC_NET)), **(policy_kwargs or {}))
     # the replay buffer is never filled: one slot, or a model of a large team (whose joint rows grow with
     # it) would not load again on a machine with less memory than a full buffer's
@@ -62,15 +81,13 @@ def save_shield_run(
 
     out_dir.mkdir(parents=True, exist_ok=True)
     model.save(out_dir / "model.zip")
-    listed = ", ".join(extras)
-    overrides = [
-        "env.shield=pibt", f"env.obs_extras=[{listed}]", "env.max_steps=auto", f"env.map_name={map_name}",
-        f"env.n_agents={n_agents}", "algo.name=maddpg", f"algo.actor_net=[{', '.join(map(str, actor_net))}]",
-        f"algo.critic_net=[{', '.join(map(str, CRITIC_NET))}]",
-    ]  # fmt: skip
-    for key, value in (policy_kwargs or {}).items():
-        shown = f"[{', '.join(map(str, value))}]" if isinstance(value, list | tuple) else value
-        overrides.append(f"algo.kwargs.policy_kwargs.{key}={shown}")
+    settings = {
+        **{f"env.{k}": v for k, v in shield_env_kwargs(extras).items()},
+        "env.map_name": map_name, "env.n_agents": n_agents,
+        "algo.name": "maddpg", "algo.actor_net": actor_net, "algo.critic_net": CRITIC_NET,
+        **{f"algo.kwargs.policy_kwargs.{k}": v for k, v in (policy_kwargs or {}).items()},
+    }  # fmt: skip
+    overrides = [_override(key, value) for key, value in settings.items()]
     save_config(load_config(None, overrides), out_dir / "config.yaml")
     return out_dir
 

@@ -50,7 +50,7 @@ from stable_baselines3.common.torch_layers import create_mlp
 from sb3_mapf.envs.field_kernels import field_distance
 from sb3_mapf.envs.layout import obs_layout
 from sb3_mapf.training.shield_imitation import greedy_orderings, plackett_luce_log_prob
-from sb3_mapf.training.shield_models import greedy_prior_model
+from sb3_mapf.training.shield_models import greedy_prior_model, shield_env_kwargs
 
 __all__ = [
     "BASELINES",
@@ -329,8 +329,7 @@ def train_shield_rl(
         obs_dim = int(model.observation_space.shape[0])
         value = th.nn.Sequential(*create_mlp(obs_dim, 1, [128, 128], th.nn.ReLU))
         value_optimizer = th.optim.Adam(value.parameters(), lr=1e-3)
-    env_kwargs = dict(shield="pibt", obs_extras=list(config.env.obs_extras), guide=config.env.guide,
-                      max_steps="auto")  # fmt: skip
+    env_kwargs = shield_env_kwargs(config.env.obs_extras, guide=config.env.guide)
     envs: dict[tuple[str, int], Any] = {}
 
     def env_of(key: tuple[str, int]) -> Any:
